@@ -1,0 +1,138 @@
+"""The paper's low-level multivariable PD speed regulator (eq. 19–20), discretised so that the
+sampled loop reproduces the continuous-time closed loop.
+
+How eq. 19 is read: as printed it multiplies diag(g₁, g₂) by [e_v, e_ω]ᵀ, which would apply the
+errors twice (g₁ already contains K_pv·e_v). We read it as the standard form
+
+    τ = [τ_R, τ_L]ᵀ = B̄⁻¹ [g₁, g₂]ᵀ,  g₁ = K_pv·e_v + K_dv·ė_v,  g₂ = K_pω·e_ω + K_dω·ė_ω  (19–20)
+
+with e_v = v_ref − v and e_ω = ω_ref − ω, so g₁ is a force [N] and g₂ a moment [N·m].
+
+Why not the obvious discrete derivative: (e_k − e_{k−1})/h with these gains is unstable at any
+h from 1 to 10 ms. Each step the derivative term reacts to the velocity change it caused itself,
+with gain K_dv/m ≈ 12.5 > 1, so the error flips sign and grows every sample. In continuous time
+there is no such problem: the derivative term is part of an algebraic loop with the plant.
+With ė_v = v̇_ref − v̇ and eq. 13 (m·v̇ = g₁ + m·d·ω²) the loop closes as
+
+    (m + K_dv)·v̇ = K_pv·e_v + K_dv·v̇_ref + m·d·ω²,
+    (I + K_dω)·ω̇ = K_pω·e_ω + K_dω·ω̇_ref − m·d·ω·v.
+
+Each channel is first order with time constant T_v = (m + K_dv)/K_pv ≈ 0.223 s and
+T_ω = (I + K_dω)/K_pω ≈ 0.155 s, plus a direct feed-through of the reference: a step Δ in v_ref
+moves v at once by κ_v·Δ, κ_v = K_dv/(m + K_dv) ≈ 0.93 (κ_ω = K_dω/(I + K_dω) ≈ 0.996), so the
+step response is v(t) = v_ref·(1 − (1 − κ_v)·e^{−t/T_v}). That feed-through is what makes the
+paper's gains good: the speed loop is almost transparent to the fuzzy controllers above it.
+
+This module solves the algebraic loop in closed form and discretises it exactly: over each
+control period h (torque held) it commands the acceleration that takes the velocity to the
+continuous closed loop's value at the end of the period, v(h) = v_∞ − (v_∞ − v⁺)·e^{−h/T_v},
+where v⁺ = v + κ_v·Δv_ref is the velocity just after the reference change Δv_ref since the last
+call and v_∞ = v_ref + T_v·m·d·ω²/(m + K_dv) absorbs the Coriolis coupling; the torque comes
+from the nominal model (eq. 13–14). The sampled loop therefore equals the continuous one at every
+sample after the first (the continuous jump is spread over one period instead of an impulse), to
+O(h) in the small coupling terms. The controller remembers the last references; it starts from
+(0, 0), the reference of a robot at rest."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .robot import RobotParams
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Gains of eq. 20, found by the paper with particle swarm optimisation (Section 4)."""
+
+    kpv: float = 218.0
+    kdv: float = 45.0
+    kpw: float = 181.0
+    kdw: float = 28.0
+
+    def __post_init__(self) -> None:
+        for name in ("kpv", "kpw"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"controller.{name}: must be a positive number")
+        for name in ("kdv", "kdw"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"controller.{name}: must be a number >= 0")
+
+
+def closed_loop_time_constants(robot: RobotParams, gains: PDGains) -> tuple[float, float]:
+    """Continuous closed-loop time constants (T_v, T_ω) [s] of eq. 13 with eq. 19–20."""
+    return (robot.mass + gains.kdv) / gains.kpv, (robot.inertia + gains.kdw) / gains.kpw
+
+
+class SpeedController:
+    """Eq. 19–20: (v_ref, ω_ref, measured v, ω) → wheel torques (τ_R, τ_L) [N·m].
+
+    Call it once per control period; it keeps the previous references (for ė's reference part).
+
+    Args:
+        robot: the nominal model the law inverts (M̄, C̄, B̄ of eq. 14).
+        gains: K_pv, K_dv, K_pω, K_dω of eq. 20.
+        period: control period h [s] over which the torque is held.
+        torque_limit: optional |τ| bound per wheel [N·m]; when exceeded both torques are scaled
+            by the same factor, which keeps the commanded force/moment direction.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        gains: PDGains | None = None,
+        period: float = 1.0 / 120.0,
+        torque_limit: float | None = None,
+    ) -> None:
+        gains = gains or PDGains()
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"control period must be positive, got {period!r}")
+        if torque_limit is not None and not (torque_limit > 0):
+            raise ValueError(f"controller.torque_limit: must be positive, got {torque_limit!r}")
+        self.robot, self.gains, self.period, self.torque_limit = robot, gains, period, torque_limit
+        t_v, t_w = closed_loop_time_constants(robot, gains)
+        m, md = robot.mass, robot.mass * robot.com_offset
+        self._m, self._inertia, self._md = m, robot.inertia, md
+        self._inv_h = 1.0 / period
+        self._decay_v, self._decay_w = math.exp(-period / t_v), math.exp(-period / t_w)
+        self._kappa_v = gains.kdv / (m + gains.kdv)
+        self._kappa_w = gains.kdw / (robot.inertia + gains.kdw)
+        self._cv = t_v * md / (m + gains.kdv)  # v_∞ shift per ω² [s]
+        self._cw = t_w * md / (robot.inertia + gains.kdw)  # ω_∞ shift per ω·v [s/m]
+        self._half_r = robot.wheel_radius / 2.0
+        self._inv_rc = 1.0 / robot.half_axle
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous references (back to a robot at rest: (0, 0))."""
+        self._prev_v_ref = self._prev_omega_ref = 0.0
+
+    def __call__(self, v_ref: float, omega_ref: float, v: float, omega: float) -> tuple:
+        if not (
+            math.isfinite(v_ref)
+            and math.isfinite(omega_ref)
+            and math.isfinite(v)
+            and math.isfinite(omega)
+        ):
+            raise ValueError(
+                f"speed controller got a non-finite input (v_ref={v_ref}, omega_ref={omega_ref}, "
+                f"v={v}, omega={omega}); refusing to produce a torque"
+            )
+        v_plus = v + self._kappa_v * (v_ref - self._prev_v_ref)
+        w_plus = omega + self._kappa_w * (omega_ref - self._prev_omega_ref)
+        self._prev_v_ref, self._prev_omega_ref = v_ref, omega_ref
+        v_inf = v_ref + self._cv * omega * omega
+        w_inf = omega_ref - self._cw * omega * v
+        v_dot = (v_inf - (v_inf - v_plus) * self._decay_v - v) * self._inv_h
+        omega_dot = (w_inf - (w_inf - w_plus) * self._decay_w - omega) * self._inv_h
+        # Invert eq. 13: B̄τ = M̄u̇ + C̄u, i.e. g₁ = m·v̇ − m·d·ω², g₂ = I·ω̇ + m·d·ω·v.
+        g1 = self._m * v_dot - self._md * omega * omega
+        g2 = self._inertia * omega_dot + self._md * omega * v
+        tau_r = self._half_r * (g1 + g2 * self._inv_rc)
+        tau_l = self._half_r * (g1 - g2 * self._inv_rc)
+        if self.torque_limit is not None:
+            peak = max(abs(tau_r), abs(tau_l))
+            if peak > self.torque_limit:
+                scale = self.torque_limit / peak
+                tau_r, tau_l = tau_r * scale, tau_l * scale
+        return tau_r, tau_l

@@ -1,0 +1,1 @@
+"""Shipped data: fuzzy systems, scenarios."""

@@ -1,0 +1,86 @@
+"""Perception without pixels: ideal ground truth and the analytic stereo error model.
+
+Both take the target's true position in the robot frame (REP-103: x forward, y left) and return
+an estimate ``(est_x, est_y, valid)`` in the same frame. The model-world camera sits at the axle
+midpoint looking along the robot's x axis, with its image +X to the robot's right.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+@dataclass(frozen=True)
+class StereoErrorModel:
+    """First-order error model of a rectified stereo pair.
+
+    Depth from disparity is Z = f·B/δ, so a disparity error σ_d [px] gives
+    σ_Z = Z²·σ_d/(f·B) [m]; a column error σ_u [px] gives a lateral error Z·σ_u/f.
+
+    Attributes:
+        focal_px: focal length f [px]; baseline: B [m]; sigma_d, sigma_u: [px].
+    """
+
+    focal_px: float
+    baseline: float
+    sigma_d: float = 0.25
+    sigma_u: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not (self.focal_px > 0 and self.baseline > 0):
+            raise ValueError("stereo model needs a positive focal length and baseline")
+        if not (self.sigma_d >= 0 and self.sigma_u >= 0):
+            raise ValueError("stereo model noise levels must be >= 0")
+
+    def depth_sigma(self, z: ArrayLike) -> np.ndarray:
+        """σ_Z = Z²·σ_d/(f·B) [m] at depth Z [m]."""
+        z = np.asarray(z, dtype=float)
+        return z * z * self.sigma_d / (self.focal_px * self.baseline)
+
+    def disparity(self, z: ArrayLike) -> np.ndarray:
+        """δ = f·B/Z [px] at depth Z [m]."""
+        return self.focal_px * self.baseline / np.asarray(z, dtype=float)
+
+
+class IdealPerception:
+    """The true target position, always valid."""
+
+    name = "ideal"
+
+    def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
+        return x, y, True
+
+
+class NoisyPerception:
+    """Ground truth seen through :class:`StereoErrorModel`, sample by sample.
+
+    The true point is projected to a disparity δ = f·B/Z and a column u = f·X/Z (camera X to the
+    right, Z forward); Gaussian noise of σ_d and σ_u is added to them and the point is
+    triangulated back, so range errors grow as Z² (and skew at long range) as real stereo does.
+    A target behind the camera, or a noisy disparity ≤ 0, gives no estimate (``valid`` False).
+
+    Args:
+        model: the error model. rng: this stage's own generator (spawned from the run's).
+    """
+
+    name = "noisy"
+
+    def __init__(self, model: StereoErrorModel, rng: np.random.Generator) -> None:
+        self.model, self.rng = model, rng
+        self._fb = model.focal_px * model.baseline
+
+    def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
+        if x <= 0.0:
+            return math.nan, math.nan, False
+        n_d, n_u = self.rng.standard_normal(2)
+        f = self.model.focal_px
+        disparity = self._fb / x + self.model.sigma_d * float(n_d)
+        if disparity <= 0.0:
+            return math.nan, math.nan, False
+        z = self._fb / disparity
+        u = -f * y / x + self.model.sigma_u * float(n_u)
+        return z, -u * z / f, True

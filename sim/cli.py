@@ -1,0 +1,245 @@
+"""The ``stereotrack`` command line (CONTRACT's CLI section).
+
+Bad input — an unknown option, a bad file, a bad value — ends with exit status 2 and one line
+naming the file or field and what is wrong; never a traceback. Nothing is written before the
+input has been validated, and an existing run folder is never overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+from stereotrack.control.fuzzy import FisError, load_fis, shipped_fis_path
+
+from .config import ConfigError, load_scenario, scenario_description, scenario_names
+
+DEFAULT_SCENARIO = "paper_circle"
+"""What ``stereotrack run`` runs without a SCENARIO. CONTRACT's default (``follow_circle``:
+stereo perception in the PyBullet world) takes over when that world and perception exist."""
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, not argparse's usage block
+        raise UsageError(f"{self.prog}: {message} (see --help)")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="stereotrack",
+        description="Fuzzy + PD human tracking (Pavlovic et al. 2017) in a model world.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("run", help="run a scenario and write its output folder")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})",
+    )
+    p.add_argument("--world", choices=("model", "pybullet"), help="override the scenario's world")
+    p.add_argument(
+        "--perception", choices=("ideal", "noisy", "stereo"), help="override the perception mode"
+    )
+    p.add_argument("--duration", type=_positive, help="simulated seconds")
+    p.add_argument("--seed", type=_seed, help="seed of the run's random generator")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a dotted config key, e.g. --set controller.d_d=1.0 (repeatable)",
+    )
+    p.add_argument("--out", type=Path, help="output folder (default: runs/NAME-TIMESTAMP)")
+    p.add_argument("--no-plots", action="store_true", help="skip plots/")
+    p.add_argument("--dump-images", action="store_true", help="write frames/ (PyBullet world)")
+    p.add_argument("--video", action="store_true", help="write video.mp4 (PyBullet world)")
+
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+
+    p = sub.add_parser("step", help="step response of the PD speed loop (paper Fig. 6)")
+    p.add_argument("--out", type=Path, default=Path("runs/step"), help="output folder")
+    p.add_argument("--v-ref", type=_finite, default=1.0, help="linear velocity step [m/s]")
+    p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
+    p.add_argument("--duration", type=_positive, default=2.0, help="[s]")
+
+    p = sub.add_parser("fis", help="print a fuzzy system and plot it")
+    p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
+    return parser
+
+
+def _refuse_existing_run(out: Path) -> None:
+    for name in ("trajectory.csv", "summary.json", "step.csv"):
+        if (out / name).exists():
+            raise UsageError(
+                f"--out {out}: already holds a run ({name}); choose another folder or remove it"
+            )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from . import runner
+
+    overrides = list(args.overrides)
+    for key in ("world", "perception", "duration", "seed"):
+        value = getattr(args, key)
+        if value is not None:
+            overrides.append(f"{key}={value!r}" if isinstance(value, str) else f"{key}={value}")
+    cfg = load_scenario(args.scenario, overrides)
+    if args.dump_images or args.video:
+        if cfg.world != "pybullet":
+            raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
+    parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
+    out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    _refuse_existing_run(out)
+    result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts)
+    if not args.no_plots:
+        from .plots import plot_run
+
+        plot_run(result, out / "plots")
+    s = result.summary
+    print(f"{cfg.name}: {cfg.world} world, {cfg.perception} perception, {s['duration']:.2f} s")
+    for key in (
+        "capture_time", "rms_distance_error", "max_distance_error", "rms_bearing_error_deg",
+        "valid_fraction", "lost_events", "torque_rms", "wall_time",
+    ):  # fmt: skip
+        value = s[key]
+        print(f"  {key:24s} {value:.4g}" if isinstance(value, float) else f"  {key:24s} {value}")
+    if s["perception"]:
+        for key, value in s["perception"].items():
+            print(f"  perception.{key:13s} {value:.4g}" if value is not None else f"  {key} -")
+    print(f"  output                   {out}")
+    if s["interrupted"]:
+        print("interrupted: the output holds the run up to the stop", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
+
+
+def cmd_scenarios(_args: argparse.Namespace) -> int:
+    names = scenario_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        print(f"{name:{width}s}  {scenario_description(name)}")
+    return 0
+
+
+def cmd_step(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from stereotrack.control.pd import PDGains
+    from stereotrack.control.robot import RobotParams
+
+    from .plots import plot_step
+    from .step import STEP_COLUMNS, analytic_metrics, continuous_response, step_metrics
+    from .step import step_response as response
+
+    if args.v_ref == 0 and args.omega_ref == 0:
+        raise UsageError("step: --v-ref and --omega-ref are both 0; nothing to step")
+    _refuse_existing_run(args.out)
+    robot, gains = RobotParams(), PDGains()
+    rows = response(args.v_ref, args.omega_ref, args.duration, robot, gains)
+    t = rows[:, 0]
+    v_c, w_c = continuous_response(t, args.v_ref, args.omega_ref, robot, gains)
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / "step.csv", "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(STEP_COLUMNS)
+        w.writerows([repr(float(x)) for x in row] for row in rows)
+    plot_step(rows, (v_c, w_c), args.out / "step.png")
+    analytic = analytic_metrics(robot, gains)
+    print("PD speed loop step response (model world, 120 Hz control, 240 Hz physics)")
+    print(f"{'':8s}{'rise 10-90% [s]':>18s}{'overshoot [%]':>16s}{'settling 2% [s]':>18s}")
+    after = t > 0.02
+    for name, col, ref, cont in (
+        ("v", 2, args.v_ref, v_c),
+        ("omega", 4, args.omega_ref, w_c),
+    ):
+        if ref == 0:
+            continue
+        m = step_metrics(t, rows[:, col], ref)
+        a = analytic[name]
+        dev = float(np.max(np.abs(rows[after, col] - cont[after]) / np.abs(cont[after])))
+        print(f"{name:8s}{_fmt(m.rise_time):>18s}{m.overshoot:16.2f}{_fmt(m.settling_time):>18s}")
+        print(f"{'  analytic':8s}{a.rise_time:16.4f}{a.overshoot:16.2f}{a.settling_time:18.4f}")
+        print(f"  max relative deviation from the continuous loop after 20 ms: {dev:.2e}")
+    print(f"wrote {args.out / 'step.csv'} and {args.out / 'step.png'}")
+    return 0
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def cmd_fis(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    ctrl = load_fis(path if path.is_file() else shipped_fis_path(args.file))
+    print(ctrl.describe())
+    if args.plot:
+        from .plots import plot_fis
+
+        plot_fis(ctrl, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "scenarios": cmd_scenarios, "step": cmd_step, "fis": cmd_fis}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``stereotrack`` console script; returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UsageError, ConfigError, FisError) as exc:
+        print(f"stereotrack: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""Scenario configuration: one typed, strictly validated object per concern, read from TOML.
+
+A scenario file (``data/scenarios/*.toml``) and a run's ``config.toml`` share this schema; the
+latter is the former fully resolved (every default filled in), so running it reproduces the run.
+Validation is strict: an unknown key, a wrong type or an out-of-range value is a
+:class:`ConfigError` naming the file, the dotted key and the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import pydantic
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from stereotrack.control.pd import PDGains
+from stereotrack.control.robot import RobotParams
+
+SCENARIO_DIR = resources.files("stereotrack.data") / "scenarios"
+_WHOLE = 1e-9  # tolerance when checking that one rate is a whole multiple of another
+Point = Annotated[tuple[float, float], Field(strict=False)]  # TOML gives [x, y] as a list
+
+
+class ConfigError(ValueError):
+    """A configuration problem, as one line: ``file: dotted.key: reason``."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class RobotConfig(_Section):
+    """The robot's physical parameters (paper, Section 5); see RobotParams for the symbols."""
+
+    mass: float = Field(3.6, gt=0, description="m [kg]")
+    inertia: float = Field(0.1, gt=0, description="I about the axle midpoint [kg·m²]")
+    com_offset: float = Field(0.05, ge=0, description="d, CoM ahead of the axle [m]")
+    wheel_radius: float = Field(0.05, gt=0, description="r [m]")
+    half_axle: float = Field(0.2025, gt=0, description="r_c [m]")
+
+    def params(self) -> RobotParams:
+        return RobotParams(**self.model_dump())
+
+
+class StartConfig(_Section):
+    """Initial robot pose in the world frame: x, y [m], theta [rad]; the robot starts at rest."""
+
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+
+
+class RatesConfig(_Section):
+    """Loop rates [Hz]: physics ≥ control ≥ perception, each a whole multiple of the next."""
+
+    physics: float = Field(240.0, gt=0, le=100_000)
+    control: float = Field(120.0, gt=0)
+    perception: float = Field(30.0, gt=0)
+
+    @model_validator(mode="after")
+    def _whole_multiples(self) -> RatesConfig:
+        for fast, slow in (("physics", "control"), ("control", "perception")):
+            ratio = getattr(self, fast) / getattr(self, slow)
+            if ratio < 1 - _WHOLE or abs(ratio - round(ratio)) > _WHOLE * ratio:
+                raise ValueError(
+                    f"{fast} rate {getattr(self, fast)} Hz is not a whole multiple of the "
+                    f"{slow} rate {getattr(self, slow)} Hz"
+                )
+        return self
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return round(self.physics / self.control)
+
+    @property
+    def perception_every(self) -> int:
+        """Control steps per perception update."""
+        return round(self.control / self.perception)
+
+
+class ControllerConfig(_Section):
+    """The high-level fuzzy controllers (eq. 15–18) and the PD speed loop (eq. 19–20).
+
+    ``distance_fis``/``angle_fis`` name a shipped system (``distance``, ``angle``) or a path to a
+    ``.fis`` file (relative paths are taken from the scenario file's folder).
+    """
+
+    d_d: float = Field(0.0, ge=0, description="desired distance [m] (eq. 15)")
+    phi_d: float = Field(0.0, ge=-math.pi, le=math.pi, description="desired bearing [rad]")
+    distance_fis: str = "distance"
+    angle_fis: str = "angle"
+    kpv: float = Field(218.0, gt=0)
+    kdv: float = Field(45.0, ge=0)
+    kpw: float = Field(181.0, gt=0)
+    kdw: float = Field(28.0, ge=0)
+    torque_limit: float | None = Field(None, gt=0, description="|τ| per wheel [N·m]; off if unset")
+
+    def gains(self) -> PDGains:
+        return PDGains(kpv=self.kpv, kdv=self.kdv, kpw=self.kpw, kdw=self.kdw)
+
+
+class CircleTarget(_Section):
+    """Eq. 21: centre (1, 1), radius 3, from (4, 1); phase rate 1/3 rad/s = 1 m/s (see targets)."""
+
+    path: Literal["circle"] = "circle"
+    center: Point = (1.0, 1.0)
+    radius: float = Field(3.0, gt=0)
+    phase_rate: float = 1.0 / 3.0
+    phase0: float = 0.0
+
+
+class RectangleTarget(_Section):
+    """The paper's rectangle from ``corner`` (the paper's start (0, 0)), counter-clockwise."""
+
+    path: Literal["rectangle"] = "rectangle"
+    corner: Point = (0.0, 0.0)
+    width: float = Field(4.0, gt=0)
+    height: float = Field(3.0, gt=0)
+    speed: float = Field(1.0, gt=0)
+    clockwise: bool = False
+
+
+class PolylineTarget(_Section):
+    """Waypoints walked at ``speed`` with a dwell time per waypoint, optionally looping."""
+
+    path: Literal["polyline"] = "polyline"
+    waypoints: list[Point] = Field(min_length=2)
+    speed: float = Field(1.0, gt=0)
+    pauses: list[Annotated[float, Field(ge=0)]] | None = None
+    loop: bool = False
+
+    @model_validator(mode="after")
+    def _pause_count(self) -> PolylineTarget:
+        if self.pauses is not None and len(self.pauses) != len(self.waypoints):
+            raise ValueError(
+                f"pauses has {len(self.pauses)} entries for {len(self.waypoints)} waypoints"
+            )
+        return self
+
+
+TargetConfig = Annotated[
+    CircleTarget | RectangleTarget | PolylineTarget, Field(discriminator="path")
+]
+_TARGET_TAGS = {"circle", "rectangle", "polyline"}
+
+
+class CameraConfig(_Section):
+    """The stereo pair's geometry, as the perception error model sees it.
+
+    ``vfov`` is the vertical field of view [rad]; pixels are square, so f = (height/2)/tan(vfov/2).
+    """
+
+    baseline: float = Field(0.12, gt=0, description="[m]")
+    width: int = Field(320, ge=16, le=8192)
+    height: int = Field(240, ge=16, le=8192)
+    vfov: float = Field(math.radians(45.0), gt=0, lt=math.pi)
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length f [px]."""
+        return 0.5 * self.height / math.tan(0.5 * self.vfov)
+
+
+class NoiseConfig(_Section):
+    """Analytic stereo error model for ``--perception noisy``: σ_d on the disparity [px] and
+    σ_u on the target's image column [px]; σ_Z = Z²·σ_d/(f·B) follows."""
+
+    sigma_d: float = Field(0.25, ge=0)
+    sigma_u: float = Field(0.25, ge=0)
+
+
+class ScenarioConfig(_Section):
+    """A whole run: what world, which perception, how long, which seed, and every parameter."""
+
+    name: str = "scenario"
+    description: str = ""
+    world: Literal["model", "pybullet"] = "model"
+    perception: Literal["ideal", "noisy", "stereo"] = "ideal"
+    duration: float = Field(60.0, gt=0, le=1e6, description="[s]")
+    seed: int = Field(0, ge=0)
+    robot: RobotConfig = RobotConfig()
+    start: StartConfig = StartConfig()
+    rates: RatesConfig = RatesConfig()
+    controller: ControllerConfig = ControllerConfig()
+    target: TargetConfig = CircleTarget()
+    camera: CameraConfig = CameraConfig()
+    noise: NoiseConfig = NoiseConfig()
+
+    def to_toml(self) -> str:
+        """The fully resolved configuration as TOML (unset optional values are left out)."""
+        return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))
+
+
+def _format_loc(loc: tuple) -> str:
+    parts = [str(p) for p in loc]
+    if len(parts) > 1 and parts[0] == "target" and parts[1] in _TARGET_TAGS:
+        del parts[1]
+    return ".".join(parts) or "(top level)"
+
+
+def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
+    """Validate a raw mapping (from TOML) into a ScenarioConfig; errors name ``source``."""
+    try:
+        return ScenarioConfig.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        errors = exc.errors()
+        first = errors[0]
+        msg = first["msg"]
+        loc = _format_loc(first["loc"])
+        if first["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif first["type"] == "union_tag_not_found":
+            loc, msg = f"{loc}.path", f"missing; one of {', '.join(sorted(_TARGET_TAGS))}"
+        elif "input" in first and first["type"].endswith("_type"):
+            msg = f"{msg}, got {first['input']!r}"
+        more = f" (and {len(errors) - 1} more problem(s))" if len(errors) > 1 else ""
+        raise ConfigError(f"{source}: {loc}: {msg}{more}") from None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``KEY=VALUE`` (dotted key, TOML value; a bare word is a string) → (key parts, value)."""
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. controller.d_d=1.0")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    parts = key.split(".")
+    if any(not p for p in parts):
+        raise ConfigError(f"--set {item!r}: malformed key {key!r}")
+    return parts, value
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of ``raw`` with ``--set`` items applied (nested dicts created as needed)."""
+    out = _deep_copy(raw)
+    for item in overrides:
+        parts, value = parse_override(item)
+        node = out
+        for p in parts[:-1]:
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {item!r}: {p!r} is a value, not a section")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in d.items()}
+
+
+def scenario_names() -> list[str]:
+    """Names of the shipped scenarios (``data/scenarios/*.toml``), sorted."""
+    return sorted(p.name[:-5] for p in SCENARIO_DIR.iterdir() if p.name.endswith(".toml"))
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """A shipped scenario name or a path to a TOML file → the file's path."""
+    if name_or_path in scenario_names():
+        return Path(str(SCENARIO_DIR / f"{name_or_path}.toml"))
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"{name_or_path}: no such scenario file")
+        return path
+    raise ConfigError(
+        f"{name_or_path}: not a shipped scenario (try: {', '.join(scenario_names())}) "
+        "nor a .toml file"
+    )
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file; a syntax or encoding problem is a one-line ConfigError naming it."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> ScenarioConfig:
+    """Load a shipped scenario or a TOML file, apply ``--set`` overrides, validate.
+
+    Relative ``.fis`` paths are resolved against the scenario file's folder, so the resolved
+    configuration works from any working directory.
+    """
+    path = scenario_path(name_or_path)
+    raw = apply_overrides(read_toml(path), overrides or [])
+    controller = raw.get("controller")
+    if isinstance(controller, dict):
+        for key in ("distance_fis", "angle_fis"):
+            value = controller.get(key)
+            if isinstance(value, str) and not Path(value).is_absolute():
+                candidate = path.parent / value
+                if candidate.is_file():
+                    controller[key] = str(candidate.resolve())
+    return validate(raw, str(path))
+
+
+def scenario_description(name: str) -> str:
+    """The one-line description of a shipped scenario (its ``description`` key)."""
+    return str(read_toml(scenario_path(name)).get("description", ""))

@@ -1,0 +1,98 @@
+"""Summary metrics of a run (summary.json), computed from its trajectory columns."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from stereotrack.control.errors import wrap_angle
+
+CAPTURE_TOLERANCE = 0.2
+"""|distance error| [m] within which the target counts as captured (CONTRACT)."""
+
+
+def _rms(a: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(np.square(a)))) if a.size else None
+
+
+def capture_index(distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE) -> int | None:
+    """First row after which |distance error| stays ≤ tol for the rest of the run, or None."""
+    outside = np.flatnonzero(~(np.abs(distance_error) <= tol))
+    if outside.size == 0:
+        return 0 if distance_error.size else None
+    first_inside = int(outside[-1]) + 1
+    return first_inside if first_inside < distance_error.size else None
+
+
+def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray) -> dict:
+    """Capture time [s] and the errors after it: RMS distance error [m], RMS bearing [deg], and
+    the largest |distance error| [m] once the target first came within the capture band.
+
+    ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
+    ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
+    |e_d| stays within :data:`CAPTURE_TOLERANCE` (CONTRACT), so a maximum taken after it could
+    never exceed the band; the maximum is taken from the first entry into the band instead, and
+    so shows later excursions (a corner, a lost target). Without a capture the RMS figures are
+    None; without any entry into the band the maximum is None too.
+    """
+    inside = np.flatnonzero(np.abs(e_d_true) <= CAPTURE_TOLERANCE)
+    max_err = float(np.max(np.abs(e_d_true[inside[0] :]))) if inside.size else None
+    k = capture_index(e_d_true)
+    if k is None:
+        return {
+            "capture_time": None,
+            "rms_distance_error": None,
+            "rms_bearing_error_deg": None,
+            "max_distance_error": max_err,
+        }
+    return {
+        "capture_time": float(t[k]),
+        "rms_distance_error": _rms(e_d_true[k:]),
+        "rms_bearing_error_deg": math.degrees(_rms(e_phi_true[k:])),
+        "max_distance_error": max_err,
+    }
+
+
+def perception_metrics(
+    est_x: np.ndarray, est_y: np.ndarray, true_x: np.ndarray, true_y: np.ndarray
+) -> dict[str, float | None]:
+    """Range bias and RMSE [m], bearing RMSE [deg] of valid estimates against ground truth.
+
+    All four arrays hold the robot-frame position at the perception updates with a valid
+    estimate.
+    """
+    if est_x.size == 0:
+        return {"range_bias": None, "range_rmse": None, "bearing_rmse_deg": None}
+    range_err = np.hypot(est_x, est_y) - np.hypot(true_x, true_y)
+    bearing_err = wrap_angle(np.arctan2(est_y, est_x) - np.arctan2(true_y, true_x))
+    return {
+        "range_bias": float(np.mean(range_err)),
+        "range_rmse": _rms(range_err),
+        "bearing_rmse_deg": math.degrees(_rms(bearing_err)),
+    }
+
+
+def lost_events(valid: np.ndarray) -> int:
+    """Number of times a valid estimate turned into no estimate."""
+    v = np.asarray(valid, dtype=bool)
+    return int(np.count_nonzero(v[:-1] & ~v[1:]))
+
+
+def torque_rms(tau_r: np.ndarray, tau_l: np.ndarray) -> float | None:
+    """RMS wheel torque over both wheels [N·m]."""
+    return _rms(np.concatenate([tau_r, tau_l]))
+
+
+def finite_or_none(summary: dict[str, Any]) -> dict[str, Any]:
+    """Replace NaN/inf floats (not valid JSON) by None, recursively."""
+    out: dict[str, Any] = {}
+    for key, value in summary.items():
+        if isinstance(value, dict):
+            out[key] = finite_or_none(value)
+        elif isinstance(value, float) and not math.isfinite(value):
+            out[key] = None
+        else:
+            out[key] = value
+    return out

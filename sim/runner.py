@@ -1,0 +1,355 @@
+"""The scenario runner: sense → perceive → decide → actuate, at validated rates.
+
+One short loop (:func:`run`) sequences the parts; each part is a plain object built from the
+configuration (:func:`build`): the world (the only owner of the simulator), the perception stage,
+the two fuzzy controllers (eq. 17–18) and the PD speed loop (eq. 19–20). The result is a
+:class:`RunResult` that knows how to write the run's output folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.fuzzy import FuzzyController, load_fis, shipped_fis_path
+from stereotrack.control.pd import SpeedController
+from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
+
+from . import metrics
+from .config import ConfigError, ScenarioConfig
+from .targets import CirclePath, PolylinePath, rectangle_path
+from .world import ModelWorld, World
+
+COLUMNS = (
+    "t", "robot_x", "robot_y", "robot_theta", "v", "omega", "v_ref", "omega_ref",
+    "tau_r", "tau_l", "target_x", "target_y", "est_x", "est_y", "est_valid", "e_d", "e_phi",
+    "true_x", "true_y", "e_d_true", "e_phi_true",
+)  # fmt: skip
+"""trajectory.csv columns. World frame for robot_* and target_*; est_* in the robot frame
+(REP-103), true_x/true_y the ground truth they estimate; e_d/e_phi are what the controllers saw
+(eq. 15–16, e_phi positive to the right), *_true the same errors from ground truth (the metrics
+use those)."""
+
+_COL = {name: i for i, name in enumerate(COLUMNS)}
+_FLUSH_ROWS = 1024
+
+
+def make_target(cfg: ScenarioConfig) -> CirclePath | PolylinePath:
+    """The human's path from the ``target`` section."""
+    t = cfg.target
+    if t.path == "circle":
+        return CirclePath(t.center, t.radius, t.phase_rate, t.phase0)
+    if t.path == "rectangle":
+        return rectangle_path(t.corner, t.width, t.height, t.speed, t.clockwise)
+    return PolylinePath(t.waypoints, t.speed, t.pauses, t.loop)
+
+
+def load_controller(spec: str, key: str) -> FuzzyController:
+    """A shipped fuzzy system name or a .fis path; problems name the config key."""
+    path = Path(spec)
+    if not path.is_file():
+        try:
+            path = shipped_fis_path(spec)
+        except ValueError as exc:
+            raise ConfigError(f"controller.{key}: {exc}") from None
+    return load_fis(path)
+
+
+def make_world(cfg: ScenarioConfig) -> World:
+    """The world named by ``cfg.world``."""
+    if cfg.world == "model":
+        start = (cfg.start.x, cfg.start.y, cfg.start.theta)
+        return ModelWorld(cfg.robot.params(), make_target(cfg), start, cfg.rates.physics)
+    raise ConfigError(
+        f"world: {cfg.world!r} is not available yet (the PyBullet world is a planned issue); "
+        "use --world model"
+    )
+
+
+def make_perception(cfg: ScenarioConfig, rng: np.random.Generator):
+    """The perception stage named by ``cfg.perception``, with its own generator."""
+    if cfg.perception == "ideal":
+        return IdealPerception()
+    if cfg.perception == "noisy":
+        model = StereoErrorModel(
+            cfg.camera.focal_px, cfg.camera.baseline, cfg.noise.sigma_d, cfg.noise.sigma_u
+        )
+        return NoisyPerception(model, rng)
+    raise ConfigError(
+        f"perception: {cfg.perception!r} is not available yet (stereo perception is a planned "
+        "issue); use --perception ideal or noisy"
+    )
+
+
+@dataclass
+class Parts:
+    """Everything a run needs, built and validated before anything is written."""
+
+    world: World
+    perception: Any
+    distance: FuzzyController
+    angle: FuzzyController
+    speed: SpeedController
+
+
+def build(cfg: ScenarioConfig) -> Parts:
+    """Build the parts of a run. All randomness comes from one generator seeded by ``cfg.seed``;
+    each consumer gets its own child (spawned in a fixed order), so adding a consumer later
+    does not change the others' streams."""
+    rng = np.random.default_rng(cfg.seed)
+    (perception_rng,) = rng.spawn(1)
+    speed = SpeedController(
+        cfg.robot.params(),
+        cfg.controller.gains(),
+        period=1.0 / cfg.rates.control,
+        torque_limit=cfg.controller.torque_limit,
+    )
+    return Parts(
+        world=make_world(cfg),
+        perception=make_perception(cfg, perception_rng),
+        distance=load_controller(cfg.controller.distance_fis, "distance_fis"),
+        angle=load_controller(cfg.controller.angle_fis, "angle_fis"),
+        speed=speed,
+    )
+
+
+class CsvStream:
+    """trajectory.csv written in blocks as the run goes: a prefix is always a valid CSV.
+
+    Floats are written with ``repr`` (shortest round-trip form), so the file is exact and the
+    same run gives the same bytes; ``est_valid`` as 0/1.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._f: TextIO = open(path, "w", newline="\n", encoding="ascii")
+        self._f.write(",".join(COLUMNS) + "\n")
+        self._valid = _COL["est_valid"]
+
+    def write(self, rows: list[tuple]) -> None:
+        lines = []
+        valid = self._valid
+        for row in rows:
+            cells = [repr(float(x)) for x in row]
+            cells[valid] = "1" if row[valid] else "0"
+            lines.append(",".join(cells))
+        self._f.write("\n".join(lines) + "\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+@dataclass
+class RunResult:
+    """A finished (or interrupted) run: its configuration, trajectory and summary."""
+
+    config: ScenarioConfig
+    data: np.ndarray
+    summary: dict[str, Any]
+    perception_rows: np.ndarray = field(repr=False)
+
+    def column(self, name: str) -> np.ndarray:
+        """One trajectory column by name (see COLUMNS)."""
+        return self.data[:, _COL[name]]
+
+    def write_summary(self, out_dir: Path) -> None:
+        """summary.json (written last: a complete summary marks a finished run)."""
+        text = json.dumps(self.summary, indent=2, sort_keys=True, allow_nan=False) + "\n"
+        tmp = out_dir / "summary.json.tmp"
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(out_dir / "summary.json")
+
+
+def summarize(
+    cfg: ScenarioConfig,
+    data: np.ndarray,
+    perception_rows: np.ndarray,
+    *,
+    wall_time: float,
+    interrupted: bool,
+    collisions: int | None,
+    renderer: str | None,
+) -> dict[str, Any]:
+    """summary.json's content (CONTRACT) from the trajectory."""
+    col = {name: data[:, i] for name, i in _COL.items()}
+    summary: dict[str, Any] = metrics.tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"])
+    seen = data[perception_rows]
+    valid = seen[:, _COL["est_valid"]] > 0.5
+    summary.update(
+        valid_fraction=float(np.mean(valid)) if valid.size else None,
+        lost_events=metrics.lost_events(valid),
+        torque_rms=metrics.torque_rms(col["tau_r"], col["tau_l"]),
+        collisions=collisions,
+        duration=float(col["t"][-1] + 1.0 / cfg.rates.control) if len(data) else 0.0,
+        seed=cfg.seed,
+        wall_time=wall_time,
+        interrupted=interrupted,
+        world=cfg.world,
+        perception_mode=cfg.perception,
+        renderer=renderer,
+        d_d=cfg.controller.d_d,
+    )
+    if cfg.perception == "ideal":
+        summary["perception"] = None
+    else:
+        ok = seen[valid]
+        summary["perception"] = metrics.perception_metrics(
+            *(ok[:, _COL[name]] for name in ("est_x", "est_y", "true_x", "true_y"))
+        )
+    return metrics.finite_or_none(summary)
+
+
+def run(
+    cfg: ScenarioConfig,
+    out_dir: Path | None = None,
+    *,
+    progress: bool = False,
+    parts: Parts | None = None,
+) -> RunResult:
+    """Run a scenario; with ``out_dir`` write config.toml, trajectory.csv (streamed) and
+    summary.json there (plots are :mod:`.plots`' job).
+
+    Per control step: read the robot's pose and encoder rates; at the perception rate, perceive
+    the human (robot frame) and, from a valid estimate, compute e_d, e_φ (eq. 15–16) and the
+    fuzzy references v_ref, ω_ref (eq. 17–18); then the PD law (eq. 19–20) gives the torques,
+    held over the physics substeps. Without a valid estimate the last one is held for
+    ``hold`` seconds, after which the robot is told to stand still; NaN never reaches a torque.
+    Ctrl-C stops the loop cleanly: what ran is kept and the summary says ``interrupted``.
+    """
+    parts = parts or build(cfg)
+    world, perceive, flc_d, flc_a, pd = (
+        parts.world, parts.perception, parts.distance, parts.angle, parts.speed,
+    )  # fmt: skip
+    rates = cfg.rates
+    n_steps = max(1, round(cfg.duration * rates.control))
+    every, substeps = rates.perception_every, rates.substeps
+    d_d, phi_d = cfg.controller.d_d, cfg.controller.phi_d
+    hold = 0.5  # s an old estimate stays in use while the target is not seen
+    r = cfg.robot.wheel_radius
+    k_omega = cfg.robot.wheel_radius / (2.0 * cfg.robot.half_axle)
+
+    stream = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
+        stream = CsvStream(out_dir / "trajectory.csv")
+    bar = _progress_bar(n_steps, rates.control, progress)
+
+    rows: list[tuple] = []
+    blocks: list[np.ndarray] = []
+    est_x = est_y = e_d = e_phi = math.nan
+    v_ref = omega_ref = 0.0
+    valid = False
+    last_seen = -math.inf
+    wall0 = time.perf_counter()
+    with _sigint_flag() as stop:
+        for k in range(n_steps):
+            if stop:
+                break
+            t = k / rates.control
+            x, y, th = world.robot_pose()
+            phi_r, phi_l = world.wheel_rates()
+            v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            tx, ty = world.target_position()
+            xr, yr = to_robot_frame(tx, ty, x, y, th)
+            if k % every == 0:
+                est_x, est_y, valid = perceive(xr, yr)
+                if valid:
+                    last_seen = t
+                    e_d, e_phi = tracking_errors(est_x, est_y, d_d, phi_d)
+                    v_ref, omega_ref = flc_d(e_d), flc_a(e_phi)
+                elif t - last_seen > hold:
+                    e_d = e_phi = math.nan
+                    v_ref = omega_ref = 0.0
+            tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
+            e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
+            rows.append(
+                (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
+                 valid, e_d, e_phi, xr, yr, e_d_true, e_phi_true)
+            )  # fmt: skip
+            world.apply_torques(tau_r, tau_l)
+            world.step(substeps)
+            if len(rows) == _FLUSH_ROWS:
+                blocks.append(_flush(rows, stream))
+                rows = []
+                if bar is not None:
+                    bar.update(_FLUSH_ROWS)
+        if rows:
+            blocks.append(_flush(rows, stream))
+        if stream is not None:
+            stream.close()
+        if bar is not None:
+            bar.close()
+        collisions = world.collisions()
+        world.close()
+        interrupted = bool(stop)
+    wall_time = time.perf_counter() - wall0
+    data = np.concatenate(blocks) if blocks else np.empty((0, len(COLUMNS)))
+    perception_rows = np.arange(0, len(data), every)
+    summary = summarize(
+        cfg,
+        data,
+        perception_rows,
+        wall_time=wall_time,
+        interrupted=interrupted,
+        collisions=collisions,
+        renderer=world.renderer,
+    )
+    result = RunResult(cfg, data, summary, perception_rows)
+    if out_dir is not None:
+        result.write_summary(out_dir)
+    return result
+
+
+def _flush(rows: list[tuple], stream: CsvStream | None) -> np.ndarray:
+    if stream is not None:
+        stream.write(rows)
+    return np.array(rows, dtype=float)
+
+
+def _progress_bar(n_steps: int, rate: float, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=n_steps, unit="step", desc="run", leave=False, dynamic_ncols=True)
+
+
+class _StopFlag:
+    """Truthy once Ctrl-C (SIGINT) was received."""
+
+    def __init__(self) -> None:
+        self.set = False
+
+    def __bool__(self) -> bool:
+        return self.set
+
+
+@contextlib.contextmanager
+def _sigint_flag():
+    """Turn Ctrl-C into a flag the loop polls, so it stops between steps with its state and
+    output consistent (a KeyboardInterrupt could land mid-write). Outside the main thread the
+    default behaviour stays."""
+    flag = _StopFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        flag.set = True
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,0 +1,158 @@
+"""Target (human) paths in the world frame: the paper's circle and rectangle, and a general
+polyline with pauses.
+
+Every path maps time t [s] (a float or a numpy array) to a position (x, y) [m] and a walking
+direction [rad, CCW from world +x]; a path is periodic where it loops.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+class CirclePath:
+    """Eq. 21 with a settable phase rate: p(t) = c + R·[cos(φ₀ + ωₜt), sin(φ₀ + ωₜt)].
+
+    The paper prints x = 1 + 3cos t, y = 1 + 3sin t (phase rate 1 rad/s, i.e. 3 m/s on a 3 m
+    radius) but states the target walks at 1 m/s; the default phase rate is therefore 1/3 rad/s
+    (1 m/s). A negative phase rate walks clockwise.
+    """
+
+    def __init__(
+        self,
+        center: Sequence[float] = (1.0, 1.0),
+        radius: float = 3.0,
+        phase_rate: float = 1.0 / 3.0,
+        phase0: float = 0.0,
+    ) -> None:
+        self.cx, self.cy = float(center[0]), float(center[1])
+        self.radius, self.phase_rate, self.phase0 = float(radius), float(phase_rate), float(phase0)
+
+    @property
+    def speed(self) -> float:
+        """Walking speed [m/s]."""
+        return abs(self.radius * self.phase_rate)
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Position [m] at time t [s] (scalar fast path)."""
+        a = self.phase0 + self.phase_rate * t
+        return self.cx + self.radius * math.cos(a), self.cy + self.radius * math.sin(a)
+
+    def positions(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Positions [m] at an array of times [s]."""
+        a = self.phase0 + self.phase_rate * np.asarray(t, dtype=float)
+        return self.cx + self.radius * np.cos(a), self.cy + self.radius * np.sin(a)
+
+    def heading(self, t: float) -> float:
+        """Walking direction [rad] at time t: the tangent, CCW for a positive phase rate."""
+        a = self.phase0 + self.phase_rate * t
+        return a + math.copysign(math.pi / 2.0, self.phase_rate)
+
+
+class PolylinePath:
+    """Walk through waypoints at a constant speed, pausing at waypoints, optionally looping.
+
+    Args:
+        waypoints: (x, y) [m] points, at least two; the walk starts at the first.
+        speed: walking speed [m/s] > 0.
+        pauses: dwell time [s] at each waypoint (same length as waypoints; the first entry is
+            a wait before setting off), or None for no pauses.
+        loop: after the last waypoint walk back to the first and start over; otherwise stop
+            (and stand) at the last waypoint.
+
+    The path is tabulated as time knots with repeated positions for pauses, so a position is a
+    linear interpolation in time.
+    """
+
+    def __init__(
+        self,
+        waypoints: Sequence[Sequence[float]],
+        speed: float = 1.0,
+        pauses: Sequence[float] | None = None,
+        loop: bool = True,
+    ) -> None:
+        pts = np.asarray(waypoints, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+            raise ValueError("target.waypoints: need at least two [x, y] points")
+        if not speed > 0:
+            raise ValueError(f"target.speed: must be positive, got {speed!r}")
+        pauses = [0.0] * len(pts) if pauses is None else [float(p) for p in pauses]
+        if len(pauses) != len(pts) or any(p < 0 for p in pauses):
+            raise ValueError("target.pauses: need one non-negative dwell time per waypoint")
+        route = np.vstack([pts, pts[:1]]) if loop else pts
+        dwell = [*pauses, 0.0] if loop else pauses
+        times, xs, ys, headings = [0.0], [route[0, 0]], [route[0, 1]], []
+        seg = np.diff(route, axis=0)
+        first_heading = math.atan2(seg[0, 1], seg[0, 0])
+        for i, (dx, dy) in enumerate(seg):
+            heading = math.atan2(dy, dx)
+            if dwell[i] > 0:
+                times.append(times[-1] + dwell[i])
+                xs.append(route[i, 0])
+                ys.append(route[i, 1])
+                headings.append(headings[-1] if headings else first_heading)
+            times.append(times[-1] + math.hypot(dx, dy) / speed)
+            xs.append(route[i + 1, 0])
+            ys.append(route[i + 1, 1])
+            headings.append(heading)
+        self.speed, self.loop = float(speed), bool(loop)
+        self._t, self._x, self._y, self._h = times, xs, ys, headings
+        self._ta = np.asarray(times)
+        self._xa, self._ya = np.asarray(xs), np.asarray(ys)
+        self.period = times[-1]
+
+    def _local(self, t: float) -> float:
+        if self.loop:
+            return t % self.period
+        return min(max(t, 0.0), self.period)
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Position [m] at time t [s] (scalar fast path)."""
+        t = self._local(t)
+        i = min(bisect_right(self._t, t), len(self._t) - 1)
+        t0, t1 = self._t[i - 1], self._t[i]
+        s = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return (
+            self._x[i - 1] + s * (self._x[i] - self._x[i - 1]),
+            self._y[i - 1] + s * (self._y[i] - self._y[i - 1]),
+        )
+
+    def positions(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Positions [m] at an array of times [s]."""
+        t = np.asarray(t, dtype=float)
+        t = t % self.period if self.loop else np.clip(t, 0.0, self.period)
+        return np.interp(t, self._ta, self._xa), np.interp(t, self._ta, self._ya)
+
+    def heading(self, t: float) -> float:
+        """Walking direction [rad] at time t (during a pause: of the segment just walked)."""
+        t = self._local(t)
+        i = min(bisect_right(self._t, t), len(self._t) - 1)
+        return self._h[i - 1]
+
+
+def rectangle_path(
+    corner: Sequence[float] = (0.0, 0.0),
+    width: float = 4.0,
+    height: float = 3.0,
+    speed: float = 1.0,
+    clockwise: bool = False,
+) -> PolylinePath:
+    """The paper's second case: a rectangle walked from ``corner`` at ``speed`` [m/s], looping.
+
+    Counter-clockwise by default: along +x for ``width`` [m], then +y for ``height`` [m], and back.
+
+    The paper gives only the start (0, 0) and the speed (its Fig. 8 is lost). The default
+    4 m × 3 m is chosen to span about the same area as the circle case (6 m across) and to give
+    3–4 s of straight walking per side at 1 m/s — several times the closed loop's settling
+    time — so that each 90° corner is a transient of its own that the metrics can see.
+    """
+    x0, y0 = float(corner[0]), float(corner[1])
+    pts = [(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height)]
+    if clockwise:
+        pts = [pts[0], *pts[:0:-1]]
+    return PolylinePath(pts, speed=speed, loop=True)
