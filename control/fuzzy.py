@@ -219,10 +219,15 @@ class MembershipFunction:
                 f"MF {self.name!r}: parameters must be numbers, got {self.params!r}"
             ) from None
         object.__setattr__(self, "params", params)
-        if (not isinstance(self.name, str) or not self.name.strip()
-                or any(ch in self.name for ch in "'\":\n")):
-            raise FisError(f"MF {self.name!r}: name must be a non-empty string without quotes, "
-                           f"colons or newlines")
+        if (
+            not isinstance(self.name, str)
+            or not self.name.strip()
+            or any(ch in self.name for ch in "'\":\n")
+        ):
+            raise FisError(
+                f"MF {self.name!r}: name must be a non-empty string without quotes, "
+                f"colons or newlines"
+            )
         problem = _mf_problem(self.kind, params)
         if problem:
             raise FisError(f"MF {self.name!r}: {problem}")
@@ -319,11 +324,16 @@ class FuzzyController:
         table_points: int = DEFAULT_TABLE_POINTS,
     ) -> None:
         where = source or (name if isinstance(name, str) and name else "FuzzyController")
-        for label, val in (("name", name), ("input_name", input_name),
-                           ("output_name", output_name)):
+        for label, val in (
+            ("name", name),
+            ("input_name", input_name),
+            ("output_name", output_name),
+        ):
             if not isinstance(val, str) or not val.strip() or any(c in val for c in "'\"\n"):
-                raise FisError(f"{where}: {label} must be a non-empty string without quotes or "
-                               f"newlines, got {val!r}")
+                raise FisError(
+                    f"{where}: {label} must be a non-empty string without quotes or "
+                    f"newlines, got {val!r}"
+                )
         if input_name == output_name:
             raise FisError(f"{where}: input and output have the same name {input_name!r}")
         self.name: str = name
@@ -333,16 +343,20 @@ class FuzzyController:
         self.output_range: tuple[float, float] = _check_range(output_range, f"{where}: output")
         self.input_mfs: tuple[MembershipFunction, ...] = self._check_mfs(input_mfs, where, "input")
         self.output_mfs: tuple[MembershipFunction, ...] = self._check_mfs(
-            output_mfs, where, "output")
+            output_mfs, where, "output"
+        )
         checked = []
         for k, r in enumerate(rules):
             if not isinstance(r, Rule):
                 raise FisError(f"{where}: rule {k + 1} is not a Rule: {r!r}")
-            for idx, mfs, side in ((r.input_mf, self.input_mfs, "input"),
-                                   (r.output_mf, self.output_mfs, "output")):
+            for idx, mfs, side in (
+                (r.input_mf, self.input_mfs, "input"),
+                (r.output_mf, self.output_mfs, "output"),
+            ):
                 if not (isinstance(idx, int | np.integer) and 0 <= idx < len(mfs)):
-                    raise FisError(f"{where}: rule {k + 1}: {side} MF index {idx!r} outside "
-                                   f"0..{len(mfs) - 1}")
+                    raise FisError(
+                        f"{where}: rule {k + 1}: {side} MF index {idx!r} outside 0..{len(mfs) - 1}"
+                    )
             w = float(r.weight)
             if not 0.0 <= w <= 1.0:
                 raise FisError(f"{where}: rule {k + 1}: weight must be in [0, 1], got {_fmt(w)}")
@@ -356,8 +370,9 @@ class FuzzyController:
         self._scalar = self._make_scalar()
 
     @staticmethod
-    def _check_mfs(mfs: Sequence[MembershipFunction], where: str,
-                   side: str) -> tuple[MembershipFunction, ...]:
+    def _check_mfs(
+        mfs: Sequence[MembershipFunction], where: str, side: str
+    ) -> tuple[MembershipFunction, ...]:
         mfs = tuple(mfs)
         if not mfs:
             raise FisError(f"{where}: {side} needs at least one membership function")
@@ -377,8 +392,9 @@ class FuzzyController:
         self._r_out = np.array([r.output_mf for r in self.rules], dtype=np.intp)
         self._r_w = np.array([r.weight for r in self.rules], dtype=np.float64)
         # polylines of the output sets (for np.interp at interior points) and their segments
-        self._out_poly = [(np.array(mf.points[0]), np.array(mf.points[1]))
-                          for mf in self.output_mfs]
+        self._out_poly = [
+            (np.array(mf.points[0]), np.array(mf.points[1])) for mf in self.output_mfs
+        ]
         segs = []
         fixed = [ylo, yhi]
         for j, (xs, ms) in enumerate(self._out_poly):
@@ -409,8 +425,7 @@ class FuzzyController:
                 continue
             for k, mf in enumerate(self.output_mfs):
                 if k == j or (s_y0 < mf.params[-1] and mf.params[0] < s_y1):
-                    pairs.append((s_y0, (m1 - m0) / (s_y1 - s_y0), m0, min(m0, m1),
-                                  max(m0, m1), k))
+                    pairs.append((s_y0, (m1 - m0) / (s_y1 - s_y0), m0, min(m0, m1), max(m0, m1), k))
         pr = np.array(pairs, dtype=np.float64).reshape(-1, 6)
         self._pair_y0, self._pair_k, self._pair_m0 = pr[:, 0], pr[:, 1], pr[:, 2]
         self._pair_mlo, self._pair_mhi = pr[:, 3], pr[:, 4]
@@ -434,7 +449,7 @@ class FuzzyController:
         """Aggregated output membership at points y (n, m) (interior points of linear pieces)."""
         mu = np.zeros(y.shape)
         for j, (xs, ms) in enumerate(self._out_poly):
-            lev = levels[:, j:j + 1]
+            lev = levels[:, j : j + 1]
             if not lev.any():
                 continue
             np.maximum(mu, np.minimum(lev, np.interp(y, xs, ms)), out=mu)
@@ -447,7 +462,7 @@ class FuzzyController:
         mid = 0.5 * (ylo + yhi)
         g = 0.5 / math.sqrt(3.0)
         for s in range(0, x.shape[0], _CHUNK):
-            xc = x[s:s + _CHUNK]
+            xc = x[s : s + _CHUNK]
             n = xc.shape[0]
             levels = self._levels(xc)
             # level crossings of the (segment, level) pairs: (n, n_pairs)
@@ -455,8 +470,9 @@ class FuzzyController:
             cross = self._pair_y0 + (lv - self._pair_m0) / self._pair_k
             ok = (lv >= self._pair_mlo) & (lv <= self._pair_mhi)
             cross = np.where(ok, cross, ylo)
-            cand = np.concatenate([np.broadcast_to(self._fixed, (n, self._fixed.size)), cross],
-                                  axis=1)
+            cand = np.concatenate(
+                [np.broadcast_to(self._fixed, (n, self._fixed.size)), cross], axis=1
+            )
             cand = np.sort(np.clip(cand, ylo, yhi), axis=1)
             lo, hi = cand[:, :-1], cand[:, 1:]
             h = hi - lo
@@ -469,7 +485,7 @@ class FuzzyController:
             moment = 0.5 * np.sum(h * (y1 * m1 + y2 * m2), axis=1)
             with np.errstate(invalid="ignore", divide="ignore"):
                 res = np.where(area > 0.0, moment / np.where(area > 0.0, area, 1.0), mid)
-            out[s:s + n] = np.clip(res, ylo, yhi)
+            out[s : s + n] = np.clip(res, ylo, yhi)
         return out
 
     def _as_input(self, x: Any) -> tuple[np.ndarray, bool]:
@@ -477,8 +493,10 @@ class FuzzyController:
         scalar = isinstance(x, int | float | np.generic)
         arr = np.asarray(x, dtype=np.float64)
         if np.isnan(arr).any():
-            raise ValueError(f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
-                             f"has no defined control output")
+            raise ValueError(
+                f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
+                f"has no defined control output"
+            )
         return np.clip(arr, *self.input_range), scalar
 
     def exact(self, x: Any) -> Any:
@@ -534,8 +552,10 @@ class FuzzyController:
 
         def scalar(x: float) -> float:
             if x != x:
-                raise ValueError(f"{name}: input {in_name} is NaN; a NaN error signal has no "
-                                 f"defined control output")
+                raise ValueError(
+                    f"{name}: input {in_name} is NaN; a NaN error signal has no "
+                    f"defined control output"
+                )
             if x <= x0:
                 return y0
             if x >= xn:
@@ -561,8 +581,10 @@ class FuzzyController:
             return self._scalar(float(x))
         arr = np.asarray(x, dtype=np.float64)
         if np.isnan(arr).any():
-            raise ValueError(f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
-                             f"has no defined control output")
+            raise ValueError(
+                f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
+                f"has no defined control output"
+            )
         return np.asarray(np.interp(arr, self._kx, self._ky)).reshape(arr.shape)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -603,8 +625,11 @@ class FuzzyController:
                 var[mf.name] = fn(var.universe, list(mf.params))
 
         ant = skctrl.Antecedent(universe(self.input_range, self.input_mfs), self.input_name)
-        con = skctrl.Consequent(universe(self.output_range, self.output_mfs), self.output_name,
-                                defuzzify_method="centroid")
+        con = skctrl.Consequent(
+            universe(self.output_range, self.output_mfs),
+            self.output_name,
+            defuzzify_method="centroid",
+        )
         add_terms(ant, self.input_mfs)
         # skfuzzy 0.5's array compute() fails (TypeError on a None cut) for a consequent term
         # that no rule uses; such a set contributes nothing, so it is left out.
@@ -614,8 +639,9 @@ class FuzzyController:
         for k, r in enumerate(self.rules):
             term = con[self.output_mfs[r.output_mf].name]
             cons = term if r.weight == 1.0 else term % float(r.weight)
-            rules.append(skctrl.Rule(ant[self.input_mfs[r.input_mf].name], cons,
-                                     label=f"rule{k + 1}"))
+            rules.append(
+                skctrl.Rule(ant[self.input_mfs[r.input_mf].name], cons, label=f"rule{k + 1}")
+            )
         return skctrl.ControlSystem(rules)
 
     # ------------------------------------------------------------------ text forms
@@ -635,13 +661,19 @@ class FuzzyController:
             ("Input1", self.input_name, self.input_range, self.input_mfs),
             ("Output1", self.output_name, self.output_range, self.output_mfs),
         ):
-            lines += ["", f"[{section}]", f"Name='{vname}'", f"Range={_fmt_list(rng)}",
-                      f"NumMFs={len(mfs)}"]
-            lines += [f"MF{k + 1}='{mf.name}':'{mf.kind}',{_fmt_list(mf.params)}"
-                      for k, mf in enumerate(mfs)]
+            lines += [
+                "",
+                f"[{section}]",
+                f"Name='{vname}'",
+                f"Range={_fmt_list(rng)}",
+                f"NumMFs={len(mfs)}",
+            ]
+            lines += [
+                f"MF{k + 1}='{mf.name}':'{mf.kind}',{_fmt_list(mf.params)}"
+                for k, mf in enumerate(mfs)
+            ]
         lines += ["", "[Rules]"]
-        lines += [f"{r.input_mf + 1}, {r.output_mf + 1} ({_fmt(r.weight)}) : 1"
-                  for r in self.rules]
+        lines += [f"{r.input_mf + 1}, {r.output_mf + 1} ({_fmt(r.weight)}) : 1" for r in self.rules]
         return "\n".join(lines) + "\n"
 
     def save_fis(self, path: str | os.PathLike[str]) -> Path:
@@ -664,16 +696,26 @@ class FuzzyController:
             lines += [f"  {mf.name:<{width}}  {mf.kind:<6} {_fmt_list(mf.params)}" for mf in mfs]
         lines.append(f"Rules ({len(self.rules)}):")
         for k, r in enumerate(self.rules):
-            text = (f"IF {self.input_name} IS {self.input_mfs[r.input_mf].name} THEN "
-                    f"{self.output_name} IS {self.output_mfs[r.output_mf].name}")
+            text = (
+                f"IF {self.input_name} IS {self.input_mfs[r.input_mf].name} THEN "
+                f"{self.output_name} IS {self.output_mfs[r.output_mf].name}"
+            )
             if r.weight != 1.0:
                 text += f" (weight {_fmt(r.weight)})"
             lines.append(f"  {k + 1}. {text}")
         return "\n".join(lines)
 
     def _definition(self) -> tuple[Any, ...]:
-        return (self.name, self.input_name, self.input_range, self.input_mfs, self.output_name,
-                self.output_range, self.output_mfs, self.rules)
+        return (
+            self.name,
+            self.input_name,
+            self.input_range,
+            self.input_mfs,
+            self.output_name,
+            self.output_range,
+            self.output_mfs,
+            self.rules,
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, FuzzyController):
@@ -683,10 +725,12 @@ class FuzzyController:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
-        return (f"FuzzyController(name={self.name!r}, {self.input_name}"
-                f"{_fmt_list(self.input_range)} -> {self.output_name}"
-                f"{_fmt_list(self.output_range)}, {len(self.input_mfs)}/{len(self.output_mfs)} "
-                f"sets, {len(self.rules)} rules)")
+        return (
+            f"FuzzyController(name={self.name!r}, {self.input_name}"
+            f"{_fmt_list(self.input_range)} -> {self.output_name}"
+            f"{_fmt_list(self.output_range)}, {len(self.input_mfs)}/{len(self.output_mfs)} "
+            f"sets, {len(self.rules)} rules)"
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -699,8 +743,10 @@ _MF_RE = re.compile(
     r"""^(?P<q1>['"]?)(?P<name>[^'":]*)(?P=q1)\s*:\s*(?P<q2>['"]?)(?P<kind>[^'",]*)(?P=q2)"""
     r"""\s*,\s*(?P<params>\[.*\])$"""
 )
-_RULE_RE = re.compile(r"^(?P<ins>[^,(]*?)\s*,\s*(?P<outs>[^(]*?)\s*\(\s*(?P<w>[^)]*?)\s*\)"
-                      r"\s*:\s*(?P<conn>\S+)$")
+_RULE_RE = re.compile(
+    r"^(?P<ins>[^,(]*?)\s*,\s*(?P<outs>[^(]*?)\s*\(\s*(?P<w>[^)]*?)\s*\)"
+    r"\s*:\s*(?P<conn>\S+)$"
+)
 _VAR_KEYS = ("Name", "Range", "NumMFs")
 _SYSTEM_REQUIRED = ("Name", "Type", "NumInputs", "NumOutputs", "NumRules", *SUPPORTED_METHODS)
 _SYSTEM_OPTIONAL = ("Version",)
@@ -750,19 +796,24 @@ class _Parser:
                 current = sections[name] = _Section(name, lineno)
                 continue
             if current is None:
-                raise self.fail(None, f"line {lineno}",
-                                f"expected a section header such as [System], got {line[:60]!r}")
+                raise self.fail(
+                    None,
+                    f"line {lineno}",
+                    f"expected a section header such as [System], got {line[:60]!r}",
+                )
             if current.name == "Rules":
                 current.lines.append((lineno, line))
                 continue
             m = _KEY_RE.match(line)
             if not m:
-                raise self.fail(current.name, f"line {lineno}",
-                                f"expected Key=Value, got {line[:60]!r}")
+                raise self.fail(
+                    current.name, f"line {lineno}", f"expected Key=Value, got {line[:60]!r}"
+                )
             key, value = m.group(1), m.group(2).strip()
             if key in current.keys:
-                raise self.fail(current.name, key, f"given twice (lines "
-                                f"{current.keys[key][0]} and {lineno})")
+                raise self.fail(
+                    current.name, key, f"given twice (lines {current.keys[key][0]} and {lineno})"
+                )
             current.keys[key] = (lineno, value)
         return sections
 
@@ -807,41 +858,64 @@ class _Parser:
         for key in system.keys:
             if key not in _SYSTEM_REQUIRED and key not in _SYSTEM_OPTIONAL:
                 expected = ", ".join(_SYSTEM_REQUIRED)
-                raise self.fail("System", key, f"unknown key (expected {expected}, optionally "
-                                f"Version)")
+                raise self.fail(
+                    "System", key, f"unknown key (expected {expected}, optionally Version)"
+                )
         name = _unquote(self.get(system, "Name"))
         if not name.strip() or any(ch in name for ch in "'\""):
-            raise self.fail("System", "Name", f"expected a non-empty quoted name, got "
-                            f"{system.keys['Name'][1]!r}")
+            raise self.fail(
+                "System",
+                "Name",
+                f"expected a non-empty quoted name, got {system.keys['Name'][1]!r}",
+            )
         ftype = _unquote(self.get(system, "Type")).lower()
         if ftype != "mamdani":
-            raise self.fail("System", "Type", f"only 'mamdani' systems are supported, got "
-                            f"{_unquote(system.keys['Type'][1])!r}")
+            raise self.fail(
+                "System",
+                "Type",
+                f"only 'mamdani' systems are supported, got {_unquote(system.keys['Type'][1])!r}",
+            )
         if "Version" in system.keys:
             try:
                 float(_unquote(system.keys["Version"][1]))
             except ValueError:
-                raise self.fail("System", "Version", f"expected a number, got "
-                                f"{system.keys['Version'][1]!r}") from None
+                raise self.fail(
+                    "System", "Version", f"expected a number, got {system.keys['Version'][1]!r}"
+                ) from None
         n_in = self.as_int(system, "NumInputs")
         n_out = self.as_int(system, "NumOutputs")
         if n_in != 1:
-            raise self.fail("System", "NumInputs", f"FuzzyController is single-input "
-                            f"single-output (SISO): NumInputs must be 1, got {n_in}")
+            raise self.fail(
+                "System",
+                "NumInputs",
+                f"FuzzyController is single-input "
+                f"single-output (SISO): NumInputs must be 1, got {n_in}",
+            )
         if n_out != 1:
-            raise self.fail("System", "NumOutputs", f"FuzzyController is single-input "
-                            f"single-output (SISO): NumOutputs must be 1, got {n_out}")
+            raise self.fail(
+                "System",
+                "NumOutputs",
+                f"FuzzyController is single-input "
+                f"single-output (SISO): NumOutputs must be 1, got {n_out}",
+            )
         for key, want in SUPPORTED_METHODS.items():
             got = _unquote(self.get(system, key))
             if got.lower() != want:
                 supported = "/".join(SUPPORTED_METHODS.values())
-                raise self.fail("System", key, f"{got!r} is not supported; only {want!r} "
-                                f"(supported methods And/Or/Imp/Agg/Defuzz = {supported})")
+                raise self.fail(
+                    "System",
+                    key,
+                    f"{got!r} is not supported; only {want!r} "
+                    f"(supported methods And/Or/Imp/Agg/Defuzz = {supported})",
+                )
         n_rules = self.as_int(system, "NumRules")
         for sname in sections:
             if sname not in ("System", "Input1", "Output1", "Rules"):
-                raise self.fail(sname, None, "unexpected section (a SISO system has [System], "
-                                "[Input1], [Output1], [Rules])")
+                raise self.fail(
+                    sname,
+                    None,
+                    "unexpected section (a SISO system has [System], [Input1], [Output1], [Rules])",
+                )
         for sname in ("Input1", "Output1", "Rules"):
             if sname not in sections:
                 raise self.fail(None, None, f"missing section [{sname}]")
@@ -851,25 +925,32 @@ class _Parser:
             raise self.fail("Output1", "Name", f"same name as the input: {in_name!r}")
         rules = self.rules(sections["Rules"], n_rules, len(in_mfs), len(out_mfs))
         return FuzzyController(
-            name=name, input_name=in_name, input_range=in_rng, input_mfs=in_mfs,
-            output_name=out_name, output_range=out_rng, output_mfs=out_mfs, rules=rules,
+            name=name,
+            input_name=in_name,
+            input_range=in_rng,
+            input_mfs=in_mfs,
+            output_name=out_name,
+            output_range=out_rng,
+            output_mfs=out_mfs,
+            rules=rules,
             source=self.src,
         )
 
-    def variable(self, sec: _Section) -> tuple[str, tuple[float, float],
-                                                list[MembershipFunction]]:
+    def variable(self, sec: _Section) -> tuple[str, tuple[float, float], list[MembershipFunction]]:
         s = sec.name
         for key in sec.keys:
             if key not in _VAR_KEYS and not re.fullmatch(r"MF[1-9][0-9]*", key):
                 raise self.fail(s, key, "unknown key (expected Name, Range, NumMFs, MF1..MFn)")
         vname = _unquote(self.get(sec, "Name"))
         if not vname or any(ch in vname for ch in "'\""):
-            raise self.fail(s, "Name", f"expected a non-empty quoted name, got "
-                            f"{sec.keys['Name'][1]!r}")
+            raise self.fail(
+                s, "Name", f"expected a non-empty quoted name, got {sec.keys['Name'][1]!r}"
+            )
         rng = self.vector(s, "Range", self.get(sec, "Range"))
         if len(rng) != 2 or not rng[0] < rng[1]:
-            raise self.fail(s, "Range", f"needs two numbers [lo hi] with lo < hi, got "
-                            f"{_fmt_list(rng)}")
+            raise self.fail(
+                s, "Range", f"needs two numbers [lo hi] with lo < hi, got {_fmt_list(rng)}"
+            )
         n = self.as_int(sec, "NumMFs")
         if n < 1:
             raise self.fail(s, "NumMFs", "must be at least 1")
@@ -882,8 +963,9 @@ class _Parser:
                 what.append("missing " + ", ".join(f"MF{k}" for k in missing))
             if extra:
                 what.append("unexpected " + ", ".join(f"MF{k}" for k in extra))
-            raise self.fail(s, "NumMFs", f"NumMFs={n} does not match the MF lines "
-                            f"({'; '.join(what)})")
+            raise self.fail(
+                s, "NumMFs", f"NumMFs={n} does not match the MF lines ({'; '.join(what)})"
+            )
         mfs: list[MembershipFunction] = []
         names: set[str] = set()
         for k in range(1, n + 1):
@@ -907,36 +989,53 @@ class _Parser:
 
     def rules(self, sec: _Section, n_rules: int, n_in_mfs: int, n_out_mfs: int) -> list[Rule]:
         if len(sec.lines) != n_rules:
-            raise self.fail("System", "NumRules", f"NumRules={n_rules} but [Rules] has "
-                            f"{len(sec.lines)} rule lines")
+            raise self.fail(
+                "System",
+                "NumRules",
+                f"NumRules={n_rules} but [Rules] has {len(sec.lines)} rule lines",
+            )
         rules = []
         for k, (lineno, line) in enumerate(sec.lines, start=1):
             field = f"rule {k} (line {lineno})"
             m = _RULE_RE.match(line)
             if not m:
-                raise self.fail("Rules", field, f"expected 'in, out (weight) : connection' "
-                                f"like '1, 1 (1) : 1', got {line!r}")
+                raise self.fail(
+                    "Rules",
+                    field,
+                    f"expected 'in, out (weight) : connection' like '1, 1 (1) : 1', got {line!r}",
+                )
             idx = []
-            for part, n_mfs, side in ((m.group("ins"), n_in_mfs, "input"),
-                                      (m.group("outs"), n_out_mfs, "output")):
+            for part, n_mfs, side in (
+                (m.group("ins"), n_in_mfs, "input"),
+                (m.group("outs"), n_out_mfs, "output"),
+            ):
                 tokens = [t for t in re.split(r"[\s,]+", part.strip()) if t]
                 if len(tokens) != 1:
-                    raise self.fail("Rules", field, f"a SISO rule needs exactly 1 {side} index, "
-                                    f"got {part.strip()!r}")
+                    raise self.fail(
+                        "Rules",
+                        field,
+                        f"a SISO rule needs exactly 1 {side} index, got {part.strip()!r}",
+                    )
                 try:
                     f = float(tokens[0])
                 except ValueError:
                     f = math.nan
                 if not (math.isfinite(f) and f == int(f)):
-                    raise self.fail("Rules", field, f"{side} index {tokens[0]!r} is not an "
-                                    f"integer")
+                    raise self.fail("Rules", field, f"{side} index {tokens[0]!r} is not an integer")
                 i = int(f)
                 if i == 0:
-                    raise self.fail("Rules", field, f"{side} index 0 (MATLAB's 'not used') "
-                                    f"is meaningless for a SISO system; use 1..{n_mfs}")
+                    raise self.fail(
+                        "Rules",
+                        field,
+                        f"{side} index 0 (MATLAB's 'not used') "
+                        f"is meaningless for a SISO system; use 1..{n_mfs}",
+                    )
                 if i < 0:
-                    raise self.fail("Rules", field, f"negative {side} index {i} (NOT) is not "
-                                    f"supported; use 1..{n_mfs}")
+                    raise self.fail(
+                        "Rules",
+                        field,
+                        f"negative {side} index {i} (NOT) is not supported; use 1..{n_mfs}",
+                    )
                 if i > n_mfs:
                     raise self.fail("Rules", field, f"{side} index {i} out of range 1..{n_mfs}")
                 idx.append(i - 1)
@@ -945,11 +1044,13 @@ class _Parser:
             except ValueError:
                 w = math.nan
             if not 0.0 <= w <= 1.0:
-                raise self.fail("Rules", field, f"weight must be a number in [0, 1], got "
-                                f"{m.group('w')!r}")
+                raise self.fail(
+                    "Rules", field, f"weight must be a number in [0, 1], got {m.group('w')!r}"
+                )
             if m.group("conn") not in ("1", "2"):
-                raise self.fail("Rules", field, f"connection must be 1 (AND) or 2 (OR), got "
-                                f"{m.group('conn')!r}")
+                raise self.fail(
+                    "Rules", field, f"connection must be 1 (AND) or 2 (OR), got {m.group('conn')!r}"
+                )
             rules.append(Rule(idx[0], idx[1], w))
         return rules
 

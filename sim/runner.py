@@ -126,23 +126,20 @@ def build(cfg: ScenarioConfig) -> Parts:
 class CsvStream:
     """trajectory.csv written in blocks as the run goes: a prefix is always a valid CSV.
 
-    Floats are written with ``repr`` (shortest round-trip form), so the file is exact and the
-    same run gives the same bytes; ``est_valid`` as 0/1.
+    Floats are written with 12 significant digits (sub-nanometre for positions of metres;
+    ``repr``'s shortest round-trip form costs three times as much and would dominate a
+    model-world run); ``est_valid`` as 0/1. The same run gives the same bytes.
     """
 
     def __init__(self, path: Path) -> None:
         self._f: TextIO = open(path, "w", newline="\n", encoding="ascii")
         self._f.write(",".join(COLUMNS) + "\n")
-        self._valid = _COL["est_valid"]
+        self._row = ",".join("%d" if c == "est_valid" else "%.12g" for c in COLUMNS) + "\n"
 
     def write(self, rows: list[tuple]) -> None:
-        lines = []
-        valid = self._valid
-        for row in rows:
-            cells = [repr(float(x)) for x in row]
-            cells[valid] = "1" if row[valid] else "0"
-            lines.append(",".join(cells))
-        self._f.write("\n".join(lines) + "\n")
+        """Rows of floats (and the int ``est_valid``), in COLUMNS order."""
+        row = self._row
+        self._f.write("".join([row % r for r in rows]))
         self._f.flush()
 
     def close(self) -> None:
@@ -251,16 +248,22 @@ def run(
     v_ref = omega_ref = 0.0
     valid = False
     last_seen = -math.inf
+    # bound methods hoisted out of the loop: it runs ~10⁴ times per simulated minute
+    robot_pose, wheel_rates, target_position = (
+        world.robot_pose, world.wheel_rates, world.target_position,
+    )  # fmt: skip
+    apply_torques, step, append = world.apply_torques, world.step, rows.append
+    control_rate = rates.control
     wall0 = time.perf_counter()
     with _sigint_flag() as stop:
         for k in range(n_steps):
             if stop:
                 break
-            t = k / rates.control
-            x, y, th = world.robot_pose()
-            phi_r, phi_l = world.wheel_rates()
+            t = k / control_rate
+            x, y, th = robot_pose()
+            phi_r, phi_l = wheel_rates()
             v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
-            tx, ty = world.target_position()
+            tx, ty = target_position()
             xr, yr = to_robot_frame(tx, ty, x, y, th)
             if k % every == 0:
                 est_x, est_y, valid = perceive(xr, yr)
@@ -273,15 +276,15 @@ def run(
                     v_ref = omega_ref = 0.0
             tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
             e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
-            rows.append(
+            append(
                 (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 valid, e_d, e_phi, xr, yr, e_d_true, e_phi_true)
+                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true)
             )  # fmt: skip
-            world.apply_torques(tau_r, tau_l)
-            world.step(substeps)
+            apply_torques(tau_r, tau_l)
+            step(substeps)
             if len(rows) == _FLUSH_ROWS:
                 blocks.append(_flush(rows, stream))
-                rows = []
+                rows.clear()
                 if bar is not None:
                     bar.update(_FLUSH_ROWS)
         if rows:
@@ -312,6 +315,7 @@ def run(
 
 
 def _flush(rows: list[tuple], stream: CsvStream | None) -> np.ndarray:
+    """Write a block of rows (if streaming) and return it as an array."""
     if stream is not None:
         stream.write(rows)
     return np.array(rows, dtype=float)

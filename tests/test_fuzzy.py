@@ -39,8 +39,15 @@ SHIPPED = ("distance", "angle")
 # Table 1 of the paper (rule bases, by set name).
 TABLE1 = {
     "distance": [(s, s) for s in ("NB", "NS", "VNS", "ZE", "VPS", "PS", "PM", "PB", "VPB")],
-    "angle": [("NB", "PB"), ("NM", "PM"), ("NS", "PS"), ("ZE", "ZE"), ("PS", "NS"),
-              ("PM", "NM"), ("PB", "NB")],
+    "angle": [
+        ("NB", "PB"),
+        ("NM", "PM"),
+        ("NS", "PS"),
+        ("ZE", "ZE"),
+        ("PS", "NS"),
+        ("PM", "NM"),
+        ("PB", "NB"),
+    ],
 }
 NAMES = {"distance": ("e_d", "v"), "angle": ("e_phi", "omega")}
 
@@ -193,8 +200,9 @@ def test_shipped_structure_is_table1(name):
     ctrl = shipped(name)
     assert ctrl.name == name
     assert (ctrl.input_name, ctrl.output_name) == NAMES[name]
-    pairs = [(ctrl.input_mfs[r.input_mf].name, ctrl.output_mfs[r.output_mf].name)
-             for r in ctrl.rules]
+    pairs = [
+        (ctrl.input_mfs[r.input_mf].name, ctrl.output_mfs[r.output_mf].name) for r in ctrl.rules
+    ]
     assert pairs == TABLE1[name]
     assert all(r.weight == 1.0 for r in ctrl.rules)
     assert [m.name for m in ctrl.input_mfs] == [p[0] for p in TABLE1[name]]
@@ -234,8 +242,15 @@ def test_fast_matches_skfuzzy_arrays(name):
     rng = np.random.default_rng(17)
     bp = input_breakpoints(ctrl)
     eps = 1e-4 * (hi - lo)
-    x = np.concatenate([rng.uniform(lo - margin, hi + margin, N_SKFUZZY),
-                        bp, bp - eps, bp + eps, [lo - 1e3, hi + 1e3]])
+    x = np.concatenate(
+        [
+            rng.uniform(lo - margin, hi + margin, N_SKFUZZY),
+            bp,
+            bp - eps,
+            bp + eps,
+            [lo - 1e3, hi + 1e3],
+        ]
+    )
     ref = skfuzzy_array(ctrl, x)
     assert ref.shape == x.shape
     got = ctrl(x)
@@ -262,23 +277,26 @@ def test_rule_weights_match_skfuzzy(tmp_path):
     x = np.random.default_rng(3).uniform(-1.2, 1.2, 100)
     ref = skfuzzy_array(ctrl, x)
     assert np.max(np.abs(ctrl(x) - ref)) <= 1e-3 * span(ctrl.output_range)
-    np.testing.assert_allclose(ctrl.exact(x), brute_force_centroid(ctrl, x), rtol=0,
-                               atol=1e-6 * span(ctrl.output_range))
+    np.testing.assert_allclose(
+        ctrl.exact(x), brute_force_centroid(ctrl, x), rtol=0, atol=1e-6 * span(ctrl.output_range)
+    )
 
 
 def test_output_set_used_by_no_rule(tmp_path):
     """An output set no rule uses changes nothing (to_skfuzzy leaves it out: skfuzzy 0.5's
     array compute() raises TypeError on such a term)."""
     text = BASE.replace("Range=[-2 2]\nNumMFs=3", "Range=[-2 2]\nNumMFs=4").replace(
-        "MF3='P':'trimf',[0.2 1.5 2]", "MF3='P':'trimf',[0.2 1.5 2]\nMF4='X':'trimf',[-2 0 2]")
+        "MF3='P':'trimf',[0.2 1.5 2]", "MF3='P':'trimf',[0.2 1.5 2]\nMF4='X':'trimf',[-2 0 2]"
+    )
     assert text.count("NumMFs=4") == 1 and "MF4='X'" in text
     extra = load_fis(write(tmp_path, "unused.fis", text))
     base = load_fis(write(tmp_path, "base.fis", BASE))
     x = np.linspace(-1.1, 1.1, 41)
     assert len(extra.output_mfs) == 4
     np.testing.assert_allclose(extra(x), base(x), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(skfuzzy_array(extra, x), extra(x), rtol=0,
-                               atol=1e-3 * span(extra.output_range))
+    np.testing.assert_allclose(
+        skfuzzy_array(extra, x), extra(x), rtol=0, atol=1e-3 * span(extra.output_range)
+    )
 
 
 # ------------------------------------------------------------------------------ exact / fast
@@ -291,8 +309,9 @@ def test_exact_matches_brute_force_centroid(name):
     rng = np.random.default_rng(5)
     bp = input_breakpoints(ctrl)
     x = np.concatenate([rng.uniform(lo, hi, 40), bp, bp + 1e-3 * (hi - lo), [lo - 1, hi + 1]])
-    np.testing.assert_allclose(ctrl.exact(x), brute_force_centroid(ctrl, x), rtol=0,
-                               atol=1e-6 * span(ctrl.output_range))
+    np.testing.assert_allclose(
+        ctrl.exact(x), brute_force_centroid(ctrl, x), rtol=0, atol=1e-6 * span(ctrl.output_range)
+    )
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -370,8 +389,13 @@ def test_monotone_dense_grid(name):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-@given(arr=hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=3, max_side=5),
-                      elements=st.floats(-10, 10, allow_nan=False)))
+@given(
+    arr=hnp.arrays(
+        np.float64,
+        hnp.array_shapes(min_dims=0, max_dims=3, max_side=5),
+        elements=st.floats(-10, 10, allow_nan=False),
+    )
+)
 @settings(max_examples=60, deadline=None)
 def test_array_call_equals_scalar_calls(name, arr):
     ctrl = shipped(name)
@@ -396,12 +420,14 @@ def test_scalar_types():
 
 def test_membership_functions_match_skfuzzy():
     rng = np.random.default_rng(2)
-    mfs = [MembershipFunction("a", "trimf", (-1, 0.2, 1)),
-           MembershipFunction("b", "trimf", (-1, -1, 1)),
-           MembershipFunction("c", "trimf", (-1, 1, 1)),
-           MembershipFunction("d", "trapmf", (-1, -0.2, 0.3, 1)),
-           MembershipFunction("e", "trapmf", (-1, -1, 0.3, 1)),
-           MembershipFunction("f", "trapmf", (-1, 0.3, 1, 1))]
+    mfs = [
+        MembershipFunction("a", "trimf", (-1, 0.2, 1)),
+        MembershipFunction("b", "trimf", (-1, -1, 1)),
+        MembershipFunction("c", "trimf", (-1, 1, 1)),
+        MembershipFunction("d", "trapmf", (-1, -0.2, 0.3, 1)),
+        MembershipFunction("e", "trapmf", (-1, -1, 0.3, 1)),
+        MembershipFunction("f", "trapmf", (-1, 0.3, 1, 1)),
+    ]
     x = np.concatenate([rng.uniform(-1.5, 1.5, 2000), [-1, -0.2, 0.2, 0.3, 1]])
     for m in mfs:
         fn = skfuzzy.trimf if m.kind == "trimf" else skfuzzy.trapmf
@@ -459,19 +485,29 @@ def test_save_load_round_trip(name, tmp_path):
     assert back.input_mfs == ctrl.input_mfs and back.output_mfs == ctrl.output_mfs
     assert back.rules == ctrl.rules
     assert back.input_range == ctrl.input_range and back.output_range == ctrl.output_range
-    assert (back.name, back.input_name, back.output_name) == (ctrl.name, ctrl.input_name,
-                                                              ctrl.output_name)
+    assert (back.name, back.input_name, back.output_name) == (
+        ctrl.name,
+        ctrl.input_name,
+        ctrl.output_name,
+    )
     assert back(0.1) == ctrl(0.1)
 
 
 def test_round_trip_keeps_weights_and_programmatic_construction(tmp_path):
     ctrl = FuzzyController(
-        name="prog", input_name="u", input_range=(0.0, 1.0),
-        input_mfs=[MembershipFunction("L", "trapmf", (0, 0, 0.2, 0.7)),
-                   MembershipFunction("H", "trimf", (0.2, 1, 1))],
-        output_name="w", output_range=(-1.0, 1.0),
-        output_mfs=[MembershipFunction("L", "trimf", (-1, -0.5, 0)),
-                    MembershipFunction("H", "trimf", (0, 1 / 3, 1))],
+        name="prog",
+        input_name="u",
+        input_range=(0.0, 1.0),
+        input_mfs=[
+            MembershipFunction("L", "trapmf", (0, 0, 0.2, 0.7)),
+            MembershipFunction("H", "trimf", (0.2, 1, 1)),
+        ],
+        output_name="w",
+        output_range=(-1.0, 1.0),
+        output_mfs=[
+            MembershipFunction("L", "trimf", (-1, -0.5, 0)),
+            MembershipFunction("H", "trimf", (0, 1 / 3, 1)),
+        ],
         rules=[Rule(0, 0, 0.7), Rule(1, 1, 1.0), Rule(1, 0, 0.1)],
     )
     back = load_fis(ctrl.save_fis(tmp_path / "prog.fis"))
@@ -519,15 +555,24 @@ BAD_CASES = [
     ("rule_zero.fis", ("2, 2 (0.5) : 1", "0, 2 (0.5) : 1"), ["[Rules]", "rule 2", "0"]),
     ("weight.fis", ("2, 2 (0.5) : 1", "2, 2 (1.5) : 1"), ["[Rules]", "rule 2", "weight"]),
     ("conn.fis", ("2, 2 (0.5) : 1", "2, 2 (0.5) : 3"), ["[Rules]", "rule 2", "connection"]),
-    ("nummfs.fis", ("NumMFs=3\nMF1='N':'trapmf'", "NumMFs=4\nMF1='N':'trapmf'"),
-     ["[Input1]", "NumMFs", "MF4"]),
+    (
+        "nummfs.fis",
+        ("NumMFs=3\nMF1='N':'trapmf'", "NumMFs=4\nMF1='N':'trapmf'"),
+        ["[Input1]", "NumMFs", "MF4"],
+    ),
     ("numrules.fis", ("NumRules=3", "NumRules=4"), ["NumRules", "4"]),
     ("range.fis", ("Range=[-2 2]", "Range=[2 -2]"), ["[Output1]", "Range", "lo < hi"]),
-    ("method.fis", ("DefuzzMethod='centroid'", "DefuzzMethod='mom'"),
-     ["[System]", "DefuzzMethod", "centroid"]),
+    (
+        "method.fis",
+        ("DefuzzMethod='centroid'", "DefuzzMethod='mom'"),
+        ["[System]", "DefuzzMethod", "centroid"],
+    ),
     ("imp.fis", ("ImpMethod='min'", "ImpMethod='prod'"), ["ImpMethod", "prod", "min"]),
-    ("missing_output.fis", (BASE[BASE.index("[Output1]"):BASE.index("[Rules]")], ""),
-     ["[Output1]", "missing"]),
+    (
+        "missing_output.fis",
+        (BASE[BASE.index("[Output1]") : BASE.index("[Rules]")], ""),
+        ["[Output1]", "missing"],
+    ),
     ("missing_key.fis", ("Name='y'\n", ""), ["[Output1]", "Name", "missing"]),
     ("unknown_key.fis", ("Version=2.0", "Version=2.0\nColour='red'"), ["Colour", "unknown"]),
     ("number.fis", ("[-2 -1.5 -0.5]", "[-2 -1.5 abc]"), ["[Output1]", "MF1", "abc"]),
