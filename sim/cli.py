@@ -18,9 +18,9 @@ from stereotrack.control.fuzzy import FisError, load_fis, shipped_fis_path
 
 from .config import ConfigError, load_scenario, scenario_description, scenario_names
 
-DEFAULT_SCENARIO = "paper_circle"
-"""What ``stereotrack run`` runs without a SCENARIO. CONTRACT's default (``follow_circle``:
-stereo perception in the PyBullet world) takes over when that world and perception exist."""
+DEFAULT_SCENARIO = "follow_circle"
+"""What ``stereotrack run`` runs without a SCENARIO (CONTRACT): the robot following the circling
+human in the PyBullet world (with ideal perception until stereo perception lands)."""
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130

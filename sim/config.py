@@ -151,15 +151,33 @@ _TARGET_TAGS = {"circle", "rectangle", "polyline"}
 
 
 class CameraConfig(_Section):
-    """The stereo pair's geometry, as the perception error model sees it.
+    """The stereo pair on the robot: both cameras share one orientation (a rectified pair), the
+    left one at +baseline/2 along the robot's y axis, the right one at −baseline/2.
 
     ``vfov`` is the vertical field of view [rad]; pixels are square, so f = (height/2)/tan(vfov/2).
+    The mount is given in the robot frame (REP-103): ``mount_forward`` ahead of the axle
+    midpoint, ``mount_height`` above the floor, ``pitch`` about the robot's y axis (REP-103 sign:
+    positive looks down; the default −0.15 rad looks 8.6° up, to see a person's torso from close
+    by). The frame rate is ``rates.perception``. ``renderer``: ``auto`` uses PyBullet's EGL
+    plugin where a GPU is present and TinyRenderer (CPU) otherwise.
     """
 
     baseline: float = Field(0.12, gt=0, description="[m]")
     width: int = Field(320, ge=16, le=8192)
     height: int = Field(240, ge=16, le=8192)
     vfov: float = Field(math.radians(45.0), gt=0, lt=math.pi)
+    mount_forward: float = Field(0.10, ge=-1.0, le=1.0)
+    mount_height: float = Field(0.60, gt=0, le=3.0)
+    pitch: float = Field(-0.15, ge=-math.pi / 2, le=math.pi / 2)
+    near: float = Field(0.05, gt=0)
+    far: float = Field(30.0, gt=0)
+    renderer: Literal["auto", "tiny", "egl"] = "auto"
+
+    @model_validator(mode="after")
+    def _clip_planes(self) -> CameraConfig:
+        if not self.near < self.far:
+            raise ValueError(f"near ({self.near}) must be < far ({self.far})")
+        return self
 
     @property
     def focal_px(self) -> float:
@@ -173,6 +191,49 @@ class NoiseConfig(_Section):
 
     sigma_d: float = Field(0.25, ge=0)
     sigma_u: float = Field(0.25, ge=0)
+
+
+class HumanConfig(_Section):
+    """The human proxy of the PyBullet world (the model world's human is a point).
+
+    Sizes [m]. ``collide = false`` makes it visual only, so a robot told to reach d_d = 0 can
+    drive through it (the paper's cases). ``gait`` swings its legs as it walks.
+    """
+
+    height: float = Field(1.7, ge=0.5, le=2.5)
+    width: float = Field(0.45, ge=0.1, le=1.5)
+    depth: float = Field(0.25, ge=0.05, le=1.0)
+    collide: bool = True
+    gait: bool = True
+
+
+class ObstacleConfig(_Section):
+    """Static clutter in the PyBullet world: a box (``size`` = [x, y, z] m) or a cylinder
+    (``radius``, ``size[2]`` = height) standing on the floor at ``position``, turned by ``yaw``."""
+
+    shape: Literal["box", "cylinder"] = "box"
+    position: Point
+    size: Annotated[tuple[float, float, float], Field(strict=False)] = (0.5, 0.5, 1.0)
+    radius: float = Field(0.25, gt=0)
+    yaw: float = 0.0
+    color: Annotated[tuple[float, float, float], Field(strict=False)] = (0.45, 0.45, 0.5)
+
+    @model_validator(mode="after")
+    def _positive(self) -> ObstacleConfig:
+        if min(self.size) <= 0 or max(self.color) > 1 or min(self.color) < 0:
+            raise ValueError("size must be positive and color components within [0, 1]")
+        return self
+
+
+class SceneConfig(_Section):
+    """What the PyBullet world contains besides the robot: the human, clutter, and the contact
+    friction of the wheels (μ against the floor) and of the passive caster (≈ 0: a ball caster
+    that slides freely)."""
+
+    human: HumanConfig = HumanConfig()
+    obstacles: list[ObstacleConfig] = []
+    wheel_friction: float = Field(1.0, gt=0, le=5.0)
+    caster_friction: float = Field(0.0, ge=0, le=5.0)
 
 
 class ScenarioConfig(_Section):
@@ -191,6 +252,7 @@ class ScenarioConfig(_Section):
     target: TargetConfig = CircleTarget()
     camera: CameraConfig = CameraConfig()
     noise: NoiseConfig = NoiseConfig()
+    scene: SceneConfig = SceneConfig()
 
     def to_toml(self) -> str:
         """The fully resolved configuration as TOML (unset optional values are left out)."""

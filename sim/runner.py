@@ -33,12 +33,13 @@ from .world import ModelWorld, World
 COLUMNS = (
     "t", "robot_x", "robot_y", "robot_theta", "v", "omega", "v_ref", "omega_ref",
     "tau_r", "tau_l", "target_x", "target_y", "est_x", "est_y", "est_valid", "e_d", "e_phi",
-    "true_x", "true_y", "e_d_true", "e_phi_true",
+    "true_x", "true_y", "e_d_true", "e_phi_true", "slip",
 )  # fmt: skip
 """trajectory.csv columns. World frame for robot_* and target_*; est_* in the robot frame
 (REP-103), true_x/true_y the ground truth they estimate; e_d/e_phi are what the controllers saw
 (eq. 15–16, e_phi positive to the right), *_true the same errors from ground truth (the metrics
-use those)."""
+use those); slip the axle midpoint's lateral velocity [m/s] (eq. 5 residual, 0 in the model
+world)."""
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 _FLUSH_ROWS = 1024
@@ -67,12 +68,13 @@ def load_controller(spec: str, key: str) -> FuzzyController:
 
 def make_world(cfg: ScenarioConfig) -> World:
     """The world named by ``cfg.world``."""
+    start = (cfg.start.x, cfg.start.y, cfg.start.theta)
     if cfg.world == "model":
-        start = (cfg.start.x, cfg.start.y, cfg.start.theta)
         return ModelWorld(cfg.robot.params(), make_target(cfg), start, cfg.rates.physics)
-    raise ConfigError(
-        f"world: {cfg.world!r} is not available yet (the PyBullet world is a planned issue); "
-        "use --world model"
+    from .pybullet_world import PyBulletWorld
+
+    return PyBulletWorld(
+        cfg.robot.params(), make_target(cfg), start, cfg.rates.physics, cfg.scene, cfg.camera
     )
 
 
@@ -186,6 +188,7 @@ def summarize(
         valid_fraction=float(np.mean(valid)) if valid.size else None,
         lost_events=metrics.lost_events(valid),
         torque_rms=metrics.torque_rms(col["tau_r"], col["tau_l"]),
+        lateral_slip_max=float(np.max(np.abs(col["slip"]))) if len(data) else None,
         collisions=collisions,
         duration=float(col["t"][-1] + 1.0 / cfg.rates.control) if len(data) else 0.0,
         seed=cfg.seed,
@@ -249,8 +252,8 @@ def run(
     valid = False
     last_seen = -math.inf
     # bound methods hoisted out of the loop: it runs ~10⁴ times per simulated minute
-    robot_pose, wheel_rates, target_position = (
-        world.robot_pose, world.wheel_rates, world.target_position,
+    robot_pose, wheel_rates, target_position, lateral_slip = (
+        world.robot_pose, world.wheel_rates, world.target_position, world.lateral_slip,
     )  # fmt: skip
     apply_torques, step, append = world.apply_torques, world.step, rows.append
     control_rate = rates.control
@@ -278,7 +281,7 @@ def run(
             e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
             append(
                 (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true)
+                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip())
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)

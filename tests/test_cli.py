@@ -35,16 +35,18 @@ def read_csv(path):
     return rows[0], np.array(rows[1:], dtype=float)
 
 
+@pytest.mark.parametrize("world", ["model", "pybullet"])
 @pytest.mark.parametrize("name", scenario_names())
-def test_every_shipped_scenario_runs(name, tmp_path):
+def test_every_shipped_scenario_runs(name, world, tmp_path):
     out = tmp_path / name
-    assert run_cli("run", name, "--duration", 3, "--out", out) == 0
+    assert run_cli("run", name, "--world", world, "--duration", 3, "--out", out) == 0
     header, data = read_csv(out / "trajectory.csv")
     assert set(REQUIRED_COLUMNS) <= set(header)
     assert len(data) == 3 * 120 and not any(cell == "" for cell in header)
     summary = json.loads((out / "summary.json").read_text())
     assert set(REQUIRED_SUMMARY) <= set(summary)
-    assert summary["interrupted"] is False and summary["world"] == "model"
+    assert summary["interrupted"] is False and summary["world"] == world
+    assert summary["collisions"] == (None if world == "model" else 0)
     for plot in ("trajectory.png", "errors.png", "controls.png"):
         assert (out / "plots" / plot).stat().st_size > 10_000
     again = tmp_path / "again"
@@ -119,7 +121,6 @@ def test_noisy_perception_summary(tmp_path):
         (["run", "paper_circle", "--duration", "-3"], "positive"),
         (["run", "paper_circle", "--set", "controller.kpv=-1"], "controller.kpv"),
         (["run", "paper_circle", "--set", "robot.colour=1"], "robot.colour: unknown key"),
-        (["run", "paper_circle", "--world", "pybullet"], "world"),
         (["run", "paper_circle", "--perception", "stereo"], "perception"),
         (["run", "paper_circle", "--dump-images"], "--world pybullet"),
         (["fis", "nope.fis"], "nope"),
@@ -214,3 +215,13 @@ def test_fis_plot(tmp_path):
     png = tmp_path / "d.png"
     assert run_cli("fis", "distance", "--plot", png) == 0
     assert png.stat().st_size > 10_000
+
+
+def test_follow_circle_in_pybullet(tmp_path):
+    """Issue 3's bar: captured, RMS distance error ≤ 0.1 m, lateral slip ≤ 0.05 m/s, no contact."""
+    out = tmp_path / "follow"
+    assert run_cli("run", "follow_circle", "--world", "pybullet", "--perception", "ideal",
+                   "--duration", 40, "--out", out, "--no-plots") == 0  # fmt: skip
+    s = json.loads((out / "summary.json").read_text())
+    assert s["capture_time"] is not None and s["rms_distance_error"] <= 0.1
+    assert s["lateral_slip_max"] <= 0.05 and s["collisions"] == 0

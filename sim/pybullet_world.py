@@ -1,0 +1,521 @@
+"""The PyBullet world: a torque-driven differential-drive robot, a walking human proxy, a
+textured floor, optional clutter, and the robot's stereo camera pair.
+
+The only module besides :mod:`.camera` that touches ``pybullet``. One physics client per world
+(``p.DIRECT``, headless), a fixed time step, every call tagged with the client id, so several
+worlds in one process do not interfere. Same calls in the same order give the same result.
+
+The robot (:func:`robot_urdf`)
+------------------------------
+Generated from :class:`RobotParams` so that its reduced dynamics are exactly the paper's eq. 13:
+
+* The base link's frame is the axle midpoint (the paper's point I; REP-103), at wheel-centre
+  height. Two driven wheels (3 cm wide cylinders of radius r to look at) on continuous joints
+  about +y at ±r_c; a positive joint rate rolls the robot forward. Their collision shape is a
+  sphere of radius r: it touches the floor in one point, as the paper's rolling model assumes; a
+  cylinder's line contact across its width scrubs when the robot turns and resists yaw (with
+  3 cm wide cylinders the yaw response was half the model's). Both use ``TORQUE_CONTROL``
+  by first disabling PyBullet's default velocity motors (otherwise they silently fight the
+  torques); the torques are re-applied every physics step (PyBullet clears them after each).
+* The wheels spin: each has J = ½·m_w·r² about its axle, which adds 2J/r² to the robot's
+  effective mass and 2J·r_c²/r² to its effective yaw inertia. The chassis mass and inertia are
+  reduced by exactly that much, so that the effective M̄ = diag(m, I) of eq. 14 holds, and the
+  chassis centre of mass is placed so that the whole robot's first mass moment is m·d (the C̄
+  term). Wheel mass 0.1 kg each.
+* Two passive ball casters (2.5 cm spheres, 0.15 m ahead and behind the axle, 10 g each) with
+  friction ``scene.caster_friction`` (0 by default: they slide, as a ball caster rolls); the rear
+  one stands 3 mm clear of the floor, so the robot rests on the wheels and the front caster and
+  the rear one only catches a backward pitch. With the centre of mass 5 cm ahead of the axle,
+  the wheels carry ≈ 2/3 of the weight: ≈ 11.8 N each, so with μ = ``scene.wheel_friction``
+  = 1 a wheel transmits at most ≈ 0.59 N·m before it slips.
+* No joint damping, no linear/angular damping (PyBullet's defaults of 0.04 are switched off): the
+  paper's model has F(q̇) = 0.
+
+The human proxy
+---------------
+A static (kinematic) multibody moved along the scenario's path every physics step and facing
+its walking direction: a torso box (``scene.human.width`` × ``depth``), a head and two legs
+that swing with the distance walked (``gait``). All of it is covered in a fine, high-contrast
+texture of saturated orange (hue ≈ 15°, value 0.35–1) — block matching needs texture, and the
+colour stands out from the grey floor for a colour detector. Mass 0 means the robot cannot push
+it; ``collide = false`` makes it visual only. Robot–human contacts are counted once per new
+contact (checked every control step).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from stereotrack.control.robot import RobotParams
+
+from .config import CameraConfig, ObstacleConfig, SceneConfig
+from .world import TargetPath
+
+WHEEL_MASS = 0.1  # kg
+WHEEL_WIDTH = 0.03  # m
+CASTER_MASS = 0.01  # kg
+CASTER_RADIUS = 0.025  # m
+CASTER_X = 0.15  # m, front (+) and rear (−) caster positions
+REAR_CASTER_CLEARANCE = 0.003  # m
+CHASSIS_SIZE = (0.36, 0.30, 0.08)  # m
+TEXTURE_SEED = 20170  # fixed: assets are part of the world, not of a run's randomness
+HUMAN_RGB_HUE = 15.0  # degrees
+
+
+def robot_urdf(robot: RobotParams, camera: CameraConfig | None = None) -> str:
+    """URDF text of the robot, with chassis mass/inertia chosen so that the effective reduced
+    dynamics (wheel spin included) equal eq. 13–14 for ``robot``; see the module docstring."""
+    r, rc, m, inertia, d = (
+        robot.wheel_radius, robot.half_axle, robot.mass, robot.inertia, robot.com_offset,
+    )  # fmt: skip
+    spin = 0.5 * WHEEL_MASS * r * r  # J, about the wheel axle
+    wheel_diam_inertia = WHEEL_MASS * (3 * r * r + WHEEL_WIDTH**2) / 12.0
+    body_mass = m - 2.0 * spin / (r * r)
+    chassis_mass = body_mass - 2 * WHEEL_MASS - 2 * CASTER_MASS
+    if chassis_mass <= 0:
+        raise ValueError(f"robot.mass: {m} kg is too light for the PyBullet robot's wheels")
+    chassis_x = m * d / chassis_mass  # casters cancel: ±CASTER_X
+    izz = (
+        inertia
+        - 2.0 * spin * rc * rc / (r * r)
+        - chassis_mass * chassis_x**2
+        - 2.0 * (WHEEL_MASS * rc * rc + wheel_diam_inertia)
+        - 2.0 * CASTER_MASS * CASTER_X**2
+    )
+    if izz <= 0:
+        raise ValueError(
+            f"robot.inertia: {inertia} kg·m² is less than the PyBullet robot's wheels and "
+            "casters alone contribute"
+        )
+    sx, sy, sz = CHASSIS_SIZE
+    ixx = 0.5 * izz + chassis_mass * sz * sz / 12.0
+    chassis_z = 0.5 * sz - 0.01  # chassis from 1 cm below to 7 cm above the axle
+    caster_z = CASTER_RADIUS - r
+    mast = ""
+    if camera is not None:
+        h = camera.mount_height - r
+        mast = f"""
+    <visual>
+      <origin xyz="{camera.mount_forward - 0.04} 0 {0.5 * h}"/>
+      <geometry><box size="0.03 0.03 {h}"/></geometry>
+      <material name="grey"><color rgba="0.3 0.3 0.3 1"/></material>
+    </visual>
+    <visual>
+      <origin xyz="{camera.mount_forward - 0.02} 0 {h}"/>
+      <geometry><box size="0.04 {camera.baseline + 0.06} 0.04"/></geometry>
+      <material name="grey"/>
+    </visual>"""
+
+    def wheel(name: str, y: float) -> str:
+        return f"""
+  <link name="{name}">
+    <inertial><mass value="{WHEEL_MASS}"/>
+      <inertia ixx="{wheel_diam_inertia}" iyy="{spin}" izz="{wheel_diam_inertia}"
+               ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><origin rpy="{math.pi / 2} 0 0"/>
+      <geometry><cylinder radius="{r}" length="{WHEEL_WIDTH}"/></geometry>
+      <material name="black"><color rgba="0.05 0.05 0.05 1"/></material></visual>
+    <collision><geometry><sphere radius="{r}"/></geometry></collision>
+  </link>
+  <joint name="{name}_joint" type="continuous">
+    <parent link="chassis"/><child link="{name}"/>
+    <origin xyz="0 {y} 0"/><axis xyz="0 1 0"/>
+    <dynamics damping="0" friction="0"/>
+  </joint>"""
+
+    def caster(name: str, x: float, z: float) -> str:
+        return f"""
+  <link name="{name}">
+    <inertial><mass value="{CASTER_MASS}"/>
+      <inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><geometry><sphere radius="{CASTER_RADIUS}"/></geometry>
+      <material name="grey"/></visual>
+    <collision><geometry><sphere radius="{CASTER_RADIUS}"/></geometry></collision>
+  </link>
+  <joint name="{name}_joint" type="fixed">
+    <parent link="chassis"/><child link="{name}"/><origin xyz="{x} 0 {z}"/>
+  </joint>"""
+
+    return f"""<?xml version="1.0"?>
+<robot name="stereotrack_robot">
+  <link name="chassis">
+    <inertial>
+      <origin xyz="{chassis_x} 0 0"/>
+      <mass value="{chassis_mass}"/>
+      <inertia ixx="{ixx}" iyy="{ixx}" izz="{izz}" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 {chassis_z}"/>
+      <geometry><box size="{sx} {sy} {sz}"/></geometry>
+      <material name="blue"><color rgba="0.15 0.25 0.6 1"/></material>
+    </visual>{mast}
+    <collision>
+      <origin xyz="0 0 {chassis_z}"/>
+      <geometry><box size="{sx} {sy} {sz}"/></geometry>
+    </collision>
+  </link>{wheel("wheel_right", -rc)}{wheel("wheel_left", rc)}{caster("caster_front", CASTER_X, caster_z)}{caster("caster_rear", -CASTER_X, caster_z + REAR_CASTER_CLEARANCE)}
+</robot>
+"""  # noqa: E501
+
+
+def _texture(path: Path, size: int, hsv_fn) -> Path:
+    """Write a procedural texture PNG (fixed seed) and return its path."""
+    rng = np.random.default_rng(TEXTURE_SEED)
+    hsv = hsv_fn(rng, size)
+    bgr = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2BGR)
+    cv2.imwrite(str(path), bgr)
+    return path
+
+
+def _blocks(rng: np.random.Generator, size: int, block: int) -> np.ndarray:
+    n = size // block
+    return np.kron(rng.random((n, n)), np.ones((block, block)))
+
+
+def _human_hsv(rng: np.random.Generator, size: int) -> np.ndarray:
+    value = 0.35 + 0.65 * (0.5 * _blocks(rng, size, 8) + 0.5 * _blocks(rng, size, 32))
+    value = np.clip((value - 0.35) * 1.6 + 0.35, 0.35, 1.0)
+    h = np.full((size, size), HUMAN_RGB_HUE / 2.0)  # OpenCV hue is degrees / 2
+    s = 200 + 55 * _blocks(rng, size, 16)
+    return np.dstack([h, s, 255 * value])
+
+
+def _floor_hsv(rng: np.random.Generator, size: int) -> np.ndarray:
+    value = 0.25 + 0.5 * (0.6 * _blocks(rng, size, 4) + 0.4 * _blocks(rng, size, 16))
+    return np.dstack([np.full((size, size), 100.0), np.full((size, size), 20.0), 255 * value])
+
+
+class PyBulletWorld:
+    """The :class:`~.world.World` interface over a PyBullet simulation.
+
+    Args:
+        robot: physical parameters (the URDF is generated from them).
+        target: the human's path. start: initial robot pose (x, y, θ).
+        physics_rate: fixed time step rate [Hz] (default 240, PyBullet's own).
+        scene: human, clutter and friction. camera: the stereo rig's configuration.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        target: TargetPath,
+        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        physics_rate: float = 240.0,
+        scene: SceneConfig | None = None,
+        camera: CameraConfig | None = None,
+    ) -> None:
+        self.robot, self.target = robot, target
+        self.scene = scene or SceneConfig()
+        self.camera = camera or CameraConfig()
+        self.physics_dt = 1.0 / physics_rate
+        self._steps = 0
+        self._tmp = Path(tempfile.mkdtemp(prefix="stereotrack-world-"))
+        self.client = p.connect(p.DIRECT)
+        self.renderer = None
+        self._renderer_flag = p.ER_TINY_RENDERER
+        self._rig = None
+        try:
+            self._build(start)
+        except Exception:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ construction
+    def _build(self, start: tuple[float, float, float]) -> None:
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.physics_dt,
+            numSubSteps=0,
+            numSolverIterations=50,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
+        self.floor = p.loadURDF("plane.urdf", physicsClientId=c)
+        floor_tex = p.loadTexture(
+            str(_texture(self._tmp / "floor.png", 512, _floor_hsv)), physicsClientId=c
+        )
+        p.changeVisualShape(
+            self.floor, -1, textureUniqueId=floor_tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c
+        )
+        p.changeDynamics(self.floor, -1, lateralFriction=1.0, physicsClientId=c)
+
+        urdf = self._tmp / "robot.urdf"
+        urdf.write_text(robot_urdf(self.robot, self.camera))
+        x, y, th = start
+        self.body = p.loadURDF(
+            str(urdf),
+            [x, y, self.robot.wheel_radius],
+            p.getQuaternionFromEuler([0, 0, th]),
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        joints = {
+            p.getJointInfo(self.body, j, physicsClientId=c)[1].decode(): j
+            for j in range(p.getNumJoints(self.body, physicsClientId=c))
+        }
+        self.wheels = (joints["wheel_right_joint"], joints["wheel_left_joint"])
+        self._com_offset = p.getDynamicsInfo(self.body, -1, physicsClientId=c)[3][0]
+        casters = (joints["caster_front_joint"], joints["caster_rear_joint"])
+        for link in (-1, *self.wheels, *casters):
+            p.changeDynamics(
+                self.body, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=c
+            )
+        for j in self.wheels:
+            p.setJointMotorControl2(self.body, j, p.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
+            p.changeDynamics(
+                self.body,
+                j,
+                lateralFriction=self.scene.wheel_friction,
+                rollingFriction=0.0,
+                spinningFriction=0.0,
+                jointDamping=0.0,
+                physicsClientId=c,
+            )
+        for j in casters:
+            p.changeDynamics(
+                self.body,
+                j,
+                lateralFriction=self.scene.caster_friction,
+                rollingFriction=0.0,
+                spinningFriction=0.0,
+                physicsClientId=c,
+            )
+        self._tau = (0.0, 0.0)
+        self._build_human()
+        self.obstacles = [self._build_obstacle(o) for o in self.scene.obstacles]
+        self._contact = False
+        self._collisions = 0
+        self._walked = 0.0
+        self._last_target = self.target.position(0.0)
+        self._place_human(0.0)
+
+    def _build_human(self) -> None:
+        c, h = self.client, self.scene.human
+        scale = h.height / 1.7
+        leg_len, torso_h, head_r = 0.8 * scale, 0.7 * scale, 0.11 * scale
+        leg_w = 0.3 * h.width
+        tex = p.loadTexture(
+            str(_texture(self._tmp / "human.png", 256, _human_hsv)), physicsClientId=c
+        )
+
+        def shape(geom: int, offset, **size) -> tuple[int, int]:
+            vis = p.createVisualShape(geom, visualFramePosition=offset, physicsClientId=c, **size)
+            if not h.collide:
+                return vis, -1
+            col = p.createCollisionShape(
+                geom, collisionFramePosition=offset, physicsClientId=c, **size
+            )
+            return vis, col
+
+        torso_vis, torso_col = shape(
+            p.GEOM_BOX,
+            (0, 0, leg_len + 0.5 * torso_h),
+            halfExtents=[0.5 * h.depth, 0.5 * h.width, 0.5 * torso_h],
+        )
+        leg_half = [0.5 * 0.6 * h.depth, 0.5 * leg_w, 0.5 * leg_len]
+        legs = [shape(p.GEOM_BOX, (0, 0, -0.5 * leg_len), halfExtents=leg_half) for _ in range(2)]
+        head = shape(p.GEOM_SPHERE, (0, 0, 0), radius=head_r)
+        link_vis = [legs[0][0], legs[1][0], head[0]]
+        link_col = [legs[0][1], legs[1][1], head[1]]
+        hip_y = 0.5 * h.width - 0.5 * leg_w
+        self.human = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=torso_col,
+            baseVisualShapeIndex=torso_vis,
+            basePosition=[0, 0, 0],
+            linkMasses=[0.0, 0.0, 0.0],
+            linkCollisionShapeIndices=link_col,
+            linkVisualShapeIndices=link_vis,
+            linkPositions=[
+                [0, hip_y, leg_len],
+                [0, -hip_y, leg_len],
+                [0, 0, leg_len + torso_h + head_r],
+            ],
+            linkOrientations=[[0, 0, 0, 1]] * 3,
+            linkInertialFramePositions=[[0, 0, 0]] * 3,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 3,
+            linkParentIndices=[0, 0, 0],
+            linkJointTypes=[p.JOINT_REVOLUTE, p.JOINT_REVOLUTE, p.JOINT_FIXED],
+            linkJointAxis=[[0, 1, 0], [0, 1, 0], [0, 0, 1]],
+            physicsClientId=c,
+        )
+        for link in range(-1, 3):
+            p.changeVisualShape(
+                self.human, link, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c
+            )
+        self._stride = 1.4 * scale  # m per full gait cycle
+        self._swing = 0.35 if h.gait else 0.0  # rad hip amplitude
+
+    def _build_obstacle(self, o: ObstacleConfig) -> int:
+        c = self.client
+        height = o.size[2]
+        if o.shape == "box":
+            half = [0.5 * o.size[0], 0.5 * o.size[1], 0.5 * height]
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            vis = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=half, rgbaColor=[*o.color, 1], physicsClientId=c
+            )
+        else:
+            col = p.createCollisionShape(
+                p.GEOM_CYLINDER, radius=o.radius, height=height, physicsClientId=c
+            )
+            vis = p.createVisualShape(
+                p.GEOM_CYLINDER, radius=o.radius, length=height, rgbaColor=[*o.color, 1],
+                physicsClientId=c,
+            )  # fmt: skip
+        return p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=[o.position[0], o.position[1], 0.5 * height],
+            baseOrientation=p.getQuaternionFromEuler([0, 0, o.yaw]),
+            physicsClientId=c,
+        )
+
+    # ------------------------------------------------------------------ the human
+    def _place_human(self, t: float) -> None:
+        x, y = self.target.position(t)
+        lx, ly = self._last_target
+        self._walked += math.hypot(x - lx, y - ly)
+        self._last_target = (x, y)
+        c = self.client
+        p.resetBasePositionAndOrientation(
+            self.human, [x, y, 0.0], p.getQuaternionFromEuler([0, 0, self.target.heading(t)]),
+            physicsClientId=c,
+        )  # fmt: skip
+        if self._swing:
+            a = self._swing * math.sin(2.0 * math.pi * self._walked / self._stride)
+            p.resetJointState(self.human, 0, a, physicsClientId=c)
+            p.resetJointState(self.human, 1, -a, physicsClientId=c)
+
+    # ------------------------------------------------------------------ World interface
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self._steps * self.physics_dt
+
+    def base_pose(self) -> tuple[tuple, tuple]:
+        """The base link frame's full pose (position [m], quaternion x, y, z, w).
+
+        PyBullet reports the base's centre of mass; the link frame (the axle midpoint) is
+        ``chassis_x`` behind it along the body's x axis.
+        """
+        pos, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        fx, fy, fz = self._body_x(quat)
+        off = self._com_offset
+        return (pos[0] - off * fx, pos[1] - off * fy, pos[2] - off * fz), quat
+
+    @staticmethod
+    def _body_x(quat) -> tuple[float, float, float]:
+        x, y, z, w = quat
+        return 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)
+
+    def robot_pose(self) -> tuple[float, float, float]:
+        """(x, y, θ) of the axle midpoint (the base frame) [m, m, rad], θ = yaw in (−π, π]."""
+        pos, quat = self.base_pose()
+        x, y, z, w = quat
+        return pos[0], pos[1], math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def _axle_velocity(self) -> tuple[float, float, float]:
+        """World-frame (ẋ, ẏ) of the axle midpoint [m/s] and yaw rate [rad/s]."""
+        c = self.client
+        (vx, vy, _), (wx, wy, wz) = p.getBaseVelocity(self.body, physicsClientId=c)
+        _, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        fx, fy, fz = self._body_x(quat)
+        off = self._com_offset
+        # v_axle = v_com + ω × (r_axle − r_com), r_axle − r_com = −off·x̂_body
+        return vx - off * (wy * fz - wz * fy), vy - off * (wz * fx - wx * fz), wz
+
+    def wheel_rates(self) -> tuple[float, float]:
+        """(φ̇_R, φ̇_L) [rad/s] from the wheel joints, as encoders would report them."""
+        right, left = p.getJointStates(self.body, self.wheels, physicsClientId=self.client)
+        return right[1], left[1]
+
+    def body_velocity(self) -> tuple[float, float]:
+        """True (v, ω): the axle midpoint's forward speed [m/s] and the yaw rate [rad/s]."""
+        vx, vy, wz = self._axle_velocity()
+        _, _, th = self.robot_pose()
+        return vx * math.cos(th) + vy * math.sin(th), wz
+
+    def lateral_slip(self) -> float:
+        """The eq. 5 residual −ẋ·sinθ + ẏ·cosθ [m/s] of the axle midpoint (0 without slip)."""
+        vx, vy, _ = self._axle_velocity()
+        _, _, th = self.robot_pose()
+        return -vx * math.sin(th) + vy * math.cos(th)
+
+    def target_position(self) -> tuple[float, float]:
+        """The human's centre (the torso's vertical axis) in the world frame [m]."""
+        return self._last_target
+
+    def apply_torques(self, tau_r: float, tau_l: float) -> None:
+        """Set the wheel torques [N·m] applied at every physics step until changed."""
+        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
+            raise ValueError(f"non-finite wheel torque ({tau_r}, {tau_l})")
+        self._tau = (tau_r, tau_l)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps: move the human, apply the torques, step; then count a new
+        robot–human contact."""
+        c, body, wheels = self.client, self.body, self.wheels
+        forces = list(self._tau)
+        for _ in range(n):
+            p.setJointMotorControlArray(
+                body, wheels, p.TORQUE_CONTROL, forces=forces, physicsClientId=c
+            )
+            p.stepSimulation(physicsClientId=c)
+            self._steps += 1
+            self._place_human(self.time)
+        touching = bool(p.getContactPoints(body, self.human, physicsClientId=c))
+        if touching and not self._contact:
+            self._collisions += 1
+        self._contact = touching
+
+    def collisions(self) -> int | None:
+        """Number of robot–human contacts so far (each new contact counts once)."""
+        return self._collisions
+
+    def render_stereo(self):
+        """Render the stereo pair at the current state (see :mod:`.camera`)."""
+        from .camera import StereoRig, render_stereo, select_renderer
+
+        if self._rig is None:
+            cam = self.camera
+            self._rig = StereoRig(
+                width=cam.width, height=cam.height, vfov=cam.vfov, baseline=cam.baseline,
+                mount_forward=cam.mount_forward, mount_height=cam.mount_height,
+                pitch=cam.pitch, near=cam.near, far=cam.far,
+            )  # fmt: skip
+            self._renderer_flag, self.renderer, _ = select_renderer(self.client, cam.renderer)
+        pos, quat = self.base_pose()
+        return render_stereo(
+            self.client, self._rig, pos, quat, self.robot.wheel_radius,
+            t=self.time, mask_body=self.human, renderer=self._renderer_flag,
+        )  # fmt: skip
+
+    @property
+    def rig(self):
+        """The stereo rig (built on first use)."""
+        if self._rig is None:
+            self.render_stereo()
+        return self._rig
+
+    def close(self) -> None:
+        """Disconnect the physics client and remove the generated assets."""
+        if getattr(self, "client", None) is not None and self.client >= 0:
+            try:
+                p.disconnect(physicsClientId=self.client)
+            except p.error:
+                pass
+            self.client = -1
+        shutil.rmtree(self._tmp, ignore_errors=True)
