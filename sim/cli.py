@@ -134,10 +134,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.dump_images or args.video:
         if cfg.world != "pybullet":
             raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
-    parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
     out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _refuse_existing_run(out)
-    result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts)
+    parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
+    observers = ()
+    if args.dump_images or args.video:
+        from .recording import FrameRecorder
+
+        out.mkdir(parents=True, exist_ok=True)
+        recorder = FrameRecorder(
+            out, parts.world, cfg.rates.perception, dump=args.dump_images, video=args.video
+        )
+        observers = (recorder,)
+    result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
     if not args.no_plots:
         from .plots import plot_run
 

@@ -215,6 +215,7 @@ def run(
     *,
     progress: bool = False,
     parts: Parts | None = None,
+    observers: tuple = (),
 ) -> RunResult:
     """Run a scenario; with ``out_dir`` write config.toml, trajectory.csv (streamed) and
     summary.json there (plots are :mod:`.plots`' job).
@@ -225,6 +226,10 @@ def run(
     held over the physics substeps. Without a valid estimate the last one is held for
     ``hold`` seconds, after which the robot is told to stand still; NaN never reaches a torque.
     Ctrl-C stops the loop cleanly: what ran is kept and the summary says ``interrupted``.
+
+    ``observers`` (e.g. :class:`.recording.FrameRecorder`) are called at every perception
+    update with (t, true target in the robot frame, estimate) and closed at the end; they
+    watch, they do not steer.
     """
     parts = parts or build(cfg)
     world, perceive, flc_d, flc_a, pd = (
@@ -270,6 +275,8 @@ def run(
             xr, yr = to_robot_frame(tx, ty, x, y, th)
             if k % every == 0:
                 est_x, est_y, valid = perceive(xr, yr)
+                for observe in observers:
+                    observe(t, (xr, yr), (est_x, est_y, valid))
                 if valid:
                     last_seen = t
                     e_d, e_phi = tracking_errors(est_x, est_y, d_d, phi_d)
@@ -296,6 +303,8 @@ def run(
             stream.close()
         if bar is not None:
             bar.close()
+        for observer in observers:
+            observer.close()
         collisions = world.collisions()
         world.close()
         interrupted = bool(stop)

@@ -1,0 +1,73 @@
+"""Recording stages around a run: ``--dump-images`` (a dataset in CONTRACT's layout) and
+``--video`` (the left camera with an overlay). They observe the loop at every perception update
+and never change what it does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from stereotrack.perception.calib import StereoCalibration
+
+from .frames import FrameDumper, VideoWriter, draw_overlay, mask_box, true_disparity
+
+
+class FrameRecorder:
+    """Render the stereo pair at each perception update; write ``frames/`` and/or ``video.mp4``.
+
+    Args:
+        out_dir: the run folder. world: a rendering world (PyBullet). fps: the camera rate [Hz].
+        dump: write ``frames/`` (left/right PNGs, calib.yaml, timestamps.csv, ground_truth.csv,
+            disparity/ — the true disparity f·B/Z while perception is not stereo — and overlay/).
+        video: write ``video.mp4`` of the left camera with the overlay.
+    """
+
+    def __init__(self, out_dir: Path, world, fps: float, *, dump: bool, video: bool) -> None:
+        self.world = world
+        rig = world.rig
+        self.rig = rig
+        self._inv_mount = np.linalg.inv(rig.mount_pose_robot())
+        self._eye_z = rig.mount_pose_robot()[2, 3]  # camera height in the robot frame [m]
+        self.dumper = None
+        self.video = None
+        if dump:
+            calib = StereoCalibration.ideal(rig.K, rig.baseline, (rig.width, rig.height))
+            self.dumper = FrameDumper(out_dir / "frames", calib)
+        if video:
+            self.video = VideoWriter(out_dir / "video.mp4", fps, (rig.width, rig.height))
+        self._index = 0
+
+    def __call__(self, t: float, truth_xy: tuple, est: tuple) -> None:
+        """One perception update: ``truth_xy`` the human in the robot frame [m], ``est`` the
+        perceived (est_x, est_y, valid)."""
+        frame = self.world.render_stereo()
+        est_x, est_y, valid = est
+        estimate_px = None
+        text = f"t={t:6.2f}s  no estimate"
+        if valid:
+            # the estimate is a floor position: draw it at the camera's height
+            cam = self._inv_mount @ np.array([est_x, est_y, self._eye_z, 1.0])
+            if cam[2] > 0:
+                estimate_px = tuple(self.rig.project(cam[None, :3])[0])
+            text = f"t={t:6.2f}s  range {np.hypot(est_x, est_y):5.2f} m"
+        overlay = draw_overlay(
+            frame, self.rig, box=mask_box(frame.mask), estimate_px=estimate_px, text=text
+        )
+        if self.dumper is not None:
+            self.dumper.add(
+                frame,
+                self._index,
+                truth_xy,
+                overlay=overlay,
+                disparity=true_disparity(frame, self.rig),
+            )
+        if self.video is not None:
+            self.video.write(overlay)
+        self._index += 1
+
+    def close(self) -> None:
+        if self.dumper is not None:
+            self.dumper.close()
+        if self.video is not None:
+            self.video.close()
