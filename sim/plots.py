@@ -103,7 +103,9 @@ def plot_step(rows: np.ndarray, analytic: tuple[np.ndarray, np.ndarray], path: P
     for a in (a1, a2, a3):
         a.grid(True, alpha=0.3)
         a.legend(loc="best", fontsize=8)
-    a1.set_title("PD speed loop step response (eq. 19–20, K_pv=218, K_dv=45, K_pω=181, K_dω=28)")
+    a1.set_title(
+        "PD speed loop step response (eq. 19–20, K_pv=218, K_dv=45, K_pω=181, K_dω=28)", fontsize=9
+    )
     _save(fig, path)
 
 
