@@ -491,12 +491,12 @@ class PyBulletWorld:
 
         if self._rig is None:
             cam = self.camera
+            self._renderer_flag, self.renderer, _ = select_renderer(self.client, cam.renderer)
             self._rig = StereoRig(
                 width=cam.width, height=cam.height, vfov=cam.vfov, baseline=cam.baseline,
                 mount_forward=cam.mount_forward, mount_height=cam.mount_height,
-                pitch=cam.pitch, near=cam.near, far=cam.far,
+                pitch=cam.pitch, near=cam.near, far=cam.far, renderer=self.renderer,
             )  # fmt: skip
-            self._renderer_flag, self.renderer, _ = select_renderer(self.client, cam.renderer)
         pos, quat = self.base_pose()
         return render_stereo(
             self.client, self._rig, pos, quat, self.robot.wheel_radius,

@@ -27,8 +27,9 @@ class FrameRecorder:
         self.world = world
         rig = world.rig
         self.rig = rig
-        self._inv_mount = np.linalg.inv(rig.mount_pose_robot())
-        self._eye_z = rig.mount_pose_robot()[2, 3]  # camera height in the robot frame [m]
+        mount = rig.mount_pose_robot(world.robot.wheel_radius)
+        self._inv_mount = np.linalg.inv(mount)
+        self._eye_z = mount[2, 3]  # camera height in the robot frame [m]
         self.dumper = None
         self.video = None
         if dump:

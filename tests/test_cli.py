@@ -225,3 +225,35 @@ def test_follow_circle_in_pybullet(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["capture_time"] is not None and s["rms_distance_error"] <= 0.1
     assert s["lateral_slip_max"] <= 0.05 and s["collisions"] == 0
+
+
+def test_dump_images_and_video(tmp_path):
+    """--dump-images writes CONTRACT's dataset layout; --video an mp4 of the left camera."""
+    import cv2
+
+    from stereotrack.perception.calib import StereoCalibration
+
+    out = tmp_path / "dump"
+    assert run_cli("run", "follow_circle", "--duration", 1, "--dump-images", "--video",
+                   "--set", "camera.width=160", "--set", "camera.height=120",
+                   "--out", out, "--no-plots") == 0  # fmt: skip
+    frames = out / "frames"
+    n = 30  # 1 s at the 30 Hz camera rate
+    for sub in ("left", "right", "disparity", "overlay"):
+        names = sorted(x.name for x in (frames / sub).iterdir())
+        assert names == [f"{i:06d}.png" for i in range(n)], sub
+    left = cv2.imread(str(frames / "left" / "000000.png"))
+    assert left.shape == (120, 160, 3)
+    calib = StereoCalibration.read_opencv_yaml(frames / "calib.yaml")
+    assert calib.image_size == (160, 120) and calib.baseline == pytest.approx(0.12)
+    header, gt = read_csv(frames / "ground_truth.csv")
+    assert header == ["frame", "t", "target_x", "target_y"] and len(gt) == n
+    theader, traj = read_csv(out / "trajectory.csv")
+    tcol = {name: traj[:, i] for i, name in enumerate(theader)}
+    # ground truth is the robot-frame target at each camera frame (every 4th control step)
+    assert np.allclose(gt[:, 1], tcol["t"][::4]) and np.allclose(gt[:, 2], tcol["true_x"][::4])
+    header, ts = read_csv(frames / "timestamps.csv")
+    assert header == ["frame", "t"] and len(ts) == n
+    video = cv2.VideoCapture(str(out / "video.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == n
+    assert json.loads((out / "summary.json").read_text())["renderer"] == "tiny"

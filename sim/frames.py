@@ -1,0 +1,271 @@
+"""Recorded datasets (CONTRACT "Recorded dataset layout"), overlays and videos, written live.
+
+A :class:`FrameDumper` writes::
+
+    frames_dir/
+      calib.yaml                 OpenCV FileStorage, T in metres (written at once)
+      left/NNNNNN.png            left images
+      right/NNNNNN.png           right images, same names
+      disparity/NNNNNN.png       colour-mapped disparity (when given)
+      overlay/NNNNNN.png         annotated left image (when given)
+      timestamps.csv             frame,t
+      ground_truth.csv           frame,t,target_x,target_y (robot frame, metres)
+
+Images are written before their CSV rows and every row is flushed, so a run interrupted at any
+point leaves a dataset whose CSVs name only frames that exist. Images are RGB in memory and
+converted to OpenCV's BGR order on disk.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+import cv2
+import numpy as np
+
+from stereotrack.perception.calib import StereoCalibration
+from stereotrack.sim.camera import StereoFrame, StereoRig
+
+__all__ = [
+    "FrameDumper",
+    "VideoWriter",
+    "colorize_disparity",
+    "draw_overlay",
+    "mask_box",
+    "true_disparity",
+]
+
+_FLOAT = "%.12g"
+
+
+def _imwrite(path: Path, rgb: np.ndarray) -> None:
+    img = np.asarray(rgb)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(
+            f"{path.name}: expected an H×W×3 uint8 RGB image, got {img.dtype} {img.shape}"
+        )
+    if not cv2.imwrite(str(path), np.ascontiguousarray(img[:, :, ::-1])):
+        raise OSError(f"{path}: OpenCV could not write the image")
+
+
+def true_disparity(frame: StereoFrame, rig: StereoRig) -> np.ndarray:
+    """Ground-truth disparity δ = f·B/Z [px] of the left image (H×W float32, nan where Z = inf)."""
+    z = np.asarray(frame.depth, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        d = rig.fx * rig.baseline / z
+    d[~np.isfinite(z) | ~(z > 0)] = np.nan
+    return d.astype(np.float32)
+
+
+def colorize_disparity(disparity: np.ndarray, max_disparity: float | None = None) -> np.ndarray:
+    """H×W×3 uint8 RGB colour map (turbo) of a disparity map [px]; invalid pixels are black.
+
+    Invalid = nan, inf or <= 0. Disparities are scaled linearly from 0 to ``max_disparity``
+    (default: the largest valid value of this map) onto 0..255.
+    """
+    d = np.asarray(disparity, dtype=np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    top = max_disparity
+    if top is None:
+        top = float(d[valid].max()) if valid.any() else 1.0
+    if not top > 0:
+        raise ValueError("max_disparity must be positive")
+    scaled = np.zeros(d.shape, dtype=np.uint8)
+    scaled[valid] = np.clip(np.rint(d[valid] * (255.0 / top)), 0, 255).astype(np.uint8)
+    bgr = cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO)
+    bgr[~valid] = 0
+    return np.ascontiguousarray(bgr[:, :, ::-1])
+
+
+def mask_box(mask: np.ndarray | None) -> tuple[int, int, int, int] | None:
+    """Bounding box ``(x0, y0, x1, y1)`` [px, inclusive column/row indices] of a bool mask.
+
+    None when the mask is None or empty.
+    """
+    if mask is None:
+        return None
+    m = np.asarray(mask, dtype=bool)
+    cols = np.flatnonzero(m.any(axis=0))
+    if cols.size == 0:
+        return None
+    rows = np.flatnonzero(m.any(axis=1))
+    return int(cols[0]), int(rows[0]), int(cols[-1]), int(rows[-1])
+
+
+def draw_overlay(
+    frame: StereoFrame,
+    rig: StereoRig,
+    *,
+    box: tuple[float, float, float, float] | None = None,
+    estimate_px: tuple[float, float] | None = None,
+    text: str = "",
+) -> np.ndarray:
+    """The left image annotated for humans (H×W×3 uint8 RGB, a copy).
+
+    Args:
+        frame: the stereo frame; its left image is drawn on.
+        rig: the rig that rendered it (sizes the marks to the image).
+        box: detection box ``(x0, y0, x1, y1)`` [px, inclusive], drawn in green.
+        estimate_px: the estimate's image position ``(u, v)`` [px], drawn as a red cross.
+        text: drawn top-left, one line per ``\\n``, white on a dark band.
+    """
+    img = np.ascontiguousarray(np.array(frame.left, dtype=np.uint8, copy=True))
+    scale = max(rig.width, rig.height) / 640.0
+    thick = max(1, round(2 * scale))
+    if box is not None:
+        x0, y0, x1, y1 = (round(float(c)) for c in box)
+        cv2.rectangle(img, (x0, y0), (x1, y1), (0, 255, 0), thick)
+    if estimate_px is not None:
+        u, v = (float(c) for c in estimate_px)
+        if np.isfinite(u) and np.isfinite(v):
+            size = max(5, round(14 * scale))
+            cv2.drawMarker(img, (round(u), round(v)), (255, 0, 0), cv2.MARKER_CROSS, size, thick)
+    if text:
+        font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.45 * max(scale, 0.6)
+        y = 0
+        for line in text.splitlines():
+            (tw, th), base = cv2.getTextSize(line, font, fs, 1)
+            cv2.rectangle(img, (0, y), (tw + 6, y + th + base + 4), (0, 0, 0), -1)
+            cv2.putText(img, line, (3, y + th + 2), font, fs, (255, 255, 255), 1, cv2.LINE_AA)
+            y += th + base + 4
+    return img
+
+
+class FrameDumper:
+    """Writes a run's frames as a dataset in ``frames_dir`` (layout in the module docstring).
+
+    ``calib.yaml`` is written at construction; each :meth:`add` writes one frame's images and
+    appends (and flushes) its CSV rows. Use as a context manager or call :meth:`close`.
+    ``max_disparity`` [px] fixes the colour scale of the disparity images (default: each map's
+    own maximum).
+    """
+
+    def __init__(
+        self,
+        frames_dir: str | os.PathLike,
+        calib: StereoCalibration,
+        *,
+        max_disparity: float | None = None,
+    ) -> None:
+        self.frames_dir = Path(frames_dir)
+        self.max_disparity = max_disparity
+        self.dirs = {n: self.frames_dir / n for n in ("left", "right", "disparity", "overlay")}
+        for d in self.dirs.values():
+            d.mkdir(parents=True, exist_ok=True)
+        calib.write_opencv_yaml(self.frames_dir / "calib.yaml")
+        self._timestamps = self._open_csv("timestamps.csv", "frame,t")
+        self._truth = self._open_csv("ground_truth.csv", "frame,t,target_x,target_y")
+
+    def _open_csv(self, name: str, header: str) -> IO[str]:
+        f = open(self.frames_dir / name, "w", newline="", encoding="utf-8")
+        f.write(header + "\n")
+        f.flush()
+        return f
+
+    def add(
+        self,
+        frame: StereoFrame,
+        index: int,
+        target_robot_xy: tuple[float, float],
+        overlay: np.ndarray | None = None,
+        disparity: np.ndarray | None = None,
+    ) -> None:
+        """Write frame ``index`` (file name ``NNNNNN.png``).
+
+        Args:
+            frame: the stereo pair (RGB images) and its time ``t`` [s].
+            index: frame number, >= 0.
+            target_robot_xy: the target's true position in the robot frame (x forward, y left)
+                [m], for ``ground_truth.csv``.
+            overlay: H×W×3 uint8 RGB image for ``overlay/`` (e.g. :func:`draw_overlay`).
+            disparity: H×W disparity [px] for ``disparity/`` as a colour map (invalid black).
+        """
+        if self._timestamps.closed:
+            raise ValueError("FrameDumper is closed")
+        index = int(index)
+        if index < 0:
+            raise ValueError(f"frame index must be >= 0, got {index}")
+        name = f"{index:06d}.png"
+        _imwrite(self.dirs["left"] / name, frame.left)
+        _imwrite(self.dirs["right"] / name, frame.right)
+        if disparity is not None:
+            _imwrite(
+                self.dirs["disparity"] / name, colorize_disparity(disparity, self.max_disparity)
+            )
+        if overlay is not None:
+            _imwrite(self.dirs["overlay"] / name, overlay)
+        t = _FLOAT % float(frame.t)
+        x, y = (_FLOAT % float(c) for c in target_robot_xy)
+        self._timestamps.write(f"{index},{t}\n")
+        self._timestamps.flush()
+        self._truth.write(f"{index},{t},{x},{y}\n")
+        self._truth.flush()
+
+    def close(self) -> None:
+        """Close the CSV files (idempotent)."""
+        self._timestamps.close()
+        self._truth.close()
+
+    def __enter__(self) -> FrameDumper:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class VideoWriter:
+    """An MPEG-4 (``mp4v``) video from RGB frames.
+
+    Args:
+        path: output file (``.mp4``).
+        fps: frames per second [1/s].
+        size: (width, height) [px]; every frame must have exactly this size.
+
+    Raises OSError if OpenCV cannot open the file for writing.
+    """
+
+    def __init__(self, path: str | os.PathLike, fps: float, size: tuple[int, int]) -> None:
+        self.path = Path(path)
+        self.size = (int(size[0]), int(size[1]))
+        if not (fps > 0 and self.size[0] > 0 and self.size[1] > 0):
+            raise ValueError("video fps and size must be positive")
+        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+        self._writer = cv2.VideoWriter(str(self.path), fourcc, float(fps), self.size)
+        if not self._writer.isOpened():
+            raise OSError(f"{self.path}: OpenCV cannot open an mp4v video for writing")
+        self.frames = 0
+
+    def write(self, rgb: np.ndarray) -> None:
+        """Append one H×W×3 uint8 RGB frame (OpenCV would silently drop a wrong-sized one)."""
+        img = np.asarray(rgb)
+        w, h = self.size
+        if img.dtype != np.uint8 or img.shape != (h, w, 3):
+            raise ValueError(
+                f"{self.path.name}: expected a {h}×{w}×3 uint8 RGB frame, "
+                f"got {img.dtype} {img.shape}"
+            )
+        self._writer.write(np.ascontiguousarray(img[:, :, ::-1]))
+        self.frames += 1
+
+    def close(self) -> None:
+        """Finish the file (idempotent)."""
+        self._writer.release()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
