@@ -10,6 +10,7 @@ rad/s, positive when the wheel rolls the robot forward.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,3 +125,30 @@ def kinetic_energy(v: ArrayLike, omega: ArrayLike, p: RobotParams) -> np.ndarray
     v = np.asarray(v, dtype=float)
     omega = np.asarray(omega, dtype=float)
     return 0.5 * p.mass * v**2 + 0.5 * p.inertia * omega**2
+
+
+class Odometry:
+    """Dead reckoning from the wheel encoders: eq. 1–2 give (v, ω), eq. 4 integrated exactly for
+    (v, ω) held over each period (an arc) gives the pose in the frame the robot started in.
+
+    This is all a real robot knows of its own motion; the lost-target logic uses it to keep the
+    last seen target position while the robot moves.
+    """
+
+    def __init__(self, params: RobotParams) -> None:
+        self.params = params
+        self.x = self.y = self.theta = 0.0
+
+    def update(self, phi_dot_r: float, phi_dot_l: float, dt: float) -> tuple[float, float, float]:
+        """Advance by dt [s] with wheel rates [rad/s]; returns the pose (x, y, θ)."""
+        v, omega = body_velocity(phi_dot_r, phi_dot_l, self.params)
+        dth = omega * dt
+        if abs(dth) < 1e-9:
+            self.x += v * dt * math.cos(self.theta + 0.5 * dth)
+            self.y += v * dt * math.sin(self.theta + 0.5 * dth)
+        else:
+            radius = v / omega
+            self.x += radius * (math.sin(self.theta + dth) - math.sin(self.theta))
+            self.y -= radius * (math.cos(self.theta + dth) - math.cos(self.theta))
+        self.theta += dth
+        return self.x, self.y, self.theta

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from stereotrack.control.fuzzy import FisError, load_fis, shipped_fis_path
 
 from .config import ConfigError, load_scenario, scenario_description, scenario_names
@@ -106,6 +108,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
     p.add_argument("--duration", type=_positive, default=2.0, help="[s]")
 
+    p = sub.add_parser("disparity", help="one stereo pair → a disparity map (.pfm, .npy, .png)")
+    p.add_argument("left", type=Path)
+    p.add_argument("right", type=Path)
+    p.add_argument("--calib", type=Path, help="calibration (any CONTRACT format); rectifies")
+    p.add_argument("--matcher", choices=("bm", "sgbm"), default="sgbm")
+    p.add_argument("--num-disparities", type=int, help="default: the calibration's ndisp or 64")
+    p.add_argument("--out", type=Path, required=True, help=".pfm (inf = invalid), .npy, .png")
+
+    p = sub.add_parser("process", help="target estimates for every frame of a recorded dataset")
+    p.add_argument("dataset", type=Path)
+    p.add_argument("--calib", type=Path, help="calibration (default: DATASET/calib.yaml)")
+    p.add_argument("--matcher", choices=("bm", "sgbm"), default="sgbm")
+    p.add_argument("--detector", choices=("color", "depth", "oracle"), default="color")
+    p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
+    p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
+
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
@@ -143,7 +161,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         out.mkdir(parents=True, exist_ok=True)
         recorder = FrameRecorder(
-            out, parts.world, cfg.rates.perception, dump=args.dump_images, video=args.video
+            out,
+            parts.world,
+            cfg.rates.perception,
+            dump=args.dump_images,
+            video=args.video,
+            perception=parts.perception,
         )
         observers = (recorder,)
     result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
@@ -178,7 +201,6 @@ def cmd_scenarios(_args: argparse.Namespace) -> int:
 
 
 def cmd_step(args: argparse.Namespace) -> int:
-    import numpy as np
 
     from stereotrack.control.pd import PDGains
     from stereotrack.control.robot import RobotParams
@@ -220,6 +242,68 @@ def cmd_step(args: argparse.Namespace) -> int:
     return 0
 
 
+def _matcher_config(kind: str, calib, num_disparities: int | None):
+    from stereotrack.perception.stereo import MatcherConfig
+
+    n = num_disparities or getattr(calib, "ndisp", None) or 64
+    n = int(-(-n // 16) * 16)  # OpenCV wants a multiple of 16: round up, so ndisp is covered
+    return MatcherConfig(kind=kind, num_disparities=n)
+
+
+def cmd_disparity(args: argparse.Namespace) -> int:
+    import cv2
+
+    from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
+    from stereotrack.perception.dispio import write_disparity
+    from stereotrack.perception.stereo import DisparityMatcher, to_gray
+
+    if args.out.suffix.lower() not in (".pfm", ".npy", ".png"):
+        raise UsageError(f"--out {args.out}: use .pfm, .npy or .png")
+    images = []
+    for path in (args.left, args.right):
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise UsageError(f"{path}: not a readable image")
+        images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+    left, right = images
+    if left.shape != right.shape:
+        raise UsageError(f"{args.right}: size {right.shape[1]}x{right.shape[0]} differs from "
+                         f"{args.left}'s {left.shape[1]}x{left.shape[0]}")  # fmt: skip
+    calib = None
+    if args.calib is not None:
+        calib = load_calibration(args.calib)
+        check_image_size(calib, (left.shape[1], left.shape[0]), str(args.calib))
+        left, right = Rectifier(calib).rectify(left, right)
+    cfg = _matcher_config(args.matcher, calib, args.num_disparities)
+    disparity = DisparityMatcher(cfg).compute(to_gray(left), to_gray(right))
+    write_disparity(args.out, disparity)
+    valid = np.isfinite(disparity)
+    print(f"{args.out}: {disparity.shape[1]}x{disparity.shape[0]}, {cfg.num_disparities} "
+          f"disparities ({args.matcher}), {valid.mean():.1%} valid")  # fmt: skip
+    return 0
+
+
+def cmd_process(args: argparse.Namespace) -> int:
+    from stereotrack.perception.dataset import Dataset, process_dataset
+    from stereotrack.perception.pipeline import PipelineConfig
+
+    dataset = Dataset(args.dataset, args.calib)
+    out = args.out or args.dataset / "estimates.csv"
+    matcher = _matcher_config(args.matcher, dataset.calib, None)
+    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
+    progress = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        def progress(items):
+            return tqdm(items, unit="frame", desc="process", leave=False)
+
+    counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=progress)
+    print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
+          f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
+    return 0
+
+
 def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.4f}"
 
@@ -236,7 +320,22 @@ def cmd_fis(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "scenarios": cmd_scenarios, "step": cmd_step, "fis": cmd_fis}
+COMMANDS = {
+    "run": cmd_run,
+    "scenarios": cmd_scenarios,
+    "step": cmd_step,
+    "fis": cmd_fis,
+    "disparity": cmd_disparity,
+    "process": cmd_process,
+}
+
+
+def _domain_errors() -> tuple[type[Exception], ...]:
+    """Bad-input errors of the perception layer (imported lazily: cheap commands stay cheap)."""
+    from stereotrack.perception.calib import CalibrationError
+    from stereotrack.perception.dataset import DatasetError
+
+    return (CalibrationError, DatasetError)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -245,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FisError) as exc:
+    except (UsageError, ConfigError, FisError, *_domain_errors()) as exc:
         print(f"stereotrack: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -100,6 +100,8 @@ class ControllerConfig(_Section):
     kpw: float = Field(181.0, gt=0)
     kdw: float = Field(28.0, ge=0)
     torque_limit: float | None = Field(None, gt=0, description="|τ| per wheel [N·m]; off if unset")
+    hold_time: float = Field(0.5, ge=0, description="[s] the last estimate is used when lost")
+    search_rate: float = Field(1.0, ge=0, description="[rad/s] turn toward the last bearing")
 
     def gains(self) -> PDGains:
         return PDGains(kpv=self.kpv, kdv=self.kdv, kpw=self.kpw, kdw=self.kdw)
@@ -193,6 +195,53 @@ class NoiseConfig(_Section):
     sigma_u: float = Field(0.25, ge=0)
 
 
+class MatcherSection(_Section):
+    """Disparity matcher (OpenCV StereoBM / StereoSGBM) parameters; see perception.stereo."""
+
+    kind: Literal["bm", "sgbm"] = "sgbm"
+    num_disparities: int = Field(64, ge=16, le=512, multiple_of=16)
+    min_disparity: int = Field(0, ge=-256, le=256)
+    block_size: int = Field(5, ge=3, le=51)
+    p1: int | None = Field(None, ge=0)
+    p2: int | None = Field(None, ge=0)
+    uniqueness: int = Field(10, ge=0, le=100)
+    speckle_window: int = Field(100, ge=0)
+    speckle_range: int = Field(2, ge=0)
+    texture_threshold: int = Field(10, ge=0)
+    pre_filter_cap: int = Field(31, ge=1, le=63)
+    lr_check: int = Field(1, ge=-1)
+    mode: Literal["sgbm", "hh", "3way"] = "sgbm"
+
+    @model_validator(mode="after")
+    def _odd_block(self) -> MatcherSection:
+        if self.block_size % 2 == 0:
+            raise ValueError(f"block_size must be odd, got {self.block_size}")
+        return self
+
+
+class StereoConfig(_Section):
+    """``--perception stereo``: the pipeline of perception.pipeline (its docstring explains the
+    point the controller uses); the disparity noise of its error model is ``noise.sigma_d``."""
+
+    detector: Literal["color", "depth", "oracle"] = "color"
+    min_pixels: int = Field(150, ge=1)
+    border_margin: int = Field(2, ge=0)
+    body_offset: float = Field(0.09, ge=0, le=1.0)
+    roi: bool = True
+    roi_margin: int = Field(24, ge=0)
+    matcher: MatcherSection = MatcherSection()
+
+    def pipeline(self, sigma_d: float):
+        """The perception.pipeline.PipelineConfig these settings describe."""
+        from stereotrack.perception.pipeline import PipelineConfig
+        from stereotrack.perception.stereo import MatcherConfig
+
+        fields = self.model_dump()
+        return PipelineConfig(
+            matcher=MatcherConfig(**fields.pop("matcher")), sigma_d=sigma_d, **fields
+        )
+
+
 class HumanConfig(_Section):
     """The human proxy of the PyBullet world (the model world's human is a point).
 
@@ -252,6 +301,7 @@ class ScenarioConfig(_Section):
     target: TargetConfig = CircleTarget()
     camera: CameraConfig = CameraConfig()
     noise: NoiseConfig = NoiseConfig()
+    stereo: StereoConfig = StereoConfig()
     scene: SceneConfig = SceneConfig()
 
     def to_toml(self) -> str:

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
+from stereotrack.perception.dispio import colorize_disparity
 from stereotrack.sim.camera import StereoFrame, StereoRig
 
 __all__ = [
@@ -58,26 +59,6 @@ def true_disparity(frame: StereoFrame, rig: StereoRig) -> np.ndarray:
         d = rig.fx * rig.baseline / z
     d[~np.isfinite(z) | ~(z > 0)] = np.nan
     return d.astype(np.float32)
-
-
-def colorize_disparity(disparity: np.ndarray, max_disparity: float | None = None) -> np.ndarray:
-    """H×W×3 uint8 RGB colour map (turbo) of a disparity map [px]; invalid pixels are black.
-
-    Invalid = nan, inf or <= 0. Disparities are scaled linearly from 0 to ``max_disparity``
-    (default: the largest valid value of this map) onto 0..255.
-    """
-    d = np.asarray(disparity, dtype=np.float64)
-    valid = np.isfinite(d) & (d > 0)
-    top = max_disparity
-    if top is None:
-        top = float(d[valid].max()) if valid.any() else 1.0
-    if not top > 0:
-        raise ValueError("max_disparity must be positive")
-    scaled = np.zeros(d.shape, dtype=np.uint8)
-    scaled[valid] = np.clip(np.rint(d[valid] * (255.0 / top)), 0, 255).astype(np.uint8)
-    bgr = cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO)
-    bgr[~valid] = 0
-    return np.ascontiguousarray(bgr[:, :, ::-1])
 
 
 def mask_box(mask: np.ndarray | None) -> tuple[int, int, int, int] | None:

@@ -18,13 +18,19 @@ class FrameRecorder:
 
     Args:
         out_dir: the run folder. world: a rendering world (PyBullet). fps: the camera rate [Hz].
-        dump: write ``frames/`` (left/right PNGs, calib.yaml, timestamps.csv, ground_truth.csv,
-            disparity/ — the true disparity f·B/Z while perception is not stereo — and overlay/).
+        dump: write ``frames/`` (left/right PNGs, calib.yaml with the mount pose, timestamps.csv,
+            ground_truth.csv, disparity/ and overlay/).
         video: write ``video.mp4`` of the left camera with the overlay.
+        perception: the run's stereo perception stage, if any: its frames are reused (no second
+            rendering) and its disparity and detection are drawn; otherwise the frame is
+            rendered here and disparity/ holds the true disparity f·B/Z.
     """
 
-    def __init__(self, out_dir: Path, world, fps: float, *, dump: bool, video: bool) -> None:
+    def __init__(
+        self, out_dir: Path, world, fps: float, *, dump: bool, video: bool, perception=None
+    ) -> None:
         self.world = world
+        self.perception = perception if hasattr(perception, "last_frame") else None
         rig = world.rig
         self.rig = rig
         mount = rig.mount_pose_robot(world.robot.wheel_radius)
@@ -33,7 +39,9 @@ class FrameRecorder:
         self.dumper = None
         self.video = None
         if dump:
-            calib = StereoCalibration.ideal(rig.K, rig.baseline, (rig.width, rig.height))
+            calib = StereoCalibration.ideal(
+                rig.K, rig.baseline, (rig.width, rig.height), T_robot_cam=rig.mount_pose_robot(0.0)
+            )
             self.dumper = FrameDumper(out_dir / "frames", calib)
         if video:
             self.video = VideoWriter(out_dir / "video.mp4", fps, (rig.width, rig.height))
@@ -42,7 +50,8 @@ class FrameRecorder:
     def __call__(self, t: float, truth_xy: tuple, est: tuple) -> None:
         """One perception update: ``truth_xy`` the human in the robot frame [m], ``est`` the
         perceived (est_x, est_y, valid)."""
-        frame = self.world.render_stereo()
+        stage = self.perception
+        frame = stage.last_frame if stage is not None else self.world.render_stereo()
         est_x, est_y, valid = est
         estimate_px = None
         text = f"t={t:6.2f}s  no estimate"
@@ -52,17 +61,16 @@ class FrameRecorder:
             if cam[2] > 0:
                 estimate_px = tuple(self.rig.project(cam[None, :3])[0])
             text = f"t={t:6.2f}s  range {np.hypot(est_x, est_y):5.2f} m"
-        overlay = draw_overlay(
-            frame, self.rig, box=mask_box(frame.mask), estimate_px=estimate_px, text=text
-        )
+        if stage is not None:  # what stereo perception saw: its detection and disparity
+            estimate = stage.last_estimate
+            box, disparity = estimate.box, stage.pipeline.last_disparity
+            if not valid:
+                text += f" ({estimate.reason})"
+        else:  # ground truth: the human's mask and the true disparity f·B/Z
+            box, disparity = mask_box(frame.mask), true_disparity(frame, self.rig)
+        overlay = draw_overlay(frame, self.rig, box=box, estimate_px=estimate_px, text=text)
         if self.dumper is not None:
-            self.dumper.add(
-                frame,
-                self._index,
-                truth_xy,
-                overlay=overlay,
-                disparity=true_disparity(frame, self.rig),
-            )
+            self.dumper.add(frame, self._index, truth_xy, overlay=overlay, disparity=disparity)
         if self.video is not None:
             self.video.write(overlay)
         self._index += 1

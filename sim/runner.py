@@ -21,8 +21,10 @@ from typing import Any, TextIO
 import numpy as np
 
 from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.follower import HOLD, SEARCH, TRACK, TargetFollower
 from stereotrack.control.fuzzy import FuzzyController, load_fis, shipped_fis_path
 from stereotrack.control.pd import SpeedController
+from stereotrack.control.robot import Odometry
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 
 from . import metrics
@@ -33,13 +35,14 @@ from .world import ModelWorld, World
 COLUMNS = (
     "t", "robot_x", "robot_y", "robot_theta", "v", "omega", "v_ref", "omega_ref",
     "tau_r", "tau_l", "target_x", "target_y", "est_x", "est_y", "est_valid", "e_d", "e_phi",
-    "true_x", "true_y", "e_d_true", "e_phi_true", "slip",
+    "true_x", "true_y", "e_d_true", "e_phi_true", "slip", "mode",
 )  # fmt: skip
 """trajectory.csv columns. World frame for robot_* and target_*; est_* in the robot frame
 (REP-103), true_x/true_y the ground truth they estimate; e_d/e_phi are what the controllers saw
 (eq. 15–16, e_phi positive to the right), *_true the same errors from ground truth (the metrics
 use those); slip the axle midpoint's lateral velocity [m/s] (eq. 5 residual, 0 in the model
-world)."""
+world); mode what the high-level loop did: 0 track, 1 hold the last estimate, 2 search."""
+MODE_CODES = {TRACK: 0, HOLD: 1, SEARCH: 2}
 
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 _FLUSH_ROWS = 1024
@@ -78,7 +81,7 @@ def make_world(cfg: ScenarioConfig) -> World:
     )
 
 
-def make_perception(cfg: ScenarioConfig, rng: np.random.Generator):
+def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World):
     """The perception stage named by ``cfg.perception``, with its own generator."""
     if cfg.perception == "ideal":
         return IdealPerception()
@@ -87,10 +90,13 @@ def make_perception(cfg: ScenarioConfig, rng: np.random.Generator):
             cfg.camera.focal_px, cfg.camera.baseline, cfg.noise.sigma_d, cfg.noise.sigma_u
         )
         return NoisyPerception(model, rng)
-    raise ConfigError(
-        f"perception: {cfg.perception!r} is not available yet (stereo perception is a planned "
-        "issue); use --perception ideal or noisy"
-    )
+    if not hasattr(world, "render_stereo"):
+        raise ConfigError(
+            f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"
+        )
+    from .stereo_stage import StereoPerception
+
+    return StereoPerception(world, cfg.stereo.pipeline(cfg.noise.sigma_d))
 
 
 @dataclass
@@ -99,8 +105,7 @@ class Parts:
 
     world: World
     perception: Any
-    distance: FuzzyController
-    angle: FuzzyController
+    follower: TargetFollower
     speed: SpeedController
 
 
@@ -116,13 +121,22 @@ def build(cfg: ScenarioConfig) -> Parts:
         period=1.0 / cfg.rates.control,
         torque_limit=cfg.controller.torque_limit,
     )
-    return Parts(
-        world=make_world(cfg),
-        perception=make_perception(cfg, perception_rng),
-        distance=load_controller(cfg.controller.distance_fis, "distance_fis"),
-        angle=load_controller(cfg.controller.angle_fis, "angle_fis"),
-        speed=speed,
+    c = cfg.controller
+    follower = TargetFollower(
+        load_controller(c.distance_fis, "distance_fis"),
+        load_controller(c.angle_fis, "angle_fis"),
+        c.d_d,
+        c.phi_d,
+        c.hold_time,
+        c.search_rate,
     )
+    world = make_world(cfg)
+    try:
+        perception = make_perception(cfg, perception_rng, world)
+    except Exception:
+        world.close()
+        raise
+    return Parts(world=world, perception=perception, follower=follower, speed=speed)
 
 
 class CsvStream:
@@ -136,7 +150,8 @@ class CsvStream:
     def __init__(self, path: Path) -> None:
         self._f: TextIO = open(path, "w", newline="\n", encoding="ascii")
         self._f.write(",".join(COLUMNS) + "\n")
-        self._row = ",".join("%d" if c == "est_valid" else "%.12g" for c in COLUMNS) + "\n"
+        ints = ("est_valid", "mode")
+        self._row = ",".join("%d" if c in ints else "%.12g" for c in COLUMNS) + "\n"
 
     def write(self, rows: list[tuple]) -> None:
         """Rows of floats (and the int ``est_valid``), in COLUMNS order."""
@@ -221,10 +236,9 @@ def run(
     summary.json there (plots are :mod:`.plots`' job).
 
     Per control step: read the robot's pose and encoder rates; at the perception rate, perceive
-    the human (robot frame) and, from a valid estimate, compute e_d, e_φ (eq. 15–16) and the
-    fuzzy references v_ref, ω_ref (eq. 17–18); then the PD law (eq. 19–20) gives the torques,
-    held over the physics substeps. Without a valid estimate the last one is held for
-    ``hold`` seconds, after which the robot is told to stand still; NaN never reaches a torque.
+    the human (robot frame) and let the :class:`TargetFollower` turn it into v_ref, ω_ref
+    (eq. 15–18; without a valid estimate: hold, then search); then the PD law (eq. 19–20) gives
+    the torques, held over the physics substeps. NaN never reaches a torque.
     Ctrl-C stops the loop cleanly: what ran is kept and the summary says ``interrupted``.
 
     ``observers`` (e.g. :class:`.recording.FrameRecorder`) are called at every perception
@@ -232,14 +246,13 @@ def run(
     watch, they do not steer.
     """
     parts = parts or build(cfg)
-    world, perceive, flc_d, flc_a, pd = (
-        parts.world, parts.perception, parts.distance, parts.angle, parts.speed,
-    )  # fmt: skip
+    world, perceive, follower, pd = parts.world, parts.perception, parts.follower, parts.speed
     rates = cfg.rates
+    odometry = Odometry(cfg.robot.params())
+    dt = 1.0 / rates.control
     n_steps = max(1, round(cfg.duration * rates.control))
     every, substeps = rates.perception_every, rates.substeps
     d_d, phi_d = cfg.controller.d_d, cfg.controller.phi_d
-    hold = 0.5  # s an old estimate stays in use while the target is not seen
     r = cfg.robot.wheel_radius
     k_omega = cfg.robot.wheel_radius / (2.0 * cfg.robot.half_axle)
 
@@ -255,7 +268,7 @@ def run(
     est_x = est_y = e_d = e_phi = math.nan
     v_ref = omega_ref = 0.0
     valid = False
-    last_seen = -math.inf
+    mode = MODE_CODES[follower.mode]
     # bound methods hoisted out of the loop: it runs ~10⁴ times per simulated minute
     robot_pose, wheel_rates, target_position, lateral_slip = (
         world.robot_pose, world.wheel_rates, world.target_position, world.lateral_slip,
@@ -271,27 +284,24 @@ def run(
             x, y, th = robot_pose()
             phi_r, phi_l = wheel_rates()
             v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            odom = (odometry.x, odometry.y, odometry.theta)
             tx, ty = target_position()
             xr, yr = to_robot_frame(tx, ty, x, y, th)
             if k % every == 0:
                 est_x, est_y, valid = perceive(xr, yr)
                 for observe in observers:
                     observe(t, (xr, yr), (est_x, est_y, valid))
-                if valid:
-                    last_seen = t
-                    e_d, e_phi = tracking_errors(est_x, est_y, d_d, phi_d)
-                    v_ref, omega_ref = flc_d(e_d), flc_a(e_phi)
-                elif t - last_seen > hold:
-                    e_d = e_phi = math.nan
-                    v_ref = omega_ref = 0.0
+                v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom)
+                e_d, e_phi, mode = follower.e_d, follower.e_phi, MODE_CODES[follower.mode]
             tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
             e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
             append(
                 (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip())
+                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip(), mode)
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)
+            odometry.update(*wheel_rates(), dt)
             if len(rows) == _FLUSH_ROWS:
                 blocks.append(_flush(rows, stream))
                 rows.clear()

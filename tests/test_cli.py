@@ -38,8 +38,13 @@ def read_csv(path):
 @pytest.mark.parametrize("world", ["model", "pybullet"])
 @pytest.mark.parametrize("name", scenario_names())
 def test_every_shipped_scenario_runs(name, world, tmp_path):
+    from stereotrack.sim.config import load_scenario
+
     out = tmp_path / name
-    assert run_cli("run", name, "--world", world, "--duration", 3, "--out", out) == 0
+    extra = []
+    if world == "model" and load_scenario(name).perception == "stereo":
+        extra = ["--perception", "noisy"]  # the model world renders nothing
+    assert run_cli("run", name, "--world", world, "--duration", 3, "--out", out, *extra) == 0
     header, data = read_csv(out / "trajectory.csv")
     assert set(REQUIRED_COLUMNS) <= set(header)
     assert len(data) == 3 * 120 and not any(cell == "" for cell in header)

@@ -1,0 +1,205 @@
+"""Recorded stereo datasets (CONTRACT's layout) and processing them offline.
+
+```
+DATASET/
+  calib.yaml          stereo calibration (or pass --calib)
+  left/000000.png …   left images (any OpenCV-readable format; sorted by name)
+  right/000000.png …  right images, same names
+  timestamps.csv      optional: frame,t
+  ground_truth.csv    optional: frame,t,target_x,target_y (robot frame, metres)
+```
+
+:func:`process_dataset` runs the perception pipeline over every pair and streams one CSV row
+per frame. A bad frame (missing partner, unreadable or truncated image, size mismatch) becomes a
+row with ``valid = 0`` and the reason; with ``strict`` the first one raises
+:class:`DatasetError` instead.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .calib import Rectifier, StereoCalibration, load_calibration
+from .pipeline import PipelineConfig, StereoPipeline
+
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
+OUTPUT_COLUMNS = (
+    "frame", "t", "est_x", "est_y", "range", "bearing", "valid", "reason", "n_pixels",
+    "sigma_range", "surface_x", "surface_y", "disparity", "detector",
+)  # fmt: skip
+"""process output: estimates in the robot frame [m], bearing [rad, REP-103 left-positive];
+err_x, err_y (estimate − ground truth) follow when the dataset has ground truth."""
+
+
+class DatasetError(ValueError):
+    """A dataset problem, as one line naming the file and what is wrong."""
+
+
+@dataclass(frozen=True)
+class FramePair:
+    index: int
+    name: str
+    left: Path | None
+    right: Path | None
+
+
+def _images(folder: Path) -> dict[str, Path]:
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES}
+
+
+def _read_table(path: Path, columns: tuple[str, ...]) -> dict[int, tuple[float, ...]]:
+    """A CSV with a header naming at least ``columns`` (first is the int frame index)."""
+    if not path.is_file():
+        return {}
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in columns if c not in (reader.fieldnames or [])]
+        if missing:
+            raise DatasetError(f"{path}: missing column(s) {', '.join(missing)}")
+        out: dict[int, tuple[float, ...]] = {}
+        for line, row in enumerate(reader, start=2):
+            try:
+                out[int(row[columns[0]])] = tuple(float(row[c]) for c in columns[1:])
+            except (TypeError, ValueError):
+                raise DatasetError(f"{path}: line {line}: not a number") from None
+    return out
+
+
+class Dataset:
+    """A recorded stereo dataset folder (see the module doc)."""
+
+    def __init__(self, root: str | Path, calib: str | Path | None = None) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DatasetError(f"{self.root}: no such dataset folder")
+        left, right = _images(self.root / "left"), _images(self.root / "right")
+        if not left and not right:
+            raise DatasetError(f"{self.root}: no images in left/ and right/")
+        names = sorted(set(left) | set(right))
+        self.pairs = [FramePair(i, n, left.get(n), right.get(n)) for i, n in enumerate(names)]
+        calib_path = Path(calib) if calib is not None else self.root / "calib.yaml"
+        if calib is None and not calib_path.exists():
+            calib_path = self.root
+        self.calib: StereoCalibration = load_calibration(calib_path)
+        self.timestamps = {k: v[0] for k, v in _read_table(
+            self.root / "timestamps.csv", ("frame", "t")).items()}  # fmt: skip
+        self.ground_truth = _read_table(
+            self.root / "ground_truth.csv", ("frame", "t", "target_x", "target_y")
+        )
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def frame_index(self, pair: FramePair) -> int:
+        """The frame number: the image name if it is a number, else the position."""
+        return int(pair.name) if pair.name.isdigit() else pair.index
+
+    def load(self, pair: FramePair) -> tuple[np.ndarray, np.ndarray]:
+        """Both images as RGB uint8; DatasetError with the reason for a bad frame."""
+        if pair.left is None or pair.right is None:
+            side = "left" if pair.left is None else "right"
+            raise DatasetError(f"frame {pair.name}: missing {side} image")
+        images = []
+        for path in (pair.left, pair.right):
+            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise DatasetError(f"{path}: unreadable or truncated image")
+            images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+        left, right = images
+        if left.shape != right.shape:
+            raise DatasetError(
+                f"frame {pair.name}: size mismatch (left {left.shape[1]}x{left.shape[0]}, "
+                f"right {right.shape[1]}x{right.shape[0]})"
+            )
+        w, h = self.calib.image_size
+        if (left.shape[1], left.shape[0]) != (w, h):
+            raise DatasetError(
+                f"frame {pair.name}: image size {left.shape[1]}x{left.shape[0]} contradicts "
+                f"the calibration's {w}x{h}"
+            )
+        return left, right
+
+
+CAMERA_AT_ORIGIN = np.array(
+    [[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+"""The mount pose assumed when a dataset records none: the camera at the robot's origin,
+looking along x (its X axis to the robot's right, Y down)."""
+
+
+def pipeline_for(rectifier: Rectifier, calib: StereoCalibration, cfg: PipelineConfig):
+    """A pipeline on a calibration's rectified geometry, through its recorded mount pose
+    (``T_robot_cam``, footprint frame) or :data:`CAMERA_AT_ORIGIN`."""
+    T = calib.T_robot_cam if calib.T_robot_cam is not None else CAMERA_AT_ORIGIN
+    K = np.array([[rectifier.focal_px, 0, rectifier.cx], [0, rectifier.focal_px, rectifier.cy],
+                  [0, 0, 1.0]])  # fmt: skip
+    return StereoPipeline(K, rectifier.baseline, T, cfg, doffs=rectifier.doffs)
+
+
+def process_dataset(
+    dataset: Dataset,
+    cfg: PipelineConfig,
+    out_csv: Path,
+    *,
+    strict: bool = False,
+    progress: Callable[[Iterator], Iterator] | None = None,
+) -> dict[str, int]:
+    """Estimate the target in every frame pair; stream rows to ``out_csv``.
+
+    Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read).
+    """
+    rectifier = Rectifier(dataset.calib)
+    pipeline = pipeline_for(rectifier, dataset.calib, cfg)
+    has_gt = bool(dataset.ground_truth)
+    columns = OUTPUT_COLUMNS + (("err_x", "err_y") if has_gt else ())
+    counts = {"frames": 0, "valid": 0, "bad": 0}
+    pairs = dataset.pairs if progress is None else progress(dataset.pairs)
+    with open(out_csv, "w", newline="\n", encoding="utf-8") as f:
+        f.write(",".join(columns) + "\n")
+        for pair in pairs:
+            frame = dataset.frame_index(pair)
+            t = dataset.timestamps.get(frame, math.nan)
+            counts["frames"] += 1
+            try:
+                left, right = dataset.load(pair)
+            except DatasetError as exc:
+                if strict:
+                    raise
+                counts["bad"] += 1
+                pipeline.reset()
+                reason = str(exc).replace(",", ";")
+                cells = [str(frame), _g(t), *["nan"] * 4, "0", reason, "0",
+                         *["nan"] * 4, ""]  # fmt: skip
+                f.write(",".join(cells + (["nan", "nan"] if has_gt else [])) + "\n")
+                f.flush()
+                continue
+            left, right = rectifier.rectify(left, right)
+            est = pipeline.process(left, right)
+            counts["valid"] += int(est.valid)
+            cells = [
+                str(frame), _g(t), _g(est.x), _g(est.y), _g(est.range), _g(est.bearing),
+                str(int(est.valid)), est.reason, str(est.n_pixels), _g(est.sigma_range),
+                _g(est.surface_x), _g(est.surface_y), _g(est.disparity), est.detector,
+            ]  # fmt: skip
+            if has_gt:
+                gt = dataset.ground_truth.get(frame)
+                if gt is None:
+                    cells += ["nan", "nan"]
+                else:
+                    cells += [_g(est.x - gt[1]), _g(est.y - gt[2])]
+            f.write(",".join(cells) + "\n")
+            f.flush()
+    return counts
+
+
+def _g(x: float) -> str:
+    return f"{x:.12g}"

@@ -1,0 +1,181 @@
+"""Target detectors behind one interface: which pixels of the left image are the human.
+
+* ``color`` — an HSV blob of the shipped proxy's hue (saturated orange, hue ≈ 15°).
+* ``depth`` — the nearest upright cluster standing on the ground plane, from the disparity alone:
+  it works for any target, whatever its colour.
+* ``oracle`` — the ground-truth segmentation mask; for measuring pure stereo error (outputs say
+  ``oracle`` wherever it was used).
+
+A detector returns a :class:`Detection` (a boolean mask over the left image and its bounding
+box) or None.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Pixels of the target in the left image: ``mask`` (H×W bool), ``box`` = (x0, y0, x1, y1)
+    inclusive pixel indices, ``detector`` the name of who found it."""
+
+    mask: np.ndarray
+    box: tuple[int, int, int, int]
+    detector: str
+
+    @property
+    def n_pixels(self) -> int:
+        return int(np.count_nonzero(self.mask))
+
+
+def _detection(mask: np.ndarray, name: str) -> Detection | None:
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        return None
+    return Detection(mask, (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())), name)
+
+
+class Detector(Protocol):
+    name: str
+
+    def detect(
+        self,
+        left_rgb: np.ndarray,
+        disparity: np.ndarray,
+        points: np.ndarray | None,
+        truth_mask: np.ndarray | None = None,
+    ) -> Detection | None:
+        """``disparity`` H×W float32 (NaN invalid); ``points`` H×W×3 robot-frame points [m] of
+        the valid disparities (NaN elsewhere) or None; ``truth_mask`` for the oracle."""
+        ...
+
+
+class ColorDetector:
+    """The largest blob of the target's hue: H within ±``hue_tol`` of ``hue`` (degrees), with
+    saturation ≥ ``min_sat`` and value ≥ ``min_val`` (0–255), closed morphologically."""
+
+    name = "color"
+
+    def __init__(
+        self,
+        hue: float = 15.0,
+        hue_tol: float = 12.0,
+        min_sat: int = 120,
+        min_val: int = 50,
+        min_area: int = 30,
+    ) -> None:
+        self.hue, self.hue_tol, self.min_sat, self.min_val = hue, hue_tol, min_sat, min_val
+        self.min_area = min_area
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+    def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
+        hsv = cv2.cvtColor(left_rgb, cv2.COLOR_RGB2HSV)
+        h = hsv[..., 0].astype(np.int16) * 2  # OpenCV hue is degrees / 2
+        dh = np.abs((h - round(self.hue) + 180) % 360 - 180)
+        mask = (dh <= self.hue_tol) & (hsv[..., 1] >= self.min_sat) & (hsv[..., 2] >= self.min_val)
+        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, self._kernel)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            return None
+        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[best, cv2.CC_STAT_AREA] < self.min_area:
+            return None
+        return _detection(labels == best, self.name)
+
+
+class DepthDetector:
+    """The nearest upright cluster above the ground plane.
+
+    Robot-frame points (from the disparity) between ``min_height`` and ``max_height`` above the
+    floor are binned on a floor grid of ``cell`` metres; 8-connected occupied cells form
+    clusters; a cluster counts if its points span at least ``min_extent`` vertically (a person,
+    not a box on the floor) and hold ``min_points`` points. The nearest such cluster's pixels are
+    the detection.
+    """
+
+    name = "depth"
+
+    def __init__(
+        self,
+        cell: float = 0.1,
+        min_height: float = 0.15,
+        max_height: float = 2.5,
+        min_extent: float = 0.8,
+        min_points: int = 150,
+        max_range: float = 12.0,
+    ) -> None:
+        self.cell, self.min_height, self.max_height = cell, min_height, max_height
+        self.min_extent, self.min_points, self.max_range = min_extent, min_points, max_range
+
+    def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
+        if points is None:
+            return None
+        x, y, z = points[..., 0], points[..., 1], points[..., 2]
+        keep = (
+            np.isfinite(z)
+            & (z > self.min_height)
+            & (z < self.max_height)
+            & (x > 0)
+            & (x < self.max_range)
+        )
+        if np.count_nonzero(keep) < self.min_points:
+            return None
+        n_cells = int(np.ceil(2 * self.max_range / self.cell))
+        ix = np.floor(x[keep] / self.cell).astype(np.int64)
+        iy = np.floor((y[keep] + self.max_range) / self.cell).astype(np.int64)
+        inside = (ix >= 0) & (ix < n_cells) & (iy >= 0) & (iy < n_cells)
+        grid = np.zeros((n_cells, n_cells), np.uint8)
+        grid[ix[inside], iy[inside]] = 1
+        n, labels = cv2.connectedComponents(grid, connectivity=8)
+        if n <= 1:
+            return None
+        pixel_label = np.zeros(x.shape, np.int32)
+        rows, cols = np.nonzero(keep)
+        pixel_label[rows[inside], cols[inside]] = labels[ix[inside], iy[inside]]
+        best, best_range = 0, np.inf
+        for label in range(1, n):
+            sel = pixel_label == label
+            count = int(np.count_nonzero(sel))
+            if count < self.min_points:
+                continue
+            zs = z[sel]
+            if np.percentile(zs, 98) - np.percentile(zs, 2) < self.min_extent:
+                continue
+            rng = float(np.median(np.hypot(x[sel], y[sel])))
+            if rng < best_range:
+                best, best_range = label, rng
+        if best == 0:
+            return None
+        return _detection(pixel_label == best, self.name)
+
+
+class OracleDetector:
+    """The ground-truth mask of the human (simulation only): measures pure stereo error."""
+
+    name = "oracle"
+
+    def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
+        if truth_mask is None:
+            raise ValueError(
+                "detector 'oracle' needs a ground-truth mask (simulated runs only; a recorded "
+                "dataset has none)"
+            )
+        return _detection(np.asarray(truth_mask, dtype=bool), self.name)
+
+
+DETECTORS = {"color": ColorDetector, "depth": DepthDetector, "oracle": OracleDetector}
+
+
+def make_detector(name: str) -> Detector:
+    """A detector by name (``color``, ``depth``, ``oracle``)."""
+    try:
+        return DETECTORS[name]()
+    except KeyError:
+        raise ValueError(
+            f"unknown detector {name!r} (choose from {', '.join(sorted(DETECTORS))})"
+        ) from None

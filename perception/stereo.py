@@ -1,0 +1,565 @@
+"""Dense disparity from a rectified stereo pair, and region-level sub-pixel refinement.
+
+Conventions: images are rectified, row-aligned, uint8; a point at column ``x`` of the left image
+appears at column ``x - d`` of the right one, ``d >= 0`` its disparity **in pixels**. Disparity
+maps are float32 H×W with ``NaN`` where there is no (trustworthy) match.
+
+:class:`DisparityMatcher` wraps OpenCV's ``StereoBM``/``StereoSGBM`` with three additions:
+
+* **Full field of view.** OpenCV gives no disparity in the leftmost ``min_disparity +
+  num_disparities`` columns (their candidate range runs off the right image). Both images are
+  padded on the left with that many *replicated* border columns before matching and the result
+  is cropped, so every column can get a disparity. A disparity whose match ``x - d`` lands in
+  the padding (more than ½ px left of the right image's first pixel centre) is not a match and
+  is set to NaN: a target at the left border at range Z needs its match f·B/Z px further left,
+  which for near targets does not exist. Replication was chosen over black by measurement
+  (``tests/test_stereo.py``): both give the same accurate values where the match exists, but
+  black padding makes an artificial edge at column 0 that SGBM matches — wrong values on up to
+  25 % of the no-match pixels against ≤ 1.4 % with replication (before the geometric check,
+  which removes them). StereoBM also leaves a ``block_size // 2`` border invalid on the other
+  three sides; for BM those are padded the same way. On Motorcycle the padding adds ~4.6 points
+  of density (the left 64 columns, 57 % dense, with fewer bad pixels than the interior).
+* **Speckle filtering after cropping** (``cv2.filterSpeckles`` on the visible image only, with
+  ``speckle_range`` in pixels for both kinds), so padding columns never join a speckle.
+* **ROI matching.** ``compute(..., roi=box)`` matches only a band around the box and returns
+  NaN elsewhere. BM is local, and with its default margins its ROI result equals the full-frame
+  result bit for bit (only a speckle component crossing the band edge could differ). SGBM
+  aggregates matching costs along 1-D paths through the whole image, so a band cannot
+  reproduce it exactly; with the default margins ≥ 99 % of ROI pixels agree within 1/16 px
+  (measured ≥ 99.8 % on Motorcycle at 320×240, mostly bit-identical).
+
+The matcher object is created once per :class:`DisparityMatcher`; like OpenCV's, it is not
+thread-safe (use one per thread).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NoReturn
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "REFINE_FAILED_SIGMA",
+    "DisparityMatcher",
+    "MatcherConfig",
+    "refine_disparity",
+    "to_gray",
+]
+
+_DISP_SCALE = 16  # OpenCV's fixed-point disparity scale (1/16 px)
+_SGBM_MODES = {
+    "sgbm": cv2.StereoSGBM_MODE_SGBM,
+    "hh": cv2.StereoSGBM_MODE_HH,
+    "3way": cv2.StereoSGBM_MODE_SGBM_3WAY,
+}
+# refine_disparity: returned sigma [px] when the Gauss–Newton refinement fails, and the fewest
+# usable pixels it accepts.
+REFINE_FAILED_SIGMA = 1.0
+_MIN_PIXELS = 20
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class MatcherConfig:
+    """Parameters of :class:`DisparityMatcher` (OpenCV StereoBM / StereoSGBM).
+
+    Attributes:
+        kind: ``"bm"`` (block matching, fast, sparser) or ``"sgbm"`` (semi-global).
+        num_disparities: size of the disparity search range [px], a positive multiple of 16.
+        min_disparity: smallest disparity searched [px]; the range is
+            ``[min_disparity, min_disparity + num_disparities)``.
+        block_size: matching window side [px], odd (BM: 5…255).
+        p1, p2: SGBM smoothness penalties for a ±1 px / larger disparity change between
+            neighbours; ``None`` → 8·channels·block² and 32·channels·block² (channels of the
+            images passed to ``compute``).
+        uniqueness: margin [%] by which the best cost must beat the second best.
+        speckle_window: largest speckle [pixels] removed (0 disables speckle filtering).
+        speckle_range: largest disparity step [px] inside one connected component.
+        texture_threshold: BM only, minimum window texture (sum of |prefiltered| values).
+        pre_filter_cap: clip value of the prefiltered (x-Sobel) image, 1…63 (SGBM uses at
+            least 15).
+        lr_check: largest left–right consistency difference [px] (OpenCV's disp12MaxDiff);
+            -1 disables the check for BM. OpenCV's SGBM always checks, with a tolerance of at
+            least 1 px (it clamps values < 1 to 1).
+        mode: SGBM path set: ``"sgbm"`` (5 directions, one pass), ``"hh"`` (8 directions, full
+            two-pass) or ``"3way"`` (OpenCV's fast 3-way variant). Ignored by BM.
+        roi_margin: margin [px] of the band matched around a ROI (the band always extends
+            ``num_disparities`` further left, for the candidates). ``None``: BM 16 px, plus
+            ``num_disparities`` columns either side when ``lr_check >= 0`` (bit-exact); SGBM
+            32 px ("sgbm" mode: block_size//2 + 1 below the box), "3way" 48 px left and right
+            over the full image height.
+    """
+
+    kind: Literal["bm", "sgbm"] = "sgbm"
+    num_disparities: int = 64
+    min_disparity: int = 0
+    block_size: int = 5
+    p1: int | None = None
+    p2: int | None = None
+    uniqueness: int = 10
+    speckle_window: int = 100
+    speckle_range: int = 2
+    texture_threshold: int = 10
+    pre_filter_cap: int = 31
+    lr_check: int = 1
+    mode: Literal["sgbm", "hh", "3way"] = "sgbm"
+    roi_margin: int | None = None
+
+    def __post_init__(self) -> None:
+        def fail(field: str, what: str) -> NoReturn:
+            value = getattr(self, field)
+            raise ValueError(f"matcher.{field}: {what}, got {value!r}")
+
+        if self.kind not in ("bm", "sgbm"):
+            fail("kind", "must be 'bm' or 'sgbm'")
+        if self.mode not in _SGBM_MODES:
+            fail("mode", "must be 'sgbm', 'hh' or '3way'")
+        ints = (
+            "num_disparities",
+            "min_disparity",
+            "block_size",
+            "uniqueness",
+            "speckle_window",
+            "speckle_range",
+            "texture_threshold",
+            "pre_filter_cap",
+            "lr_check",
+        )
+        for field in ints:
+            if not _is_int(getattr(self, field)):
+                fail(field, "must be an integer")
+        for field in ("p1", "p2", "roi_margin"):
+            value = getattr(self, field)
+            if value is not None and (not _is_int(value) or value < 0):
+                fail(field, "must be None or an integer >= 0")
+        if self.num_disparities <= 0 or self.num_disparities % 16:
+            fail("num_disparities", "must be a positive multiple of 16")
+        if self.block_size % 2 == 0 or self.block_size < 1:
+            fail("block_size", "must be a positive odd integer")
+        if self.kind == "bm" and not 5 <= self.block_size <= 255:
+            fail("block_size", "must be between 5 and 255 for kind='bm'")
+        if self.p1 is not None and self.p2 is not None and self.p2 <= self.p1:
+            fail("p2", f"must be greater than p1 ({self.p1})")
+        if not 0 <= self.uniqueness <= 100:
+            fail("uniqueness", "must be between 0 and 100 [%]")
+        if self.speckle_window < 0:
+            fail("speckle_window", "must be >= 0")
+        if self.speckle_range < 0:
+            fail("speckle_range", "must be >= 0")
+        if self.texture_threshold < 0:
+            fail("texture_threshold", "must be >= 0")
+        if not 1 <= self.pre_filter_cap <= 63:
+            fail("pre_filter_cap", "must be between 1 and 63")
+        if self.lr_check < -1:
+            fail("lr_check", "must be >= 0, or -1 to disable the left-right check")
+
+    @property
+    def max_disparity(self) -> int:
+        """One past the largest disparity searched [px]."""
+        return self.min_disparity + self.num_disparities
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """An RGB (H×W×3) or RGBA (H×W×4) uint8 image as uint8 H×W grey (BT.601 luma).
+
+    A uint8 H×W image is returned unchanged. Channel order is RGB, as from PyBullet,
+    scikit-image and matplotlib (not OpenCV's BGR).
+    """
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        raise ValueError(f"image: expected uint8, got {a.dtype}")
+    if a.ndim == 2:
+        return a
+    if a.ndim == 3 and a.shape[2] == 3:
+        return cv2.cvtColor(a, cv2.COLOR_RGB2GRAY)
+    if a.ndim == 3 and a.shape[2] == 4:
+        return cv2.cvtColor(a, cv2.COLOR_RGBA2GRAY)
+    if a.ndim == 3 and a.shape[2] == 1:
+        return np.ascontiguousarray(a[:, :, 0])
+    raise ValueError(f"image: expected H×W, H×W×3 or H×W×4, got shape {a.shape}")
+
+
+def _band(img: np.ndarray, x_start: int, x_end: int, y_start: int, y_end: int) -> np.ndarray:
+    """``img[y_start:y_end, x_start:x_end]`` with out-of-image parts filled by edge replication."""
+    h, w = img.shape[:2]
+    xs, xe = max(x_start, 0), min(x_end, w)
+    ys, ye = max(y_start, 0), min(y_end, h)
+    inner = img[ys:ye, xs:xe]
+    pads = (ys - y_start, y_end - ye, xs - x_start, x_end - xe)
+    if not any(pads):
+        return np.ascontiguousarray(inner)
+    return cv2.copyMakeBorder(inner, *pads, cv2.BORDER_REPLICATE)
+
+
+class DisparityMatcher:
+    """Dense disparity [px] of a rectified pair over the full field of view (see module doc).
+
+    BM runs with OpenCV's x-Sobel prefilter (on Motorcycle, block 9: bad-2.0 4.7 % against
+    6.0 % with the default normalised-response prefilter, at 85 % density either way).
+    """
+
+    def __init__(self, cfg: MatcherConfig) -> None:
+        if not isinstance(cfg, MatcherConfig):
+            raise TypeError(f"cfg: expected a MatcherConfig, got {type(cfg).__name__}")
+        self.cfg = cfg
+        c = cfg
+        # OpenCV's own speckle filter is off: speckles are removed after cropping the padding.
+        if c.kind == "bm":
+            m = cv2.StereoBM_create(c.num_disparities, c.block_size)
+            m.setMinDisparity(c.min_disparity)
+            m.setTextureThreshold(c.texture_threshold)
+            m.setPreFilterCap(c.pre_filter_cap)
+            m.setPreFilterType(cv2.StereoBM_PREFILTER_XSOBEL)
+            self._side = c.block_size // 2 + 1  # BM's invalid border (+1 for the x-Sobel)
+        else:
+            m = cv2.StereoSGBM_create(
+                minDisparity=c.min_disparity,
+                numDisparities=c.num_disparities,
+                blockSize=c.block_size,
+                preFilterCap=c.pre_filter_cap,
+                mode=_SGBM_MODES[c.mode],
+            )
+            self._side = 0
+        m.setUniquenessRatio(c.uniqueness)
+        m.setDisp12MaxDiff(c.lr_check)
+        m.setSpeckleWindowSize(0)
+        self._matcher = m
+        self._channels = 0  # channel count the SGBM penalties are currently set for
+        # columns of padding on the left / right so that every column has its full search range
+        self._pad_left = max(c.max_disparity, 0)
+        self._pad_right = max(-c.min_disparity, 0)
+        self._roi_margins = self._margins(c)
+
+    @staticmethod
+    def _margins(c: MatcherConfig) -> tuple[int, int, int | None, int | None]:
+        """ROI band margins (left, right, top, bottom) [px]; ``None`` = to the image edge.
+
+        BM is local: 16 px (window, prefilter) plus, with the left-right check on,
+        ``num_disparities`` columns either side make it bit-exact (only a speckle component
+        that crosses the band edge could still differ). SGBM margins were measured on
+        Motorcycle (320×240, 80×150 boxes) for ≥ 99 % agreement within 1/16 px; its "sgbm"
+        mode aggregates nothing from below a pixel, so its bottom margin is the window
+        half-height. OpenCV's 3-way mode depends on the rows below and on the image height,
+        so it is always matched over the full height.
+        """
+        half = c.block_size // 2 + 1
+        if c.kind == "bm":
+            m = 16 if c.roi_margin is None else c.roi_margin
+            # the left-right check compares with the right image's best match, which competes
+            # with left pixels up to num_disparities columns to either side
+            mx = m + (c.num_disparities if c.lr_check >= 0 else 0)
+            return (mx, mx, m, m)
+        if c.mode == "3way":
+            m = 48 if c.roi_margin is None else c.roi_margin
+            return (m, m, None, None)
+        m = 32 if c.roi_margin is None else c.roi_margin
+        return (m, m, m, min(m, half) if c.mode == "sgbm" else m)
+
+    def _set_channels(self, channels: int) -> None:
+        if self.cfg.kind == "bm" or channels == self._channels:
+            return
+        b2 = self.cfg.block_size**2
+        p1 = self.cfg.p1 if self.cfg.p1 is not None else 8 * channels * b2
+        p2 = self.cfg.p2 if self.cfg.p2 is not None else 32 * channels * b2
+        self._matcher.setP1(p1)
+        self._matcher.setP2(max(p2, p1 + 1))
+        self._channels = channels
+
+    def _check(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        left, right = np.asarray(left), np.asarray(right)
+        for name, a in (("left", left), ("right", right)):
+            if a.dtype != np.uint8:
+                raise ValueError(f"{name}: expected a uint8 image, got {a.dtype}")
+            if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3)):
+                raise ValueError(f"{name}: expected H×W (or H×W×3 RGB), got shape {a.shape}")
+        if left.shape != right.shape:
+            raise ValueError(f"right: shape {right.shape} differs from left {left.shape}")
+        if left.ndim == 3 and (left.shape[2] == 1 or self.cfg.kind == "bm"):
+            left, right = to_gray(left), to_gray(right)
+        return left, right
+
+    def compute(
+        self,
+        left_gray: np.ndarray,
+        right_gray: np.ndarray,
+        roi: tuple[int, int, int, int] | None = None,
+    ) -> np.ndarray:
+        """Disparity [px] of a rectified pair, float32 H×W, NaN = invalid.
+
+        Args:
+            left_gray, right_gray: rectified uint8 H×W images (H×W×3 RGB also accepted: SGBM then
+                matches in colour, BM converts to grey).
+            roi: ``(x0, y0, x1, y1)`` inclusive pixel box of the left image; only a band around it
+                is matched and everything outside the box is NaN. The box is clipped to the
+                image; an empty box gives an all-NaN map.
+        """
+        left, right = self._check(left_gray, right_gray)
+        h, w = left.shape[:2]
+        self._set_channels(1 if left.ndim == 2 else 3)
+        c, side = self.cfg, self._side
+        out = np.full((h, w), np.nan, np.float32)
+        lpad, rpad = self._pad_left + side, self._pad_right + side
+        if roi is None:
+            box = (0, 0, w - 1, h - 1)
+            # the band matched (the padded image), in original-image coordinates
+            bx0, by0, bx1, by1 = -lpad, -side, w + rpad, h + side
+        else:
+            if len(roi) != 4 or not all(_is_int(v) for v in roi):
+                raise ValueError(f"roi: expected four integers (x0, y0, x1, y1), got {roi!r}")
+            x0, y0 = max(int(roi[0]), 0), max(int(roi[1]), 0)
+            x1, y1 = min(int(roi[2]), w - 1), min(int(roi[3]), h - 1)
+            if x1 < x0 or y1 < y0:
+                return out
+            box = (x0, y0, x1, y1)
+            ml, mr, mt, mb = self._roi_margins
+            bx0 = max(x0 - ml, 0) - lpad
+            bx1 = min(x1 + 1 + mr, w) + rpad
+            by0 = (max(y0 - mt, 0) if mt is not None else 0) - side
+            by1 = (min(y1 + 1 + mb, h) if mb is not None else h) + side
+        lb = _band(left, bx0, bx1, by0, by1)
+        rb = _band(right, bx0, bx1, by0, by1)
+        raw = self._matcher.compute(lb, rb)
+        # the part of the band inside the image (the padding cropped off)
+        vx0, vx1, vy0, vy1 = bx0 + lpad, bx1 - rpad, by0 + side, by1 - side
+        disp = raw[side : side + vy1 - vy0, lpad : lpad + vx1 - vx0].copy()
+        invalid = (c.min_disparity - 1) * _DISP_SCALE
+        # geometric check: the match x - d must lie in the right image, not in its padding
+        # (d > x + 1/2, or d < x - (w - 1) - 1/2 when negative disparities are searched)
+        cols = np.arange(vx0, vx1, dtype=np.int32) * _DISP_SCALE
+        disp[disp > cols + _DISP_SCALE // 2] = invalid
+        if c.min_disparity < 0:
+            disp[disp < cols - ((w - 1) * _DISP_SCALE + _DISP_SCALE // 2)] = invalid
+        if c.speckle_window > 0:
+            cv2.filterSpeckles(disp, invalid, c.speckle_window, c.speckle_range * _DISP_SCALE)
+        d = disp.astype(np.float32)
+        d *= 1.0 / _DISP_SCALE
+        d[disp < c.min_disparity * _DISP_SCALE] = np.nan
+        if roi is None:
+            return d
+        bx, by, ex, ey = box
+        out[by : ey + 1, bx : ex + 1] = d[by - vy0 : ey + 1 - vy0, bx - vx0 : ex + 1 - vx0]
+        return out
+
+
+def _smooth(img: np.ndarray, sigma: float) -> np.ndarray:
+    a = img.astype(np.float32)
+    if sigma > 0:
+        a = cv2.GaussianBlur(a, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    return a
+
+
+def _xgrad(a: np.ndarray) -> np.ndarray:
+    """Central-difference ∂a/∂x [grey levels / px] (one-sided at the edges)."""
+    g = np.empty_like(a)
+    g[:, 1:-1] = 0.5 * (a[:, 2:] - a[:, :-2])
+    g[:, 0] = a[:, 1] - a[:, 0]
+    g[:, -1] = a[:, -1] - a[:, -2]
+    return g
+
+
+def _bspline_coeffs(a: np.ndarray) -> np.ndarray:
+    """Cubic B-spline coefficients of each row of ``a`` (interpolating prefilter along x)."""
+    from scipy import ndimage  # scipy is a dependency; imported lazily (import time)
+
+    return ndimage.spline_filter1d(a.astype(np.float64), 3, axis=1, mode="mirror")
+
+
+def _sample_x(
+    img: np.ndarray, rows: np.ndarray, cols: np.ndarray, spline: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Value and x-derivative of ``img`` at integer ``rows`` and real ``cols``.
+
+    ``spline``: ``img`` holds cubic B-spline coefficients (:func:`_bspline_coeffs`) and the
+    interpolant is the cubic spline; otherwise linear interpolation, whose derivative is the
+    (piecewise constant) slope between the two neighbours.
+    """
+    i0 = np.floor(cols).astype(np.intp)
+    t = cols - i0
+    if not spline:
+        p1, p2 = img[rows, i0], img[rows, i0 + 1]
+        return p1 + t * (p2 - p1), p2 - p1
+    t2 = t * t
+    t3 = t2 * t
+    u = 1.0 - t
+    w0, w3 = u * u * u / 6.0, t3 / 6.0
+    w1 = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0
+    w2 = 1.0 - w0 - w1 - w3
+    g0, g3 = -0.5 * u * u, 0.5 * t2
+    g1 = 1.5 * t2 - 2.0 * t
+    g2 = -g0 - g1 - g3
+    p0, p1, p2, p3 = img[rows, i0 - 1], img[rows, i0], img[rows, i0 + 1], img[rows, i0 + 2]
+    value = w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3
+    slope = g0 * p0 + g1 * p1 + g2 * p2 + g3 * p3
+    return value, slope
+
+
+def refine_disparity(
+    left_gray: np.ndarray,
+    right_gray: np.ndarray,
+    mask: np.ndarray,
+    d0: float,
+    *,
+    iterations: int = 10,
+    smooth_sigma: float = 1.0,
+    min_gradient: float = 2.0,
+    interpolation: Literal["spline", "linear"] = "spline",
+    photometric: bool = True,
+    robust: bool = True,
+) -> tuple[float, float]:
+    """One sub-pixel disparity [px] for a whole region, and its standard error [px].
+
+    OpenCV's disparities are quantised to 1/16 px and SGBM's are pixel-locked (biased towards
+    particular fractions by up to ~0.3 px), so a median over a target inherits that error. This
+    estimates ONE horizontal shift ``d`` for all pixels of ``mask`` by Gauss–Newton on
+
+        Σ_mask ρ( I_L(x, y) − (a·I_R(x − d, y) + b) )
+
+    starting from ``d0`` (e.g. the median of the matcher's disparities over the mask). Both images
+    are converted to float and smoothed with a Gaussian of ``smooth_sigma`` px; ``I_R`` is sampled
+    off-grid along x.
+
+    Args:
+        left_gray, right_gray: rectified H×W images (uint8 or float), grey levels.
+        mask: bool H×W, the region in the left image (an integer mask counts non-zero).
+        d0: starting disparity [px]; the result must stay within 1 px of it.
+        iterations: largest number of Gauss–Newton steps (converged: step < 1e-4 px).
+        smooth_sigma: Gaussian pre-smoothing [px] of both images (0 = none).
+        min_gradient: pixels with |∂I_L/∂x| below this [grey levels/px] carry no horizontal
+            information and are left out.
+        interpolation: ``"spline"`` (default): cubic B-spline along x. ``"linear"``: linear
+            interpolation; its phase error biases ``d`` periodically in the fractional part
+            of the disparity (±0.009 px on Motorcycle's spectrum at ``smooth_sigma`` = 1,
+            ±0.012 px on the test texture), which the B-spline cuts by about 10×.
+        photometric: also fit a gain ``a`` and offset ``b`` between the cameras.
+        robust: Huber loss (k = 1.345·σ̂, σ̂ from the MAD of the residuals) instead of squares,
+            so that a few background pixels inside the mask do not drag ``d``.
+
+    Returns:
+        ``(d, sigma_d)`` [px]. ``sigma_d`` is the Gauss–Newton (sandwich) standard error from
+        the residuals, with the spatial correlation that the Gaussian pre-smoothing puts into
+        the residuals (exp(−Δ²/4σ²)) accounted for; it covers noise, not model error (a region
+        that is not one fronto-parallel disparity, mask errors). On failure — fewer than 20
+        usable pixels, a singular system, no convergence within ``iterations``, a step more than
+        1 px away from ``d0``, a non-finite ``d0`` — the result is ``(d0,``
+        :data:`REFINE_FAILED_SIGMA` ``)``: ``d0`` unchanged with a sigma of 1 px.
+    """
+    L = np.asarray(left_gray)
+    R = np.asarray(right_gray)
+    M = np.asarray(mask)
+    if L.ndim != 2 or R.shape != L.shape:
+        raise ValueError(
+            f"right_gray: expected the shape of left_gray {L.shape} (H×W), got {R.shape}"
+        )
+    if M.shape != L.shape or not (M.dtype == np.bool_ or np.issubdtype(M.dtype, np.integer)):
+        raise ValueError(f"mask: expected a bool array of shape {L.shape}, got {M.dtype} {M.shape}")
+    if interpolation not in ("spline", "linear"):
+        raise ValueError(f"interpolation: expected 'spline' or 'linear', got {interpolation!r}")
+    if not (_is_int(iterations) and iterations >= 1):
+        raise ValueError(f"iterations: expected an integer >= 1, got {iterations!r}")
+    if not smooth_sigma >= 0:
+        raise ValueError(f"smooth_sigma: expected >= 0 px, got {smooth_sigma!r}")
+    d0 = float(d0)
+    fail = (d0, REFINE_FAILED_SIGMA)
+    if not math.isfinite(d0):
+        return fail
+    w = L.shape[1]
+    spline = interpolation == "spline"
+    ys, xs = np.nonzero(M)
+    # a fixed pixel set: the interpolation support stays inside the right image for |d-d0| <= 1
+    lo, hi = (2.0, w - 3.0) if spline else (0.0, w - 2.0)
+    inside = (xs - d0 - 1.0 >= lo) & (xs - d0 + 1.0 <= hi)
+    ys, xs = ys[inside], xs[inside]
+    if ys.size < _MIN_PIXELS:
+        return fail
+    pad = math.ceil(3.0 * smooth_sigma) + 8
+    y_lo, y_hi = int(ys.min()) - pad, int(ys.max()) + pad + 1
+    lx_lo, lx_hi = int(xs.min()) - pad, int(xs.max()) + pad + 1
+    rx_lo = math.floor(xs.min() - d0) - 1 - pad
+    rx_hi = math.ceil(xs.max() - d0) + 2 + pad
+    left_s = _smooth(_band(L, lx_lo, lx_hi, y_lo, y_hi), smooth_sigma)
+    right_s = _smooth(_band(R, rx_lo, rx_hi, y_lo, y_hi), smooth_sigma)
+    right_c = _bspline_coeffs(right_s) if spline else right_s.astype(np.float64)
+    rows = ys - y_lo
+    lcols = xs - lx_lo
+    keep = np.abs(_xgrad(left_s)[rows, lcols]) >= min_gradient
+    rows, lcols = rows[keep], lcols[keep]
+    rcols = (xs[keep] - rx_lo).astype(np.float64)
+    lv = left_s[rows, lcols].astype(np.float64)
+    n = rows.size
+    npar = 3 if photometric else 1
+    if n < max(_MIN_PIXELS, 4 * npar):
+        return fail
+
+    def linearise(d: float, a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals [grey levels] and their Jacobian w.r.t. (d, a, b)."""
+        rv, rg = _sample_x(right_c, rows, rcols - d, spline)
+        res = lv - (a * rv + b)
+        if photometric:
+            jac = np.stack([a * rg, -rv, -np.ones(n)], axis=1)
+        else:
+            jac = (a * rg)[:, None]
+        return res, jac
+
+    def huber(res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Huber ψ(r) and ψ'(r) (least squares when not robust)."""
+        if not robust:
+            return res, np.ones(n)
+        scale = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+        k = 1.345 * max(scale, 1e-3)
+        return np.clip(res, -k, k), (np.abs(res) <= k).astype(np.float64)
+
+    d, a, b = d0, 1.0, 0.0
+    converged = False
+    for _ in range(iterations):
+        res, jac = linearise(d, a, b)
+        psi, _ = huber(res)
+        wts = np.where(res != 0.0, psi / np.where(res != 0.0, res, 1.0), 1.0)  # IRLS weights
+        try:
+            step = -np.linalg.solve(jac.T @ (jac * wts[:, None]), jac.T @ (wts * res))
+        except np.linalg.LinAlgError:
+            return fail
+        if not np.all(np.isfinite(step)):
+            return fail
+        d += float(step[0])
+        if photometric:
+            a += float(step[1])
+            b += float(step[2])
+        if abs(d - d0) > 1.0:
+            return fail
+        if abs(step[0]) < 1e-4:
+            converged = True
+            break
+    if not converged:
+        return fail
+    # sandwich covariance A⁻¹·B·A⁻¹ with A = Σ ψ'·J·Jᵀ and B = s²·Σ_ij J_i·J_jᵀ·ρ(Δ_ij), where
+    # ρ(Δ) = exp(−|Δ|²/(4σ²)) is the correlation of white noise after Gaussian smoothing σ
+    res, jac = linearise(d, a, b)
+    psi, dpsi = huber(res)
+    A = jac.T @ (jac * dpsi[:, None])
+    s2 = float(psi @ psi) / (n - npar)
+    planes = np.zeros((npar, *left_s.shape), np.float64)
+    planes[:, rows, lcols] = jac.T
+    if smooth_sigma > 0:
+        sg = math.sqrt(2.0) * smooth_sigma
+        u = np.arange(-math.ceil(4.0 * sg), math.ceil(4.0 * sg) + 1, dtype=np.float64)
+        k1 = np.exp(-(u**2) / (2.0 * sg * sg))
+        filt = np.stack(
+            [cv2.sepFilter2D(p, -1, k1, k1, borderType=cv2.BORDER_CONSTANT) for p in planes]
+        )
+    else:
+        filt = planes
+    B = s2 * np.einsum("pij,qij->pq", planes, filt)
+    try:
+        Ai = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return fail
+    var = float((Ai @ B @ Ai)[0, 0])
+    if not (math.isfinite(var) and var >= 0.0):
+        return fail
+    return d, math.sqrt(var)
