@@ -73,8 +73,10 @@ class SpeedController:
         robot: the nominal model the law inverts (M̄, C̄, B̄ of eq. 14).
         gains: K_pv, K_dv, K_pω, K_dω of eq. 20.
         period: control period h [s] over which the torque is held.
-        torque_limit: optional |τ| bound per wheel [N·m]; when exceeded both torques are scaled
-            by the same factor, which keeps the commanded force/moment direction.
+        torque_limit: optional |τ| bound per wheel [N·m]. Turning has priority: the wheels'
+            common (forward) torque is cut first and the differential (turning) part only if it
+            alone exceeds the bound. Scaling both together instead lets a hard brake starve the
+            turn — a follower then swings wide at every corner.
     """
 
     def __init__(
@@ -130,9 +132,11 @@ class SpeedController:
         g2 = self._inertia * omega_dot + self._md * omega * v
         tau_r = self._half_r * (g1 + g2 * self._inv_rc)
         tau_l = self._half_r * (g1 - g2 * self._inv_rc)
-        if self.torque_limit is not None:
-            peak = max(abs(tau_r), abs(tau_l))
-            if peak > self.torque_limit:
-                scale = self.torque_limit / peak
-                tau_r, tau_l = tau_r * scale, tau_l * scale
+        limit = self.torque_limit
+        if limit is not None and max(abs(tau_r), abs(tau_l)) > limit:
+            common, diff = 0.5 * (tau_r + tau_l), 0.5 * (tau_r - tau_l)
+            diff = max(-limit, min(limit, diff))
+            room = limit - abs(diff)
+            common = max(-room, min(room, common))
+            tau_r, tau_l = common + diff, common - diff
         return tau_r, tau_l

@@ -325,9 +325,24 @@ class StereoCalibration:
     ) -> StereoCalibration:
         """A distortion-free rectified pair: ``M1 = M2 = K``, ``R = I``, ``T = [-B, 0, 0]`` [m].
 
-        ``baseline`` B in metres; ``T_robot_cam`` see the class docstring.
+        ``baseline`` B in metres; ``T_robot_cam`` see the class docstring. The rectification is
+        written out exactly (R1 = R2 = I, P1 = [K|0], P2 = [K|(−f·B, 0, 0)], Q to match) rather
+        than by ``cv2.stereoRectify``, whose P1 differs from K by ~1e-5 px: a dataset processed
+        offline must reproduce the live estimates to 1e-9 m.
         """
+        K = np.asarray(K, dtype=np.float64)
+        f, cx, cy, B = K[0, 0], K[0, 2], K[1, 2], float(baseline)
+        P1 = np.hstack([K, np.zeros((3, 1))])
+        P2 = np.hstack([K, np.array([[-f * B], [0.0], [0.0]])])
+        Q = np.array(
+            [[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / B, 0.0]]
+        )
         return cls(
+            R1=np.eye(3),
+            R2=np.eye(3),
+            P1=P1,
+            P2=P2,
+            Q=Q,
             M1=K,
             D1=np.zeros(5),
             M2=K,

@@ -7,6 +7,8 @@ DATASET/
   right/000000.png …  right images, same names
   timestamps.csv      optional: frame,t
   ground_truth.csv    optional: frame,t,target_x,target_y (robot frame, metres)
+  mask/000000.png …   optional: the target's ground-truth mask (non-zero = target), which
+                      the ``oracle`` detector needs; simulated datasets have it
 ```
 
 :func:`process_dataset` runs the perception pipeline over every pair and streams one CSV row
@@ -86,6 +88,7 @@ class Dataset:
             raise DatasetError(f"{self.root}: no images in left/ and right/")
         names = sorted(set(left) | set(right))
         self.pairs = [FramePair(i, n, left.get(n), right.get(n)) for i, n in enumerate(names)]
+        self.masks = _images(self.root / "mask")
         calib_path = Path(calib) if calib is not None else self.root / "calib.yaml"
         if calib is None and not calib_path.exists():
             calib_path = self.root
@@ -102,6 +105,16 @@ class Dataset:
     def frame_index(self, pair: FramePair) -> int:
         """The frame number: the image name if it is a number, else the position."""
         return int(pair.name) if pair.name.isdigit() else pair.index
+
+    def mask(self, pair: FramePair) -> np.ndarray | None:
+        """The ground-truth mask of a frame (bool), or None if the dataset has none for it."""
+        path = self.masks.get(pair.name)
+        if path is None:
+            return None
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise DatasetError(f"{path}: unreadable or truncated mask")
+        return img > 0
 
     def load(self, pair: FramePair) -> tuple[np.ndarray, np.ndarray]:
         """Both images as RGB uint8; DatasetError with the reason for a bad frame."""
@@ -157,6 +170,11 @@ def process_dataset(
 
     Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read).
     """
+    if cfg.detector == "oracle" and not dataset.masks:
+        raise DatasetError(
+            f"{dataset.root}: detector 'oracle' needs ground-truth masks in mask/ (datasets "
+            "written by run --dump-images have them)"
+        )
     rectifier = Rectifier(dataset.calib)
     pipeline = pipeline_for(rectifier, dataset.calib, cfg)
     has_gt = bool(dataset.ground_truth)
@@ -171,6 +189,9 @@ def process_dataset(
             counts["frames"] += 1
             try:
                 left, right = dataset.load(pair)
+                truth_mask = dataset.mask(pair) if cfg.detector == "oracle" else None
+                if cfg.detector == "oracle" and truth_mask is None:
+                    raise DatasetError(f"frame {pair.name}: no ground-truth mask")
             except DatasetError as exc:
                 if strict:
                     raise
@@ -183,7 +204,7 @@ def process_dataset(
                 f.flush()
                 continue
             left, right = rectifier.rectify(left, right)
-            est = pipeline.process(left, right)
+            est = pipeline.process(left, right, truth_mask)
             counts["valid"] += int(est.valid)
             cells = [
                 str(frame), _g(t), _g(est.x), _g(est.y), _g(est.range), _g(est.bearing),

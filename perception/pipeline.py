@@ -6,12 +6,14 @@ triangulated point → the robot frame through the camera's mount pose → valid
 
 Which point the controller uses: stereo sees the *near surface* of the body, while eq. 15's
 distance (and the metrics' ground truth) is to the person's centre. The pipeline therefore
-reports both: ``surface_*`` (what was measured: the median lateral position and the refined
-depth of the visible pixels) and ``x``/``y``, the estimated centre — the surface point pushed
-``body_offset`` metres further along the horizontal viewing ray (default 0.15 m: between the
-proxy's half depth, 0.125 m, seen from front or back, and its half width, 0.225 m, seen from the
-side). The controller uses the centre; accuracy is judged surface against surface truth and
-centre against centre truth.
+reports both: ``surface_*`` (what was measured: the direction of the silhouette's centre and
+the refined depth of the visible pixels) and ``x``/``y``, the estimated centre — the surface
+point pushed ``body_offset`` metres further along the horizontal viewing ray. The default,
+0.09 m, is what we measured for the shipped proxy: its torso is 0.25 m deep, but the legs and
+the part of a side face in view pull the matched depth back; with 0.15 m the follow runs kept a
++6 cm range bias, with 0.09 m it is −0.2 cm (follow_circle, 60 s). The controller uses the
+centre; accuracy is judged surface against surface truth (tests/test_perception_accuracy.py)
+and centre against centre truth (summary.json's perception block).
 
 Frames: the camera's optical frame is OpenCV's (X right, Y down, Z forward). ``T_robot_cam``
 maps it to the robot's *footprint* frame — REP-103 axes with x, y those of the axle midpoint and
@@ -41,7 +43,11 @@ class PipelineConfig:
         detector: ``color``, ``depth`` or ``oracle``.
         min_pixels: fewest target pixels with a valid disparity for an estimate.
         border_margin: a detection whose box comes within this many pixels of the left or right
-            image border is cut off by it; its lateral position is biased: invalid.
+            image border is cut off by it. Its depth is still measured, but its direction comes
+            from the edge that is not cut, half a ``body_width`` in (a person close by at the
+            side of the view is cut long before they are lost); cut on both sides, or with
+            less than a quarter of a body width visible, it is invalid ("at image border").
+        body_width: the target's width [m] (the proxy's 0.45 m; a person's shoulders).
         body_offset: metres from the seen surface to the estimated centre (see module doc).
         sigma_d: the disparity noise [px] of the stereo error model σ_Z = Z²σ_d/(f·B).
         roi: match only a band around the previous detection (grown by ``roi_margin`` px).
@@ -51,6 +57,7 @@ class PipelineConfig:
     detector: str = "color"
     min_pixels: int = 150
     border_margin: int = 2
+    body_width: float = 0.45
     body_offset: float = 0.09
     sigma_d: float = 0.25
     roi: bool = True
@@ -172,7 +179,8 @@ class StereoPipeline:
         usable = det.mask & np.isfinite(disparity)
         n = int(np.count_nonzero(usable))
         common = {"n_pixels": n, "detector": det.detector, "box": det.box}
-        if x0 < cfg.border_margin or x1 > w - 1 - cfg.border_margin:
+        cut_left, cut_right = x0 < cfg.border_margin, x1 > w - 1 - cfg.border_margin
+        if cut_left and cut_right:
             return Estimate(False, "at image border", **common)
         if n < cfg.min_pixels:
             return Estimate(False, "too few pixels", **common)
@@ -186,7 +194,14 @@ class StereoPipeline:
         # the visible pixels is pulled toward a side face seen at an angle.
         edge_left = math.atan((x0 - 0.5 - self.cx) / self.f)
         edge_right = math.atan((x1 + 0.5 - self.cx) / self.f)
-        X = math.tan(0.5 * (edge_left + edge_right)) * z
+        if cut_left or cut_right:
+            half = math.atan(0.5 * cfg.body_width / z)
+            if edge_right - edge_left < 0.5 * half:
+                return Estimate(False, "at image border", disparity=d, **common)
+            direction = edge_right - half if cut_left else edge_left + half
+        else:
+            direction = 0.5 * (edge_left + edge_right)
+        X = math.tan(direction) * z
         Y = (float(np.median(np.nonzero(usable)[0])) - self.cy) / self.f * z
         sx, sy = self.to_robot(X, Y, z)
         cx_, cy_ = self.to_robot(0.0, 0.0, 0.0)  # the camera's own footprint position

@@ -226,6 +226,7 @@ class StereoConfig(_Section):
     detector: Literal["color", "depth", "oracle"] = "color"
     min_pixels: int = Field(150, ge=1)
     border_margin: int = Field(2, ge=0)
+    body_width: float = Field(0.45, gt=0, le=2.0)
     body_offset: float = Field(0.09, ge=0, le=1.0)
     roi: bool = True
     roi_margin: int = Field(24, ge=0)
@@ -240,6 +241,17 @@ class StereoConfig(_Section):
         return PipelineConfig(
             matcher=MatcherConfig(**fields.pop("matcher")), sigma_d=sigma_d, **fields
         )
+
+
+class FilterConfig(_Section):
+    """The optional constant-velocity Kalman filter (perception.kalman) between perception and
+    the controllers; off reproduces the paper's raw-estimate loop."""
+
+    enabled: bool = False
+    accel_sigma: float = Field(1.0, gt=0, description="[m/s²] process noise")
+    meas_sigma: float = Field(0.05, gt=0, description="[m] measurement noise")
+    gate: float = Field(9.21, gt=0, description="squared Mahalanobis distance (χ², 2 dof)")
+    max_coast: float = Field(0.5, ge=0, description="[s] prediction through a dropout")
 
 
 class HumanConfig(_Section):
@@ -302,6 +314,7 @@ class ScenarioConfig(_Section):
     camera: CameraConfig = CameraConfig()
     noise: NoiseConfig = NoiseConfig()
     stereo: StereoConfig = StereoConfig()
+    filter: FilterConfig = FilterConfig()
     scene: SceneConfig = SceneConfig()
 
     def to_toml(self) -> str:

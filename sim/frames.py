@@ -133,7 +133,9 @@ class FrameDumper:
     ) -> None:
         self.frames_dir = Path(frames_dir)
         self.max_disparity = max_disparity
-        self.dirs = {n: self.frames_dir / n for n in ("left", "right", "disparity", "overlay")}
+        self.dirs = {
+            n: self.frames_dir / n for n in ("left", "right", "disparity", "overlay", "mask")
+        }
         for d in self.dirs.values():
             d.mkdir(parents=True, exist_ok=True)
         calib.write_opencv_yaml(self.frames_dir / "calib.yaml")
@@ -163,6 +165,9 @@ class FrameDumper:
                 [m], for ``ground_truth.csv``.
             overlay: H×W×3 uint8 RGB image for ``overlay/`` (e.g. :func:`draw_overlay`).
             disparity: H×W disparity [px] for ``disparity/`` as a colour map (invalid black).
+
+        The frame's ground-truth mask, when it has one, goes to ``mask/`` (0/255 PNG): it lets
+        ``process --detector oracle`` measure pure stereo error offline.
         """
         if self._timestamps.closed:
             raise ValueError("FrameDumper is closed")
@@ -178,6 +183,8 @@ class FrameDumper:
             )
         if overlay is not None:
             _imwrite(self.dirs["overlay"] / name, overlay)
+        if frame.mask is not None:  # the human's ground-truth mask, for the oracle detector
+            cv2.imwrite(str(self.dirs["mask"] / name), frame.mask.astype(np.uint8) * 255)
         t = _FLOAT % float(frame.t)
         x, y = (_FLOAT % float(c) for c in target_robot_xy)
         self._timestamps.write(f"{index},{t}\n")

@@ -25,6 +25,7 @@ from stereotrack.control.follower import HOLD, SEARCH, TRACK, TargetFollower
 from stereotrack.control.fuzzy import FuzzyController, load_fis, shipped_fis_path
 from stereotrack.control.pd import SpeedController
 from stereotrack.control.robot import Odometry
+from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 
 from . import metrics
@@ -249,6 +250,10 @@ def run(
     world, perceive, follower, pd = parts.world, parts.perception, parts.follower, parts.speed
     rates = cfg.rates
     odometry = Odometry(cfg.robot.params())
+    kf = None
+    if cfg.filter.enabled:
+        f = cfg.filter
+        kf = ConstantVelocityKF(f.accel_sigma, f.meas_sigma, f.gate, f.max_coast)
     dt = 1.0 / rates.control
     n_steps = max(1, round(cfg.duration * rates.control))
     every, substeps = rates.perception_every, rates.substeps
@@ -289,6 +294,8 @@ def run(
             xr, yr = to_robot_frame(tx, ty, x, y, th)
             if k % every == 0:
                 est_x, est_y, valid = perceive(xr, yr)
+                if kf is not None:
+                    est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
                 for observe in observers:
                     observe(t, (xr, yr), (est_x, est_y, valid))
                 v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom)

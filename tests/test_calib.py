@@ -64,7 +64,11 @@ def test_missing_rectification_is_computed(tmp_path):
     with pytest.raises(CalibrationError, match="image_width: missing"):
         StereoCalibration.read_opencv_yaml(path)
     c = StereoCalibration.read_opencv_yaml(path, image_size=SIZE)
-    assert c == StereoCalibration.ideal(K, 0.12, SIZE)
+    ideal = StereoCalibration.ideal(K, 0.12, SIZE)  # its rectification is written out exactly
+    for name in ("M1", "D1", "M2", "D2", "R", "T"):
+        assert np.array_equal(getattr(c, name), getattr(ideal, name)), name
+    for name in ("R1", "R2", "P1", "P2", "Q"):  # cv2.stereoRectify's, within ~1e-5
+        assert np.allclose(getattr(c, name), getattr(ideal, name), atol=1e-4), name
 
 
 def _write_bad(path, **override):

@@ -262,3 +262,30 @@ def test_dump_images_and_video(tmp_path):
     video = cv2.VideoCapture(str(out / "video.mp4"))
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == n
     assert json.loads((out / "summary.json").read_text())["renderer"] == "tiny"
+
+
+def test_kalman_filter_switch(tmp_path):
+    """filter.enabled smooths noisy estimates in the loop; off is the paper's raw loop."""
+
+    def run(name, *extra):
+        out = tmp_path / name
+        assert run_cli("run", "paper_circle", "--perception", "noisy", "--duration", 20,
+                       "--set", "controller.d_d=1.0", "--set", "noise.sigma_d=1.0",
+                       *extra, "--out", out, "--no-plots") == 0  # fmt: skip
+        header, data = read_csv(out / "trajectory.csv")
+        col = {n: data[:, i] for i, n in enumerate(header)}
+        s = json.loads((out / "summary.json").read_text())
+        return s, col
+
+    raw, c_raw = run("raw")
+    kf, c_kf = run("kf", "--set", "filter.enabled=true")
+    assert kf["rms_distance_error"] < 0.1
+    after = c_raw["t"] > 5
+
+    def est_err(c):
+        return np.sqrt(
+            np.mean(((c["est_x"] - c["true_x"]) ** 2 + (c["est_y"] - c["true_y"]) ** 2)[after])
+        )
+
+    assert est_err(c_kf) < est_err(c_raw)
+    assert kf["torque_rms"] < raw["torque_rms"]

@@ -89,13 +89,20 @@ def test_naive_discrete_derivative_diverges_but_ours_does_not(dt):
     assert np.all(np.abs(good) < 1.0 + 1e-9) and good[-1] > 0.9
 
 
-def test_torque_limit_scales_both_wheels():
-    pd = SpeedController(P, G, period=1 / 120, torque_limit=0.2)
+@pytest.mark.parametrize(("v_ref", "omega_ref"), [(2.0, 3.0), (-1.0, 0.5), (0.3, -6.0)])
+def test_torque_limit_keeps_the_turn_first(v_ref, omega_ref):
+    limit = 0.2
+    pd = SpeedController(P, G, period=1 / 120, torque_limit=limit)
     free = SpeedController(P, G, period=1 / 120)
-    tr, tl = pd(2.0, 3.0, 0.0, 0.0)
-    fr, fl = free(2.0, 3.0, 0.0, 0.0)
-    assert max(abs(tr), abs(tl)) == pytest.approx(0.2)
-    assert tr / tl == pytest.approx(fr / fl)
+    tr, tl = pd(v_ref, omega_ref, 0.0, 0.0)
+    fr, fl = free(v_ref, omega_ref, 0.0, 0.0)
+    assert max(abs(tr), abs(tl)) == pytest.approx(limit)
+    diff, free_diff = tr - tl, fr - fl
+    if abs(free_diff) / 2 <= limit:
+        assert diff == pytest.approx(free_diff)  # the turning moment is untouched
+    else:
+        assert tr + tl == pytest.approx(0.0) and np.sign(diff) == np.sign(free_diff)
+    assert np.sign(tr + tl) in (0.0, np.sign(fr + fl))
 
 
 def test_nan_never_reaches_a_torque():

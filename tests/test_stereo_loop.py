@@ -1,0 +1,51 @@
+"""Closed loop on what the stereo pair sees (PyBullet world, stereo perception): the follow
+scenarios, and the search-and-reacquire behaviour when the person walks out of view."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from stereotrack.sim.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+def run(name, out, *args):
+    assert main(["run", name, "--out", str(out), "--no-plots", *map(str, args)]) == 0
+    with open(out / "trajectory.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    data = np.array(rows[1:], dtype=float)
+    return json.loads((out / "summary.json").read_text()), {
+        name: data[:, i] for i, name in enumerate(rows[0])
+    }
+
+
+@pytest.mark.parametrize("name", ["follow_circle", "follow_rectangle"])
+def test_follow_on_stereo(name, tmp_path):
+    s, _ = run(name, tmp_path / name, "--duration", 60)
+    assert s["perception_mode"] == "stereo" and s["world"] == "pybullet"
+    assert s["capture_time"] is not None
+    assert s["rms_distance_error"] <= 0.15
+    assert s["rms_bearing_error_deg"] <= 3.0
+    assert s["lost_events"] == 0 and s["collisions"] == 0
+    assert s["perception"]["range_rmse"] is not None
+
+
+def test_out_of_view_search_and_reacquire(tmp_path):
+    """The person walks behind a pillar, out of view: the robot holds, then turns toward
+    where the person went (left, counter-clockwise), finds them again and follows."""
+    s, c = run("follow_occluded", tmp_path / "occ")
+    assert s["lost_events"] >= 1
+    search = c["mode"] == 2
+    assert search.any()
+    assert np.all(c["v_ref"][search] == 0.0) and np.all(c["omega_ref"][search] == 1.5)
+    first_search = np.flatnonzero(search)[0]
+    hold = c["mode"][:first_search] == 1
+    assert hold.any()  # held before searching
+    last_search = np.flatnonzero(search)[-1]
+    after = slice(last_search + 1, None)
+    assert np.mean(c["est_valid"][after]) > 0.95  # reacquired, and kept
+    assert s["capture_time"] is not None and s["rms_distance_error"] < 0.15
+    assert s["collisions"] == 0
