@@ -334,9 +334,7 @@ class StereoCalibration:
         f, cx, cy, B = K[0, 0], K[0, 2], K[1, 2], float(baseline)
         P1 = np.hstack([K, np.zeros((3, 1))])
         P2 = np.hstack([K, np.array([[-f * B], [0.0], [0.0]])])
-        Q = np.array(
-            [[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / B, 0.0]]
-        )
+        Q = np.array([[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / B, 0.0]])
         return cls(
             R1=np.eye(3),
             R2=np.eye(3),

@@ -33,11 +33,17 @@ class Detection:
         return int(np.count_nonzero(self.mask))
 
 
-def _detection(mask: np.ndarray, name: str) -> Detection | None:
+def _detection(mask: np.ndarray, name: str, trim: float = 0.0) -> Detection | None:
+    """A detection of ``mask``; its box spans the columns between the ``trim`` and
+    ``100 − trim`` percentiles (0: the full extent)."""
     ys, xs = np.nonzero(mask)
     if xs.size == 0:
         return None
-    return Detection(mask, (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())), name)
+    if trim:
+        x0, x1 = np.percentile(xs, [trim, 100.0 - trim])
+    else:
+        x0, x1 = xs.min(), xs.max()
+    return Detection(mask, (int(x0), int(ys.min()), int(x1), int(ys.max())), name)
 
 
 class Detector(Protocol):
@@ -95,7 +101,9 @@ class DepthDetector:
     floor are binned on a floor grid of ``cell`` metres; 8-connected occupied cells form
     clusters; a cluster counts if its points span at least ``min_extent`` vertically (a person,
     not a box on the floor) and hold ``min_points`` points. The nearest such cluster's pixels are
-    the detection.
+    the detection. Only textured pixels (local grey-level standard deviation ≥ ``min_texture``
+    over 5×5) take part: semi-global matching smears a foreground disparity into the textureless
+    background next to it (a white wall or sky), which would otherwise widen the cluster.
     """
 
     name = "depth"
@@ -108,16 +116,25 @@ class DepthDetector:
         min_extent: float = 0.8,
         min_points: int = 150,
         max_range: float = 12.0,
+        min_texture: float = 4.0,
     ) -> None:
         self.cell, self.min_height, self.max_height = cell, min_height, max_height
         self.min_extent, self.min_points, self.max_range = min_extent, min_points, max_range
+        self.min_texture = min_texture
+
+    def _textured(self, left_rgb: np.ndarray) -> np.ndarray:
+        gray = cv2.cvtColor(left_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+        mean = cv2.blur(gray, (5, 5))
+        var = cv2.blur(gray * gray, (5, 5)) - mean * mean
+        return var >= self.min_texture**2
 
     def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
         if points is None:
             return None
         x, y, z = points[..., 0], points[..., 1], points[..., 2]
         keep = (
-            np.isfinite(z)
+            self._textured(left_rgb)
+            & np.isfinite(z)
             & (z > self.min_height)
             & (z < self.max_height)
             & (x > 0)
@@ -151,7 +168,9 @@ class DepthDetector:
                 best, best_range = label, rng
         if best == 0:
             return None
-        return _detection(pixel_label == best, self.name)
+        # semi-global matching fattens the silhouette onto the background behind it: the box
+        # (whose edges give the direction) leaves out the outermost 3 % of columns on each side
+        return _detection(pixel_label == best, self.name, trim=3.0)
 
 
 class OracleDetector:

@@ -73,3 +73,16 @@ def test_rendered_accuracy(detector):
     assert np.sqrt(np.mean((dz / sigma) ** 2)) <= 1.5
     assert math.degrees(np.sqrt(np.mean(r[ok, 7] ** 2))) <= 0.5
     assert np.all(np.abs(dz / z) < 0.1)
+
+
+def test_depth_detector_finds_any_target():
+    """The depth detector knows nothing of colour: the nearest upright cluster on the floor.
+    Its range is as good; its direction is coarser (SGBM fattens the silhouette onto the
+    background, so the cluster's edges are a few pixels out)."""
+    r = measure("depth")
+    seen, valid = r[:, 2] > 0, r[:, 3] > 0
+    assert valid[seen].mean() >= 0.9
+    ok = valid & seen
+    dz = r[ok, 5] - r[ok, 4]
+    assert np.all(np.abs(dz) <= 0.03 * r[ok, 4])
+    assert math.degrees(np.sqrt(np.mean(r[ok, 7] ** 2))) <= 2.0
