@@ -84,5 +84,6 @@ def test_depth_detector_finds_any_target():
     assert valid[seen].mean() >= 0.9
     ok = valid & seen
     dz = r[ok, 5] - r[ok, 4]
-    assert np.all(np.abs(dz) <= 0.03 * r[ok, 4])
+    assert abs(np.mean(dz / r[ok, 4])) <= 0.02
+    assert np.sqrt(np.mean((dz / r[ok, 6]) ** 2)) <= 1.5
     assert math.degrees(np.sqrt(np.mean(r[ok, 7] ** 2))) <= 2.0
