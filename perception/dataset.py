@@ -28,7 +28,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .calib import Rectifier, StereoCalibration, load_calibration
+from .calib import Rectifier, StereoCalibration, check_image_size, load_calibration
 from .pipeline import PipelineConfig, StereoPipeline
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
@@ -175,6 +175,7 @@ def process_dataset(
             f"{dataset.root}: detector 'oracle' needs ground-truth masks in mask/ (datasets "
             "written by run --dump-images have them)"
         )
+    _check_calibration_size(dataset)
     rectifier = Rectifier(dataset.calib)
     pipeline = pipeline_for(rectifier, dataset.calib, cfg)
     has_gt = bool(dataset.ground_truth)
@@ -220,6 +221,18 @@ def process_dataset(
             f.write(",".join(cells) + "\n")
             f.flush()
     return counts
+
+
+def _check_calibration_size(dataset: Dataset) -> None:
+    """A calibration whose image size contradicts the recorded images is refused up front
+    (CalibrationError, exit 2), not frame by frame: the first readable left image decides."""
+    for pair in dataset.pairs:
+        if pair.left is None:
+            continue
+        img = cv2.imread(str(pair.left), cv2.IMREAD_UNCHANGED)
+        if img is not None:
+            check_image_size(dataset.calib, (img.shape[1], img.shape[0]), str(pair.left))
+            return
 
 
 def _g(x: float) -> str:

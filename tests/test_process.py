@@ -74,6 +74,17 @@ def test_bad_calibration_exits_2(live_run, tmp_path, capsys):
     assert "calib.yaml" in err and "T" in err and err.count("\n") == 1
 
 
+def test_calibration_contradicting_the_images_exits_2(live_run, tmp_path, capsys):
+    data = tmp_path / "frames"
+    shutil.copytree(live_run / "frames", data)
+    text = (data / "calib.yaml").read_text()
+    (data / "calib.yaml").write_text(text.replace("image_width: 320", "image_width: 640"))
+    assert run_cli("process", data, "--out", tmp_path / "e.csv") == 2
+    err = capsys.readouterr().err
+    assert "640" in err and "320" in err and err.count("\n") == 1
+    assert not (tmp_path / "e.csv").exists()
+
+
 def test_oracle_offline_uses_the_dumped_masks(live_run, tmp_path, capsys):
     est = tmp_path / "o.csv"
     assert run_cli("process", live_run / "frames", "--detector", "oracle", "--out", est) == 0
