@@ -76,6 +76,23 @@ def _read_table(path: Path, columns: tuple[str, ...]) -> dict[int, tuple[float, 
     return out
 
 
+def read_pair(left_path: Path, right_path: Path, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Two images as RGB uint8 of one size; DatasetError naming the file (or ``label``)."""
+    images = []
+    for path in (left_path, right_path):
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise DatasetError(f"{path}: unreadable or truncated image")
+        images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+    left, right = images
+    if left.shape != right.shape:
+        raise DatasetError(
+            f"{label}: size mismatch (left {left.shape[1]}x{left.shape[0]}, "
+            f"right {right.shape[1]}x{right.shape[0]})"
+        )
+    return left, right
+
+
 class Dataset:
     """A recorded stereo dataset folder (see the module doc)."""
 
@@ -121,18 +138,7 @@ class Dataset:
         if pair.left is None or pair.right is None:
             side = "left" if pair.left is None else "right"
             raise DatasetError(f"frame {pair.name}: missing {side} image")
-        images = []
-        for path in (pair.left, pair.right):
-            img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if img is None:
-                raise DatasetError(f"{path}: unreadable or truncated image")
-            images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-        left, right = images
-        if left.shape != right.shape:
-            raise DatasetError(
-                f"frame {pair.name}: size mismatch (left {left.shape[1]}x{left.shape[0]}, "
-                f"right {right.shape[1]}x{right.shape[0]})"
-            )
+        left, right = read_pair(pair.left, pair.right, f"frame {pair.name}")
         w, h = self.calib.image_size
         if (left.shape[1], left.shape[0]) != (w, h):
             raise DatasetError(

@@ -251,24 +251,15 @@ def _matcher_config(kind: str, calib, num_disparities: int | None):
 
 
 def cmd_disparity(args: argparse.Namespace) -> int:
-    import cv2
 
     from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
+    from stereotrack.perception.dataset import read_pair
     from stereotrack.perception.dispio import write_disparity
     from stereotrack.perception.stereo import DisparityMatcher, to_gray
 
     if args.out.suffix.lower() not in (".pfm", ".npy", ".png"):
         raise UsageError(f"--out {args.out}: use .pfm, .npy or .png")
-    images = []
-    for path in (args.left, args.right):
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if img is None:
-            raise UsageError(f"{path}: not a readable image")
-        images.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-    left, right = images
-    if left.shape != right.shape:
-        raise UsageError(f"{args.right}: size {right.shape[1]}x{right.shape[0]} differs from "
-                         f"{args.left}'s {left.shape[1]}x{left.shape[0]}")  # fmt: skip
+    left, right = read_pair(args.left, args.right, f"{args.left} / {args.right}")
     calib = None
     if args.calib is not None:
         calib = load_calibration(args.calib)
