@@ -178,7 +178,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{cfg.name}: {cfg.world} world, {cfg.perception} perception, {s['duration']:.2f} s")
     for key in (
         "capture_time", "rms_distance_error", "max_distance_error", "rms_bearing_error_deg",
-        "valid_fraction", "lost_events", "torque_rms", "wall_time",
+        "valid_fraction", "lost_events", "collisions", "lateral_slip_max", "torque_rms",
+        "wall_time",
     ):  # fmt: skip
         value = s[key]
         print(f"  {key:24s} {value:.4g}" if isinstance(value, float) else f"  {key:24s} {value}")

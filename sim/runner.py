@@ -14,7 +14,7 @@ import math
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -171,7 +171,6 @@ class RunResult:
     config: ScenarioConfig
     data: np.ndarray
     summary: dict[str, Any]
-    perception_rows: np.ndarray = field(repr=False)
 
     def column(self, name: str) -> np.ndarray:
         """One trajectory column by name (see COLUMNS)."""
@@ -266,7 +265,7 @@ def run(
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
         stream = CsvStream(out_dir / "trajectory.csv")
-    bar = _progress_bar(n_steps, rates.control, progress)
+    bar = _progress_bar(n_steps, progress)
 
     rows: list[tuple] = []
     blocks: list[np.ndarray] = []
@@ -289,6 +288,8 @@ def run(
             x, y, th = robot_pose()
             phi_r, phi_l = wheel_rates()
             v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            if k:  # dead reckoning over the last period, from the rates at its end
+                odometry.update(phi_r, phi_l, dt)
             odom = (odometry.x, odometry.y, odometry.theta)
             tx, ty = target_position()
             xr, yr = to_robot_frame(tx, ty, x, y, th)
@@ -308,7 +309,6 @@ def run(
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)
-            odometry.update(*wheel_rates(), dt)
             if len(rows) == _FLUSH_ROWS:
                 blocks.append(_flush(rows, stream))
                 rows.clear()
@@ -337,7 +337,7 @@ def run(
         collisions=collisions,
         renderer=world.renderer,
     )
-    result = RunResult(cfg, data, summary, perception_rows)
+    result = RunResult(cfg, data, summary)
     if out_dir is not None:
         result.write_summary(out_dir)
     return result
@@ -350,7 +350,7 @@ def _flush(rows: list[tuple], stream: CsvStream | None) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-def _progress_bar(n_steps: int, rate: float, enabled: bool):
+def _progress_bar(n_steps: int, enabled: bool):
     if not enabled:
         return None
     from tqdm import tqdm
