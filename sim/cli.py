@@ -70,7 +70,8 @@ def _finite(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="stereotrack",
-        description="Fuzzy + PD human tracking (Pavlovic et al. 2017) in a model world.",
+        description="Stereo-vision human tracking with the fuzzy + PD controller of Pavlovic et al."
+        " (2017), in a model world and in PyBullet.",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
