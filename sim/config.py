@@ -187,12 +187,44 @@ class CameraConfig(_Section):
         return 0.5 * self.height / math.tan(0.5 * self.vfov)
 
 
+PerCamera = Annotated[tuple[float, float], Field(strict=False)]  # [left, right] in TOML
+
+
 class NoiseConfig(_Section):
-    """Analytic stereo error model for ``--perception noisy``: σ_d on the disparity [px] and
-    σ_u on the target's image column [px]; σ_Z = Z²·σ_d/(f·B) follows."""
+    """What degrades perception (perception.noise and perception.model), all off by default
+    except the stereo error model's σ's.
+
+    * ``sigma_d`` [px] on the disparity and ``sigma_u`` [px] on the target's image column: the
+      analytic stereo error model of ``--perception noisy`` (σ_Z = Z²·σ_d/(f·B)); ``sigma_d`` is
+      also the σ the stereo pipeline reports its estimates with.
+    * Image noise on the rendered pair (``--perception stereo``): Gaussian ``image_sigma``
+      [grey levels], shot noise ``shot_gain`` (σ² = gain·I), ``blur_sigma`` [px], per-camera
+      ``brightness`` [grey levels], ``contrast``, ``gamma`` ([left, right]), ``jpeg_quality``
+      (0 = off).
+    * Timing faults on the estimates (any perception): ``latency_frames`` [camera frames],
+      frame drops with rate ``drop_p`` and burst persistence ``drop_burst_p_stay``.
+    """
 
     sigma_d: float = Field(0.25, ge=0)
     sigma_u: float = Field(0.25, ge=0)
+    image_sigma: float = Field(0.0, ge=0)
+    shot_gain: float = Field(0.0, ge=0)
+    blur_sigma: float = Field(0.0, ge=0)
+    brightness: PerCamera = (0.0, 0.0)
+    contrast: PerCamera = (1.0, 1.0)
+    gamma: PerCamera = (1.0, 1.0)
+    jpeg_quality: int = Field(0, ge=0, le=100)
+    latency_frames: int = Field(0, ge=0)
+    drop_p: float = Field(0.0, ge=0, lt=1)
+    drop_burst_p_stay: float = Field(0.0, ge=0, lt=1)
+
+    def stages(self):
+        """The perception.noise.NoiseStages these settings describe."""
+        from stereotrack.perception.noise import NoiseStages
+
+        fields = self.model_dump()
+        del fields["sigma_d"], fields["sigma_u"]
+        return NoiseStages(**fields)
 
 
 class MatcherSection(_Section):

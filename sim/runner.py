@@ -27,6 +27,7 @@ from stereotrack.control.pd import SpeedController
 from stereotrack.control.robot import Odometry
 from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
+from stereotrack.perception.noise import Chain
 
 from . import metrics
 from .config import ConfigError, ScenarioConfig
@@ -82,8 +83,14 @@ def make_world(cfg: ScenarioConfig) -> World:
     )
 
 
-def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World):
-    """The perception stage named by ``cfg.perception``, with its own generator."""
+def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World, image_noise=None):
+    """The perception stage named by ``cfg.perception``, with its own generator; image noise
+    (a perception.noise.ImageNoise) applies to rendered pairs, i.e. stereo perception."""
+    if image_noise is not None and cfg.perception != "stereo":
+        raise ConfigError(
+            "noise: image noise (image_sigma, shot_gain, blur_sigma, brightness, contrast, gamma,"
+            f" jpeg_quality) needs rendered images: --perception stereo, not {cfg.perception!r}"
+        )
     if cfg.perception == "ideal":
         return IdealPerception()
     if cfg.perception == "noisy":
@@ -97,7 +104,7 @@ def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World)
         )
     from .stereo_stage import StereoPerception
 
-    return StereoPerception(world, cfg.stereo.pipeline(cfg.noise.sigma_d))
+    return StereoPerception(world, cfg.stereo.pipeline(cfg.noise.sigma_d), image_noise)
 
 
 @dataclass
@@ -108,6 +115,7 @@ class Parts:
     perception: Any
     follower: TargetFollower
     speed: SpeedController
+    faults: Chain | None = None  # timing faults on the estimates (latency, drops)
 
 
 def build(cfg: ScenarioConfig) -> Parts:
@@ -115,7 +123,8 @@ def build(cfg: ScenarioConfig) -> Parts:
     each consumer gets its own child (spawned in a fixed order), so adding a consumer later
     does not change the others' streams."""
     rng = np.random.default_rng(cfg.seed)
-    (perception_rng,) = rng.spawn(1)
+    perception_rng, noise_rng = rng.spawn(2)
+    image_noise, fault_stages = cfg.noise.stages().build(noise_rng)
     speed = SpeedController(
         cfg.robot.params(),
         cfg.controller.gains(),
@@ -133,11 +142,17 @@ def build(cfg: ScenarioConfig) -> Parts:
     )
     world = make_world(cfg)
     try:
-        perception = make_perception(cfg, perception_rng, world)
+        perception = make_perception(cfg, perception_rng, world, image_noise)
     except Exception:
         world.close()
         raise
-    return Parts(world=world, perception=perception, follower=follower, speed=speed)
+    return Parts(
+        world=world,
+        perception=perception,
+        follower=follower,
+        speed=speed,
+        faults=Chain(fault_stages) if fault_stages else None,
+    )
 
 
 class CsvStream:
@@ -247,6 +262,7 @@ def run(
     """
     parts = parts or build(cfg)
     world, perceive, follower, pd = parts.world, parts.perception, parts.follower, parts.speed
+    faults = parts.faults
     rates = cfg.rates
     odometry = Odometry(cfg.robot.params())
     kf = None
@@ -295,6 +311,8 @@ def run(
             xr, yr = to_robot_frame(tx, ty, x, y, th)
             if k % every == 0:
                 est_x, est_y, valid = perceive(xr, yr)
+                if faults is not None:
+                    est_x, est_y, valid = faults(t, (est_x, est_y, valid))
                 if kf is not None:
                     est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
                 for observe in observers:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from stereotrack.perception.pipeline import Estimate, PipelineConfig, StereoPipeline
 
 
@@ -11,13 +13,16 @@ class StereoPerception:
     centre of the person). The last frame and estimate stay available to recorders.
 
     The rendered pair is exactly rectified with an ideal pinhole model, so no remapping is
-    needed; the rig's mount pose (footprint frame) turns camera points into robot ones.
+    needed; the rig's mount pose (footprint frame) turns camera points into robot ones. With
+    ``image_noise`` (perception.noise.ImageNoise) the pair is degraded first, and that degraded
+    pair is what ``last_frame`` holds (and what --dump-images records).
     """
 
     name = "stereo"
 
-    def __init__(self, world, cfg: PipelineConfig) -> None:
+    def __init__(self, world, cfg: PipelineConfig, image_noise=None) -> None:
         self.world = world
+        self.image_noise = image_noise
         rig = world.rig
         self.pipeline = StereoPipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0), cfg)
         self.last_frame = None
@@ -26,6 +31,13 @@ class StereoPerception:
     def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
         """(x, y): the true target, unused — stereo sees for itself."""
         frame = self.world.render_stereo()
+        if self.image_noise is not None:  # recorders see what perception saw
+            frame = replace(
+                frame,
+                **dict(
+                    zip(("left", "right"), self.image_noise(frame.left, frame.right), strict=True)
+                ),
+            )
         est = self.pipeline.process(frame.left, frame.right, frame.mask)
         self.last_frame, self.last_estimate = frame, est
         return est.x, est.y, est.valid

@@ -289,3 +289,34 @@ def test_kalman_filter_switch(tmp_path):
 
     assert est_err(c_kf) < est_err(c_raw)
     assert kf["torque_rms"] < raw["torque_rms"]
+
+
+def test_timing_faults_in_the_loop(tmp_path):
+    """noise.latency_frames delays the estimates by exactly N camera frames; noise.drop_p
+    removes about that fraction of them (any perception mode, here the model world)."""
+
+    def run(name, *extra):
+        out = tmp_path / name
+        assert run_cli("run", "paper_circle", "--duration", 30, "--set", "controller.d_d=1.0",
+                       "--set", "rates.perception=30.0", *extra, "--out", out,
+                       "--no-plots") == 0  # fmt: skip
+        header, data = read_csv(out / "trajectory.csv")
+        return json.loads((out / "summary.json").read_text()), {
+            n: data[:, i] for i, n in enumerate(header)
+        }
+
+    _, late = run("late", "--set", "noise.latency_frames=3")
+    frames = np.arange(0, len(late["t"]), 4)  # camera frames: every 4th control step
+    est, truth = late["est_x"][frames], late["true_x"][frames]
+    assert np.all(np.isnan(est[:3]))
+    assert np.array_equal(est[3:], truth[:-3])  # ideal perception, 3 frames late
+    s, _ = run("drops", "--set", "noise.drop_p=0.3")
+    n = len(frames)
+    assert abs(s["valid_fraction"] - 0.7) < 4 * math.sqrt(0.3 * 0.7 / n)
+    assert s["rms_distance_error"] is not None
+
+
+def test_image_noise_needs_rendered_images(capsys, tmp_path):
+    assert run_cli("run", "paper_circle", "--set", "noise.image_sigma=4.0",
+                   "--out", tmp_path / "x") == 2  # fmt: skip
+    assert "image noise" in capsys.readouterr().err
