@@ -260,8 +260,55 @@ class StereoFrame:
     T_world_left: np.ndarray
 
 
+@dataclass(frozen=True)
+class RightCameraError:
+    """How the *rendered* right camera departs from the nominal rig that perception assumes:
+    a calibration error. ``baseline_scale`` multiplies the baseline (the right camera moves,
+    the left stays); ``yaw``, ``pitch``, ``roll`` [rad] rotate the right camera about its own
+    optical Y (down), X (right) and Z (forward) axes; ``cx_offset`` [px] shifts its principal
+    point (a content shift of +cx_offset px in its image)."""
+
+    baseline_scale: float = 1.0
+    yaw: float = 0.0
+    pitch: float = 0.0
+    roll: float = 0.0
+    cx_offset: float = 0.0
+
+    def apply(self, T_world_right: np.ndarray, T_world_left: np.ndarray) -> np.ndarray:
+        """The rendered right camera's pose, given the nominal poses of both cameras."""
+        T = T_world_right.copy()
+        left_origin = T_world_left[:3, 3]
+        T[:3, 3] = left_origin + self.baseline_scale * (T_world_right[:3, 3] - left_origin)
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        r_yaw = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        r_pitch = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
+        r_roll = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
+        T[:3, :3] = T[:3, :3] @ r_yaw @ r_pitch @ r_roll
+        return T
+
+    def projection(self, rig: StereoRig) -> list[float]:
+        """The right camera's projection matrix, its principal point shifted by cx_offset."""
+        proj = list(rig.projection_matrix)
+        # x_ndc = m0·x/(−z) − m8 (column-major, eye looks along −z): shift by 2·du/W
+        proj[8] -= 2.0 * self.cx_offset / rig.width
+        return proj
+
+    @property
+    def is_nominal(self) -> bool:
+        return (self.baseline_scale, self.yaw, self.pitch, self.roll, self.cx_offset) == (
+            1.0, 0.0, 0.0, 0.0, 0.0,
+        )  # fmt: skip
+
+
 def _render(
-    client: int, rig: StereoRig, T_world_cam: np.ndarray, renderer: int, want_seg: bool
+    client: int,
+    rig: StereoRig,
+    T_world_cam: np.ndarray,
+    renderer: int,
+    want_seg: bool,
+    projection: list[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """One ``getCameraImage``: (H×W×3 uint8 RGB, H×W float32 z-buffer, H×W int32 seg or None)."""
     w, h = rig.width, rig.height
@@ -269,7 +316,7 @@ def _render(
         w,
         h,
         viewMatrix=rig.view_matrix(T_world_cam),
-        projectionMatrix=rig.projection_matrix,
+        projectionMatrix=projection or rig.projection_matrix,
         renderer=renderer,
         flags=0 if want_seg else p.ER_NO_SEGMENTATION_MASK,
         physicsClientId=client,
@@ -292,6 +339,7 @@ def render_stereo(
     t: float,
     mask_body: int | None = None,
     renderer: int = p.ER_TINY_RENDERER,
+    right_error: RightCameraError | None = None,
 ) -> StereoFrame:
     """Render the left and right images of ``rig`` on the robot base at the given pose.
 
@@ -305,10 +353,16 @@ def render_stereo(
             segmentation buffer (``ER_NO_SEGMENTATION_MASK``) for both images.
         renderer: ``p.ER_TINY_RENDERER`` or ``p.ER_BULLET_HARDWARE_OPENGL`` (see
             :func:`select_renderer`).
+        right_error: render the right camera with this calibration error (perception keeps
+            assuming ``rig``).
     """
     T_left, T_right = rig.camera_poses(base_pos, base_quat, base_height)
+    projection = None
+    if right_error is not None and not right_error.is_nominal:
+        T_right = right_error.apply(T_right, T_left)
+        projection = right_error.projection(rig)
     left, zbuf, seg = _render(client, rig, T_left, renderer, mask_body is not None)
-    right, _, _ = _render(client, rig, T_right, renderer, False)
+    right, _, _ = _render(client, rig, T_right, renderer, False, projection)
     # default flags: the seg buffer holds the body unique id (-1 for background)
     mask = None if seg is None else (seg == mask_body)
     return StereoFrame(

@@ -12,7 +12,7 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import pydantic
 import tomli_w
@@ -203,6 +203,10 @@ class NoiseConfig(_Section):
       (0 = off).
     * Timing faults on the estimates (any perception): ``latency_frames`` [camera frames],
       frame drops with rate ``drop_p`` and burst persistence ``drop_burst_p_stay``.
+    * Calibration error (PyBullet world): the right camera is *rendered* with its baseline
+      scaled by ``calib_baseline_scale``, turned by ``calib_yaw``/``calib_pitch``/``calib_roll``
+      [rad] about its optical Y/X/Z axes, its principal point moved by ``calib_cx_offset`` [px];
+      perception keeps assuming the nominal calibration.
     """
 
     sigma_d: float = Field(0.25, ge=0)
@@ -217,13 +221,27 @@ class NoiseConfig(_Section):
     latency_frames: int = Field(0, ge=0)
     drop_p: float = Field(0.0, ge=0, lt=1)
     drop_burst_p_stay: float = Field(0.0, ge=0, lt=1)
+    calib_baseline_scale: float = Field(1.0, gt=0.5, lt=2.0)
+    calib_yaw: float = Field(0.0, ge=-0.2, le=0.2)
+    calib_pitch: float = Field(0.0, ge=-0.2, le=0.2)
+    calib_roll: float = Field(0.0, ge=-0.2, le=0.2)
+    calib_cx_offset: float = Field(0.0, ge=-50, le=50)
+
+    CALIB_KEYS: ClassVar[tuple[str, ...]] = (
+        "calib_baseline_scale", "calib_yaw", "calib_pitch", "calib_roll", "calib_cx_offset",
+    )  # fmt: skip
+
+    def right_camera_error(self) -> dict[str, float]:
+        """The calibration error's fields, named as sim.camera.RightCameraError takes them."""
+        return {k[len("calib_") :]: getattr(self, k) for k in self.CALIB_KEYS}
 
     def stages(self):
         """The perception.noise.NoiseStages these settings describe."""
         from stereotrack.perception.noise import NoiseStages
 
         fields = self.model_dump()
-        del fields["sigma_d"], fields["sigma_u"]
+        for key in ("sigma_d", "sigma_u", *self.CALIB_KEYS):
+            del fields[key]
         return NoiseStages(**fields)
 
 

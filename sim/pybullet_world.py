@@ -201,6 +201,8 @@ class PyBulletWorld:
         target: the human's path. start: initial robot pose (x, y, θ).
         physics_rate: fixed time step rate [Hz] (default 240, PyBullet's own).
         scene: human, clutter and friction. camera: the stereo rig's configuration.
+        right_error: a camera.RightCameraError the right camera is rendered with (a
+            calibration error that perception does not know about), or None.
     """
 
     def __init__(
@@ -211,11 +213,13 @@ class PyBulletWorld:
         physics_rate: float = 240.0,
         scene: SceneConfig | None = None,
         camera: CameraConfig | None = None,
+        right_error=None,
     ) -> None:
         self.robot, self.target = robot, target
         self.scene = scene or SceneConfig()
         self.camera = camera or CameraConfig()
         self.physics_dt = 1.0 / physics_rate
+        self.right_error = right_error
         self._steps = 0
         self._tmp = Path(tempfile.mkdtemp(prefix="stereotrack-world-"))
         self.client = p.connect(p.DIRECT)
@@ -501,6 +505,7 @@ class PyBulletWorld:
         return render_stereo(
             self.client, self._rig, pos, quat, self.robot.wheel_radius,
             t=self.time, mask_body=self.human, renderer=self._renderer_flag,
+            right_error=self.right_error,
         )  # fmt: skip
 
     @property

@@ -76,10 +76,17 @@ def make_world(cfg: ScenarioConfig) -> World:
     start = (cfg.start.x, cfg.start.y, cfg.start.theta)
     if cfg.world == "model":
         return ModelWorld(cfg.robot.params(), make_target(cfg), start, cfg.rates.physics)
+    from .camera import RightCameraError
     from .pybullet_world import PyBulletWorld
 
     return PyBulletWorld(
-        cfg.robot.params(), make_target(cfg), start, cfg.rates.physics, cfg.scene, cfg.camera
+        cfg.robot.params(),
+        make_target(cfg),
+        start,
+        cfg.rates.physics,
+        cfg.scene,
+        cfg.camera,
+        RightCameraError(**cfg.noise.right_camera_error()),
     )
 
 

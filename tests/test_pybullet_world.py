@@ -145,3 +145,30 @@ def test_obstacles_are_placed(pyb):
     assert len(w.obstacles) == 2
     pos, _ = p.getBasePositionAndOrientation(w.obstacles[0], physicsClientId=w.client)
     assert pos == pytest.approx((2.0, 1.0, 0.6))
+
+
+@pytest.mark.parametrize(
+    ("error", "expected_shift"),
+    [
+        ({"cx_offset": 5.0}, lambda f, z: 5.0),  # the principal point moves the content
+        ({"yaw": 0.01}, lambda f, z: -f * math.tan(0.01)),  # turned right: content moves left
+        ({"baseline_scale": 1.25}, lambda f, z: -f * 0.25 * 0.12 / z),  # more disparity
+    ],
+)
+def test_calibration_error_moves_the_right_image_as_geometry_says(error, expected_shift, pyb):
+    """The right camera rendered with a calibration error that perception does not know:
+    the human's image in the right camera shifts by what the error's geometry predicts."""
+    from stereotrack.sim.camera import RightCameraError
+
+    facing_robot = PolylinePath([(3.0, 0.2), (3.0 - 1e-6, 0.2)], speed=1e-7, loop=False)
+
+    def right_centroid(**err):
+        w = pyb(P, facing_robot, (0.0, 0.0, 0.0), right_error=RightCameraError(**err))
+        frame = w.render_stereo()
+        img = frame.right.astype(int)
+        human = (img[..., 0] > 110) & (img[..., 2] < 90) & (img[..., 0] - img[..., 2] > 60)
+        return np.nonzero(human)[1].mean(), w.rig.fx, float(np.median(frame.depth[frame.mask]))
+
+    u0, f, z = right_centroid()
+    u1, _, _ = right_centroid(**error)
+    assert u1 - u0 == pytest.approx(expected_shift(f, z), abs=0.25)
