@@ -28,13 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .detect import Detection, make_detector
-from .stereo import (
-    REFINE_FAILED_SIGMA,
-    DisparityMatcher,
-    MatcherConfig,
-    refine_disparity,
-    to_gray,
-)
+from .stereo import DisparityMatcher, MatcherConfig, refine_disparity, to_gray
 
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
@@ -193,11 +187,7 @@ class StereoPipeline:
         d0 = float(np.median(disparity[usable]))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
-        d, sigma_d = refine_disparity(left, right, usable, d0)
-        if sigma_d >= REFINE_FAILED_SIGMA:
-            # the gain/offset model can be ill-conditioned (a target seen edge-on, little
-            # brightness variation): the plain shift model still refines where it fails
-            d, _ = refine_disparity(left, right, usable, d0, photometric=False)
+        d, _ = refine_disparity(left, right, usable, d0)
         z = self.f * self.baseline / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
