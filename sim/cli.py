@@ -125,6 +125,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
 
+    p = sub.add_parser("sweep", help="a parameter sweep: many runs, results.csv, report.md")
+    p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
+    p.add_argument("--workers", type=int, help="parallel runs (default: os.cpu_count())")
+    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: LocalCluster)")
+    p.add_argument("--out", type=Path, help="output folder (default: runs/sweep-SPEC); resumes")
+
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
@@ -313,6 +320,12 @@ def cmd_fis(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import main_sweep  # lazy: sweep imports UsageError from here
+
+    return main_sweep(args)
+
+
 COMMANDS = {
     "run": cmd_run,
     "scenarios": cmd_scenarios,
@@ -320,6 +333,7 @@ COMMANDS = {
     "fis": cmd_fis,
     "disparity": cmd_disparity,
     "process": cmd_process,
+    "sweep": cmd_sweep,
 }
 
 

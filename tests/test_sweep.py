@@ -1,0 +1,198 @@
+"""Parameter sweeps: executors agree, resume, failures, bad specs, the report."""
+
+import csv
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from stereotrack.sim.config import ConfigError
+from stereotrack.sim.sweep import TIMING, load_spec, make_executor, plan, run_sweep
+
+SPEC = """\
+scenario = "follow_circle"
+world = "model"
+perception = "noisy"
+duration = 3.0
+seeds = [0, 1]
+[grid]
+"noise.sigma_d" = [0.25, 1.0]
+"""
+
+
+def write_spec(folder: Path, text: str = SPEC, name: str = "spec.toml") -> Path:
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def read_results(path: Path, drop=TIMING):
+    """results.csv without its timing columns, as (header, rows)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [i for i, c in enumerate(rows[0]) if c not in drop]
+    return [[r[i] for i in keep] for r in rows]
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sweep")
+    spec = load_spec(write_spec(folder))
+    outcome = run_sweep(spec, folder / "out", workers=2)
+    return spec, folder / "out", outcome
+
+
+def test_local_sweep_runs_every_combination(local_sweep):
+    _, out, outcome = local_sweep
+    assert (outcome.ran, outcome.skipped, outcome.interrupted) == (4, 0, False)
+    rows = read_results(out / "results.csv")
+    header, body = rows[0], rows[1:]
+    assert header[:4] == ["index", "scenario", "seed", "noise.sigma_d"]
+    assert "perception.range_rmse" in header and "wall_time" not in header
+    col = {c: i for i, c in enumerate(header)}
+    assert [(r[col["seed"]], r[col["noise.sigma_d"]]) for r in body] == [
+        ("0", "0.25"), ("1", "0.25"), ("0", "1.0"), ("1", "1.0"),
+    ]  # fmt: skip
+    assert all(r[col["status"]] == "ok" for r in body)
+    for r in body:
+        assert (out / r[col["folder"]] / "summary.json").is_file()
+        assert (out / r[col["folder"]] / "trajectory.csv").is_file()
+    # σ_d = 1 px gives a worse range estimate than 0.25 px; the seeds differ
+    rmse = [float(r[col["perception.range_rmse"]]) for r in body]
+    assert min(rmse[2:]) > max(rmse[:2])
+    assert body[0][col["rms_distance_error"]] != body[1][col["rms_distance_error"]]
+
+
+def test_dask_cluster_gives_the_same_results(local_sweep, tmp_path):
+    pytest.importorskip("distributed")
+    spec, out, _ = local_sweep
+    outcome = run_sweep(spec, tmp_path / "dask", executor="dask", workers=2, report=False)
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "dask" / "results.csv") == read_results(out / "results.csv")
+
+
+def test_same_seeds_same_results_and_timing_is_the_only_difference(local_sweep, tmp_path):
+    spec, out, _ = local_sweep
+    run_sweep(spec, tmp_path / "again", workers=1, report=False)
+    a, b = out / "results.csv", tmp_path / "again" / "results.csv"
+    assert read_results(a) == read_results(b)
+    assert read_results(a, drop=()) != read_results(b, drop=())  # wall_time differs
+    for name in ("0000", "0003"):
+        (run_a,) = out.glob(f"{name}-*")
+        (run_b,) = (tmp_path / "again").glob(f"{name}-*")
+        assert run_a.name == run_b.name
+        assert (run_a / "trajectory.csv").read_bytes() == (run_b / "trajectory.csv").read_bytes()
+
+
+def test_resume_reruns_only_unfinished_runs(tmp_path):
+    spec = load_spec(write_spec(tmp_path))
+    out = tmp_path / "out"
+    run_sweep(spec, out, workers=2, report=False)
+    before = read_results(out / "results.csv")
+    folders = sorted(p for p in out.iterdir() if p.is_dir())
+    mtimes = {p: (p / "summary.json").stat().st_mtime_ns for p in folders}
+    victim = folders[2]
+    (victim / "summary.json").unlink()
+    (victim / "partial.tmp").write_text("left over")
+    outcome = run_sweep(spec, out, workers=2, report=False)
+    assert (outcome.ran, outcome.skipped) == (1, 3)
+    assert not (victim / "partial.tmp").exists()
+    for p in folders:
+        changed = (p / "summary.json").stat().st_mtime_ns != mtimes[p]
+        assert changed == (p == victim), p.name
+    assert read_results(out / "results.csv") == before
+    # an interrupted run's summary does not count as finished
+    summary = folders[0] / "summary.json"
+    summary.write_text(summary.read_text().replace('"interrupted": false', '"interrupted": true'))
+    assert run_sweep(spec, out, workers=1, report=False).ran == 1
+
+
+def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path):
+    bad = tmp_path / "broken.fis"
+    bad.write_text("[System]\nName='broken'\nthis is not a fuzzy system\n")
+    spec = load_spec(
+        write_spec(
+            tmp_path,
+            SPEC.split("[grid]")[0] + f'[grid]\n"controller.distance_fis" = '
+            f'["distance", "{bad}"]\n',
+        )
+    )  # the path exists, so the config is valid; reading the .fis fails at run time
+    outcome = run_sweep(spec, tmp_path / "out", workers=2)
+    status = [(r["index"], r["status"]) for r in outcome.rows]
+    assert status == [(0, "ok"), (1, "ok"), (2, "failed"), (3, "failed")]
+    failed = outcome.rows[2]
+    assert "broken.fis" in failed["error"] and "\n" not in failed["error"]
+    assert failed["rms_distance_error"] is None
+    assert (tmp_path / "out" / failed["folder"] / "error.txt").is_file()
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Failed runs" in report and failed["folder"] in report
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        (SPEC + "\n[extra]\nx = 1\n", "extra: unknown key"),
+        (SPEC.replace("[0.25, 1.0]", "[]"), "grid.noise.sigma_d: empty list"),
+        (SPEC.replace("[0.25, 1.0]", "0.5"), "grid.noise.sigma_d: a list of values"),
+        (SPEC.replace('"follow_circle"', '"no_such_scenario"'), "scenario: "),
+        (SPEC.replace("noise.sigma_d", "noise.sigma_dd"), "grid.noise.sigma_dd = 0.25: "),
+        (SPEC.replace("[0.25, 1.0]", "[0.25, -1.0]"), "grid.noise.sigma_d = -1.0: "),
+        (SPEC.replace("seeds = [0, 1]", "seeds = []"), "seeds: "),
+        (SPEC.replace('world = "model"', 'world = "mars"'), "world: "),
+        (SPEC + '"seed" = [1, 2]\n', "grid.seed: "),
+    ],
+)
+def test_bad_spec_is_one_line_naming_file_and_key(tmp_path, text, key):
+    path = write_spec(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_spec(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {key}"), message
+    assert "\n" not in message
+
+
+def test_combinations_are_validated_before_anything_runs(tmp_path):
+    # each value is valid alone, but control 60 Hz is not a whole multiple of perception 40 Hz
+    text = SPEC.split("[grid]")[0] + (
+        '[grid]\n"rates.control" = [120.0, 60.0]\n"rates.perception" = [30.0, 40.0]\n'
+    )
+    spec = load_spec(write_spec(tmp_path, text.replace("seeds = [0, 1]", "seeds = [0]")))
+    (tmp_path / "out").mkdir()
+    with pytest.raises(
+        ConfigError, match=r"spec.toml: grid \(rates.control=60.0, rates.perception=40.0\): "
+    ):
+        run_sweep(spec, tmp_path / "out")
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_folder_names_are_deterministic(tmp_path):
+    spec = load_spec(write_spec(tmp_path))
+    a, b = plan(spec, tmp_path), plan(spec, tmp_path / "elsewhere")
+    assert [p.folder.name for p in a] == [p.folder.name for p in b]
+    assert a[0].folder.name.startswith("0000-follow_circle-")
+    assert len({p.folder.name for p in a}) == 4
+
+
+def test_report_names_every_key_and_has_real_plots(local_sweep):
+    spec, out, _ = local_sweep
+    report = (out / "report.md").read_text()
+    for key in spec.grid:
+        assert f"`{key}`" in report
+    assert "95 %" in report and "Student t" in report
+    assert report.count("](0") >= 4  # links to the worst runs' folders
+    for name in ("noise_sigma_d.png", "range_error.png"):
+        png = out / "plots" / name
+        assert f"plots/{name}" in report
+        assert png.stat().st_size > 10_000
+        image = matplotlib.image.imread(png)
+        assert np.std(image[..., :3]) > 0.05  # not a blank canvas
+
+
+def test_dask_missing_is_a_usage_error(monkeypatch):
+    from stereotrack.sim.cli import UsageError
+
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(UsageError, match=r"pip install 'stereotrack\[dask\]'"):
+        make_executor("dask", 1)
