@@ -319,8 +319,14 @@ class HumanConfig(_Section):
 
 
 class ObstacleConfig(_Section):
-    """Static clutter in the PyBullet world: a box (``size`` = [x, y, z] m) or a cylinder
-    (``radius``, ``size[2]`` = height) standing on the floor at ``position``, turned by ``yaw``."""
+    """Clutter in the PyBullet world: a box (``size`` = [x, y, z] m) or a cylinder
+    (``radius``, ``size[2]`` = height) standing on the floor at ``position``, turned by ``yaw``.
+
+    With ``waypoints`` it moves (kinematically, like the human) from ``position`` through them
+    at ``speed`` [m/s], looping if ``loop``: an occluder crossing between robot and human.
+    ``color`` [r, g, b] in [0, 1]; the human's own hue (about [0.9, 0.35, 0.1]) makes clutter
+    that a colour detector can mistake for the person.
+    """
 
     shape: Literal["box", "cylinder"] = "box"
     position: Point
@@ -328,11 +334,16 @@ class ObstacleConfig(_Section):
     radius: float = Field(0.25, gt=0)
     yaw: float = 0.0
     color: Annotated[tuple[float, float, float], Field(strict=False)] = (0.45, 0.45, 0.5)
+    waypoints: list[Point] | None = None
+    speed: float = Field(1.0, gt=0)
+    loop: bool = True
 
     @model_validator(mode="after")
     def _positive(self) -> ObstacleConfig:
         if min(self.size) <= 0 or max(self.color) > 1 or min(self.color) < 0:
             raise ValueError("size must be positive and color components within [0, 1]")
+        if self.waypoints is not None and len(self.waypoints) < 1:
+            raise ValueError("waypoints needs at least one point besides position")
         return self
 
 

@@ -57,6 +57,7 @@ import pybullet_data
 from stereotrack.control.robot import RobotParams
 
 from .config import CameraConfig, ObstacleConfig, SceneConfig
+from .targets import PolylinePath
 from .world import TargetPath
 
 WHEEL_MASS = 0.1  # kg
@@ -298,6 +299,11 @@ class PyBulletWorld:
         self._tau = (0.0, 0.0)
         self._build_human()
         self.obstacles = [self._build_obstacle(o) for o in self.scene.obstacles]
+        self._movers = [
+            (body, PolylinePath([o.position, *o.waypoints], o.speed, loop=o.loop), 0.5 * o.size[2])
+            for body, o in zip(self.obstacles, self.scene.obstacles, strict=True)
+            if o.waypoints
+        ]
         self._contact = False
         self._collisions = 0
         self._walked = 0.0
@@ -480,6 +486,9 @@ class PyBulletWorld:
             p.stepSimulation(physicsClientId=c)
             self._steps += 1
             self._place_human(self.time)
+            for mover, path, z in self._movers:
+                x, y = path.position(self.time)
+                p.resetBasePositionAndOrientation(mover, [x, y, z], [0, 0, 0, 1], physicsClientId=c)
         touching = bool(p.getContactPoints(body, self.human, physicsClientId=c))
         if touching and not self._contact:
             self._collisions += 1

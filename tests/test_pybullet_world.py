@@ -172,3 +172,14 @@ def test_calibration_error_moves_the_right_image_as_geometry_says(error, expecte
     u0, f, z = right_centroid()
     u1, _, _ = right_centroid(**error)
     assert u1 - u0 == pytest.approx(expected_shift(f, z), abs=0.25)
+
+
+def test_moving_occluder_follows_its_path(pyb):
+    crossing = ObstacleConfig(
+        position=(2.0, -1.0), waypoints=[(2.0, 1.0)], speed=0.5, loop=False, size=(0.3, 0.3, 2.0)
+    )
+    scene = SceneConfig(obstacles=[crossing])
+    w = pyb(P, FAR, scene=scene)
+    w.step(2 * 240)  # 2 s at 0.5 m/s: 1 m along +y
+    pos, _ = p.getBasePositionAndOrientation(w.obstacles[0], physicsClientId=w.client)
+    assert pos == pytest.approx((2.0, 0.0, 1.0), abs=1e-6)

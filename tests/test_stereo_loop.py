@@ -49,3 +49,15 @@ def test_out_of_view_search_and_reacquire(tmp_path):
     assert np.mean(c["est_valid"][after]) > 0.95  # reacquired, and kept
     assert s["capture_time"] is not None and s["rms_distance_error"] < 0.15
     assert s["collisions"] == 0
+
+
+def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path):
+    """A box crossing between robot and person blanks a few frames (the scene fault does what
+    it claims); hold bridges it and tracking continues. Without the clutter nothing drops."""
+    s, c = run("follow_crossing", tmp_path / "cross")
+    frames = c["est_valid"][::4]
+    assert s["lost_events"] >= 1 and 0.9 < frames.mean() < 1.0
+    assert s["capture_time"] is not None and s["rms_distance_error"] < 0.15
+    assert s["collisions"] == 0
+    clear, _ = run("follow_crossing", tmp_path / "clear", "--set", "scene.obstacles=[]")
+    assert clear["lost_events"] == 0 and clear["valid_fraction"] == 1.0
