@@ -64,21 +64,33 @@ class NoisyPerception:
     A target behind the camera, or a noisy disparity ≤ 0, gives no estimate (``valid`` False).
 
     Args:
-        model: the error model. rng: this stage's own generator (spawned from the run's).
+        model: the error model (the nominal calibration perception assumes).
+        rng: this stage's own generator (spawned from the run's).
+        disparity_scale, disparity_offset: a calibration error the model does not know: the
+            true disparity is ``disparity_scale·f·B/Z + disparity_offset`` [px] (a baseline
+            scale error scales it; a relative yaw of the right camera, f·tan(yaw), or a shift of
+            its principal point, −Δc_x, offsets it), while triangulation assumes f·B/Z.
     """
 
     name = "noisy"
 
-    def __init__(self, model: StereoErrorModel, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        model: StereoErrorModel,
+        rng: np.random.Generator,
+        disparity_scale: float = 1.0,
+        disparity_offset: float = 0.0,
+    ) -> None:
         self.model, self.rng = model, rng
         self._fb = model.focal_px * model.baseline
+        self._scale, self._offset = disparity_scale, disparity_offset
 
     def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
         if x <= 0.0:
             return math.nan, math.nan, False
         n_d, n_u = self.rng.standard_normal(2)
         f = self.model.focal_px
-        disparity = self._fb / x + self.model.sigma_d * float(n_d)
+        disparity = self._scale * self._fb / x + self._offset + self.model.sigma_d * float(n_d)
         if disparity <= 0.0:
             return math.nan, math.nan, False
         z = self._fb / disparity

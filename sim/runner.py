@@ -104,7 +104,9 @@ def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World,
         model = StereoErrorModel(
             cfg.camera.focal_px, cfg.camera.baseline, cfg.noise.sigma_d, cfg.noise.sigma_u
         )
-        return NoisyPerception(model, rng)
+        n = cfg.noise  # the calibration error, seen through the disparity it corrupts
+        offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
+        return NoisyPerception(model, rng, n.calib_baseline_scale, offset)
     if not hasattr(world, "render_stereo"):
         raise ConfigError(
             f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"

@@ -39,3 +39,13 @@ def test_same_generator_same_samples():
     a = NoisyPerception(MODEL, np.random.default_rng(5))
     b = NoisyPerception(MODEL, np.random.default_rng(5))
     assert [a(2.0, 0.1) for _ in range(10)] == [b(2.0, 0.1) for _ in range(10)]
+
+
+def test_calibration_error_biases_the_analytic_model():
+    """A baseline 10 % longer than assumed: disparities 10 % larger, ranges 1/1.1 short; an
+    offset of +1 px at Z = 3 m (δ = 11.6 px) shortens the range by the same token."""
+    exact = StereoErrorModel(focal_px=290.0, baseline=0.12, sigma_d=0.0, sigma_u=0.0)
+    scaled = NoisyPerception(exact, np.random.default_rng(0), disparity_scale=1.1)
+    assert scaled(3.0, 0.0)[0] == pytest.approx(3.0 / 1.1)
+    shifted = NoisyPerception(exact, np.random.default_rng(0), disparity_offset=1.0)
+    assert shifted(3.0, 0.0)[0] == pytest.approx(290 * 0.12 / (290 * 0.12 / 3.0 + 1.0))
