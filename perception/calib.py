@@ -331,24 +331,30 @@ class StereoCalibration:
         offline must reproduce the live estimates to 1e-9 m.
         """
         K = np.asarray(K, dtype=np.float64)
-        f, cx, cy, B = K[0, 0], K[0, 2], K[1, 2], float(baseline)
-        P1 = np.hstack([K, np.zeros((3, 1))])
-        P2 = np.hstack([K, np.array([[-f * B], [0.0], [0.0]])])
-        Q = np.array([[1.0, 0, 0, -cx], [0, 1.0, 0, -cy], [0, 0, 0, f], [0, 0, 1.0 / B, 0.0]])
+        return cls._already_rectified(
+            K,
+            K,
+            np.array([-float(baseline), 0.0, 0.0]),
+            tuple(image_size),
+            T_robot_cam=None if T_robot_cam is None else np.asarray(T_robot_cam),
+        )
+
+    @classmethod
+    def _already_rectified(
+        cls, M1: np.ndarray, M2: np.ndarray, T: np.ndarray, image_size: tuple, **extra
+    ) -> StereoCalibration:
+        """A distortion-free pair whose images are already rectified (R = I), with its
+        rectification written out exactly (:func:`_rectified_pair`)."""
         return cls(
-            R1=np.eye(3),
-            R2=np.eye(3),
-            P1=P1,
-            P2=P2,
-            Q=Q,
-            M1=K,
+            M1=M1,
             D1=np.zeros(5),
-            M2=K,
+            M2=M2,
             D2=np.zeros(5),
             R=np.eye(3),
-            T=np.array([-float(baseline), 0.0, 0.0]),
-            image_size=tuple(image_size),
-            T_robot_cam=None if T_robot_cam is None else np.asarray(T_robot_cam),
+            T=T,
+            image_size=image_size,
+            **_rectified_pair(M1, M2, T),
+            **extra,
         )
 
     # ----------------------------------------------------------------- derived values
@@ -614,17 +620,7 @@ class StereoCalibration:
         ndisp = _int_value(path, "ndisp", entries["ndisp"]) if "ndisp" in entries else None
         T = np.array([-baseline_mm / 1000.0, 0.0, 0.0])
         try:
-            return cls(
-                M1=cam0,
-                D1=np.zeros(5),
-                M2=cam1,
-                D2=np.zeros(5),
-                R=np.eye(3),
-                T=T,
-                image_size=size,
-                ndisp=ndisp,
-                **_rectified_pair(cam0, cam1, T),
-            )
+            return cls._already_rectified(cam0, cam1, T, size, ndisp=ndisp)
         except CalibrationError as exc:
             raise CalibrationError(f"{path}: {exc}") from None
 
@@ -704,16 +700,7 @@ class StereoCalibration:
                 raise CalibrationError(f"{path}: S_rect_{left}: missing (or pass image_size)")
             size = (image_size[0], image_size[1])
         try:
-            return cls(
-                M1=K,
-                D1=np.zeros(5),
-                M2=K,
-                D2=np.zeros(5),
-                R=np.eye(3),
-                T=t,
-                image_size=size,
-                **_rectified_pair(K, K, t),
-            )
+            return cls._already_rectified(K, K, t, size)
         except CalibrationError as exc:
             raise CalibrationError(f"{path}: {exc}") from None
 

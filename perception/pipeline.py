@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .detect import Detection, make_detector
+from .model import StereoErrorModel
 from .stereo import DisparityMatcher, MatcherConfig, refine_disparity, to_gray
 
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
@@ -113,6 +114,7 @@ class StereoPipeline:
         self.f, self.cx, self.cy = self.K[0, 0], self.K[0, 2], self.K[1, 2]
         self.baseline, self.doffs = float(baseline), float(doffs)
         self.T = np.asarray(T_robot_cam, dtype=float)
+        self.error_model = StereoErrorModel(self.f, self.baseline, self.cfg.sigma_d)
         self.matcher = DisparityMatcher(self.cfg.matcher)
         self.detector = make_detector(self.cfg.detector)
         m = self.cfg.matcher
@@ -208,5 +210,5 @@ class StereoPipeline:
         dx, dy = sx - cx_, sy - cy_
         norm = math.hypot(dx, dy)
         ex, ey = sx + cfg.body_offset * dx / norm, sy + cfg.body_offset * dy / norm
-        sigma = z * z * cfg.sigma_d / (self.f * self.baseline)
+        sigma = float(self.error_model.depth_sigma(z))
         return Estimate(True, "", ex, ey, sx, sy, d, sigma, n, det.detector, det.box)

@@ -115,7 +115,25 @@ def draw_overlay(
     return img
 
 
-class FrameDumper:
+class _Closing:
+    """``with`` support for writers that have ``close()``."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class FrameDumper(_Closing):
     """Writes a run's frames as a dataset in ``frames_dir`` (layout in the module docstring).
 
     ``calib.yaml`` is written at construction; each :meth:`add` writes one frame's images and
@@ -197,19 +215,8 @@ class FrameDumper:
         self._timestamps.close()
         self._truth.close()
 
-    def __enter__(self) -> FrameDumper:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class VideoWriter:
+class VideoWriter(_Closing):
     """An MPEG-4 (``mp4v``) video from RGB frames.
 
     Args:
@@ -246,14 +253,3 @@ class VideoWriter:
     def close(self) -> None:
         """Finish the file (idempotent)."""
         self._writer.release()
-
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

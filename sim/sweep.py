@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from stereotrack.perception.model import StereoErrorModel
+
 from .config import ConfigError, ScenarioConfig, load_scenario, read_toml
 
 SPEC_KEYS = ("scenario", "world", "perception", "duration", "seeds", "grid")
@@ -635,7 +637,8 @@ def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: flo
             continue
         line = ax.plot(centres, rms, "o", ms=4, label=f"σ_d={sigma_d:g} px, B={baseline:g} m")[0]
         zz = np.linspace(max(0.05, min(centres) - width), max(centres) + width, 100)
-        ax.plot(zz, zz**2 * sigma_d / (f * baseline), "-", color=line.get_color(), lw=1,
+        model = StereoErrorModel(f, baseline, sigma_d)
+        ax.plot(zz, model.depth_sigma(zz), "-", color=line.get_color(), lw=1,
                 label=f"Z²σ_d/(f·B), f={f:.0f} px")  # fmt: skip
         drawn = True
     if not drawn:
