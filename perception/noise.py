@@ -7,7 +7,7 @@ caller, never the global ``np.random`` state):
   applied between the renderer and :class:`~.pipeline.StereoPipeline`. The order follows a
   camera's: optics (Gaussian blur) → sensor (shot + read noise, in the rendered intensity) →
   ISP response (gamma, contrast, brightness; per camera) → 8-bit quantisation → JPEG.
-* :class:`Latency` and :class:`FrameDrops` — ``(t, est) -> est`` on the perception *output*
+* :class:`Latency`, :class:`FrameDrops` and :class:`Jitter` — ``(t, est) -> est`` on the perception *output*
   stream, one call per camera frame, ``est = (x, y, valid)`` (robot frame, [m]). :class:`Chain`
   composes them.
 
@@ -72,6 +72,8 @@ class NoiseStages:
         drop_burst_p_stay: 0 → independent drops; > 0 → Gilbert–Elliott bursts, the probability
             that the frame after a dropped one is also dropped (mean burst length
             1/(1 − p_stay) frames).
+        jitter_frames: camera-rate jitter J ≥ 0 [frames]: each frame reaches the controller
+            after a random delay, uniform on [0, J) frame periods; see :class:`Jitter`.
     """
 
     image_sigma: float = 0.0
@@ -84,6 +86,7 @@ class NoiseStages:
     latency_frames: int = 0
     drop_p: float = 0.0
     drop_burst_p_stay: float = 0.0
+    jitter_frames: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("brightness", "contrast", "gamma"):
@@ -98,6 +101,8 @@ class NoiseStages:
         if not (isinstance(self.latency_frames, int) and self.latency_frames >= 0):
             raise ValueError(f"latency_frames must be an int >= 0, got {self.latency_frames!r}")
         _check_drops(self.drop_p, self.drop_burst_p_stay)
+        if not (math.isfinite(self.jitter_frames) and self.jitter_frames >= 0):
+            raise ValueError(f"jitter_frames must be finite and >= 0, got {self.jitter_frames!r}")
 
     @property
     def image_enabled(self) -> bool:
@@ -112,20 +117,25 @@ class NoiseStages:
 
     def build(
         self, rng: np.random.Generator
-    ) -> tuple[ImageNoise | None, list[Latency | FrameDrops]]:
+    ) -> tuple[ImageNoise | None, list[Latency | FrameDrops | Jitter]]:
         """The stages these parameters describe: (image stage or None, output stages in order).
 
-        Two children of ``rng`` are always spawned, in a fixed order (image, drops), whether or
-        not the stages are on, so switching one stage on does not change another's stream.
-        The output stages run drops first (a frame lost at capture), then latency.
+        Children of ``rng`` are always spawned, in a fixed order (image, drops, jitter), whether
+        or not the stages are on, so switching one stage on does not change another's stream
+        (the jitter child was added later: ``spawn`` hands out children in sequence, so the
+        first two are what they always were). The output stages run drops first (a frame lost
+        at capture), then the fixed latency, then the jitter of the delivery.
         """
         image_rng, drop_rng = rng.spawn(2)
+        (jitter_rng,) = rng.spawn(1)
         image = ImageNoise(self, image_rng) if self.image_enabled else None
-        out: list[Latency | FrameDrops] = []
+        out: list[Latency | FrameDrops | Jitter] = []
         if self.drop_p > 0:
             out.append(FrameDrops(self.drop_p, self.drop_burst_p_stay, drop_rng))
         if self.latency_frames > 0:
             out.append(Latency(self.latency_frames))
+        if self.jitter_frames > 0:
+            out.append(Jitter(self.jitter_frames, jitter_rng))
         return image, out
 
 
@@ -281,12 +291,71 @@ class FrameDrops:
         return est
 
 
+class Jitter:
+    """Camera-rate jitter: each frame reaches the controller after a random delay, so the
+    interval between new frames varies and some control updates find no new frame.
+
+    Frame k is captured at its nominal time and arrives d_k = U_k·J frame periods later, U_k
+    uniform on [0, 1) (one number per frame). The nominal loop uses frame k within its own
+    period, so a frame is usable at tick k + ⌊d_k⌋: late by less than a period costs nothing,
+    later costs whole periods. At each tick the stage delivers the newest *captured* frame
+    that has arrived (one overtaken by a newer frame is never delivered, as a driver keeping
+    only the latest buffer does); when nothing newer has arrived it delivers the last frame
+    again (a zero-order hold: the controller reuses a stale estimate, it does not see a
+    dropout). Before the first arrival it delivers :data:`NO_ESTIMATE`.
+
+    The age A of what is delivered (in frames; frames independent, away from the start) has
+    P(A ≥ a) = ∏_{i=1..a} max(0, 1 − i/J): J ≤ 1 changes nothing, J = 2 makes half the
+    updates stale by one frame (mean age 1/2), J = 3 gives mean age 8/9. J = 0 is the
+    identity and draws nothing. ``age_sum`` and ``deliveries`` count the ages delivered
+    (counters, so a long run accumulates nothing).
+
+    Args:
+        jitter_frames: J ≥ 0 [frame periods]. rng: this stage's own generator.
+    """
+
+    name = "jitter"
+
+    def __init__(self, jitter_frames: float, rng: np.random.Generator | None = None) -> None:
+        if not (math.isfinite(jitter_frames) and jitter_frames >= 0):
+            raise ValueError(f"jitter_frames must be finite and >= 0, got {jitter_frames!r}")
+        if jitter_frames > 0 and rng is None:
+            raise ValueError("Jitter needs a generator when jitter_frames > 0")
+        self.j, self.rng = float(jitter_frames), rng
+        self._tick = -1
+        self._pending: list[tuple[int, int, Est]] = []  # (arrival tick, frame index, estimate)
+        self._last: tuple[int, Est] | None = None  # (frame index, estimate) delivered last
+        self.age_sum = 0
+        self.deliveries = 0
+
+    def __call__(self, t: float, est: Est) -> Est:
+        """t [s]: the frame time (unused); one call per camera frame."""
+        if self.j == 0:
+            return est
+        self._tick += 1
+        k = self._tick
+        delay = math.floor(float(self.rng.random()) * self.j)  # type: ignore[union-attr]
+        self._pending.append((k + delay, k, est))
+        arrived = [p for p in self._pending if p[0] <= k]
+        if arrived:
+            newest = max(arrived, key=lambda p: p[1])
+            if self._last is None or newest[1] > self._last[0]:
+                self._last = (newest[1], newest[2])
+            # what arrived is consumed; older frames still in flight are overtaken
+            self._pending = [p for p in self._pending if p[0] > k and p[1] > self._last[0]]
+        if self._last is None:
+            return NO_ESTIMATE
+        self.age_sum += k - self._last[0]
+        self.deliveries += 1
+        return self._last[1]
+
+
 class Chain:
     """Output stages applied in order: ``Chain([a, b])(t, est) == b(t, a(t, est))``."""
 
     name = "chain"
 
-    def __init__(self, stages: Sequence[Latency | FrameDrops | Chain]) -> None:
+    def __init__(self, stages: Sequence[Latency | FrameDrops | Jitter | Chain]) -> None:
         self.stages = list(stages)
 
     def __call__(self, t: float, est: Est) -> Est:

@@ -202,7 +202,8 @@ class NoiseConfig(_Section):
       ``brightness`` [grey levels], ``contrast``, ``gamma`` ([left, right]), ``jpeg_quality``
       (0 = off).
     * Timing faults on the estimates (any perception): ``latency_frames`` [camera frames],
-      frame drops with rate ``drop_p`` and burst persistence ``drop_burst_p_stay``.
+      frame drops with rate ``drop_p`` and burst persistence ``drop_burst_p_stay``,
+      camera-rate jitter ``jitter_frames`` (each frame delivered U[0, J) frame periods late).
     * Calibration error (PyBullet world): the right camera is *rendered* with its baseline
       scaled by ``calib_baseline_scale``, turned by ``calib_yaw``/``calib_pitch``/``calib_roll``
       [rad] about its optical Y/X/Z axes, its principal point moved by ``calib_cx_offset`` [px];
@@ -221,6 +222,7 @@ class NoiseConfig(_Section):
     latency_frames: int = Field(0, ge=0)
     drop_p: float = Field(0.0, ge=0, lt=1)
     drop_burst_p_stay: float = Field(0.0, ge=0, lt=1)
+    jitter_frames: float = Field(0.0, ge=0, le=100)
     calib_baseline_scale: float = Field(1.0, gt=0.5, lt=2.0)
     calib_yaw: float = Field(0.0, ge=-0.2, le=0.2)
     calib_pitch: float = Field(0.0, ge=-0.2, le=0.2)

@@ -314,6 +314,18 @@ def test_timing_faults_in_the_loop(tmp_path):
     n = len(frames)
     assert abs(s["valid_fraction"] - 0.7) < 4 * math.sqrt(0.3 * 0.7 / n)
     assert s["rms_distance_error"] is not None
+    # camera-rate jitter J = 3 frames: each update is the truth of a frame 0, 1 or 2 frames
+    # old (never newer, never older than ⌊J⌋), mean age 8/9 (perception.noise.Jitter)
+    _, jit = run("jitter", "--set", "noise.jitter_frames=3.0")
+    est = np.stack([jit["est_x"][frames], jit["est_y"][frames]], axis=1)
+    truth = np.stack([jit["true_x"][frames], jit["true_y"][frames]], axis=1)
+    ages = []  # (x alone repeats to the last bit once the robot circles in steady state)
+    for k in range(1, len(frames)):
+        match = [a for a in range(3) if k - a >= 0 and np.array_equal(est[k], truth[k - a])]
+        assert match, f"frame {k}: estimate is no recent frame's truth"
+        ages.append(match[0])
+    assert abs(np.mean(ages) - 8 / 9) < 0.12
+    assert 0 < np.mean(ages) and max(ages) == 2
 
 
 def test_image_noise_needs_rendered_images(capsys, tmp_path):

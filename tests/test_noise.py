@@ -1,4 +1,4 @@
-"""Vision-noise stages (perception/noise.py): image noise, latency, frame drops.
+"""Vision-noise stages (perception/noise.py): image noise, latency, frame drops, jitter.
 
 The image tests are render-free: a seeded band-limited random texture shifted by an exact
 Fourier phase ramp gives a rectified pair of known constant disparity (as in test_stereo.py).
@@ -17,6 +17,7 @@ from stereotrack.perception.noise import (
     Chain,
     FrameDrops,
     ImageNoise,
+    Jitter,
     Latency,
     NoiseStages,
     jpeg_roundtrip,
@@ -305,3 +306,65 @@ def test_chain_order_and_validation():
         NoiseStages(jpeg_quality=101)
     with pytest.raises(ValueError):
         NoiseStages(latency_frames=-1)
+
+
+# --------------------------------------------------------------------------- jitter
+def _jitter_mean_age(j: float) -> float:
+    """E[A] = Σ_a P(A ≥ a), P(A ≥ a) = ∏_{i=1..a} max(0, 1 − i/J) (the Jitter docstring)."""
+    total, p, a = 0.0, 1.0, 1
+    while True:
+        p *= max(0.0, 1.0 - a / j)
+        if p == 0.0:
+            return total
+        total += p
+        a += 1
+
+
+@pytest.mark.parametrize("j", [0.5, 1.0, 2.0, 3.0, 6.5])
+def test_jitter_age_distribution(j):
+    """The age of what is delivered has the closed-form mean, never exceeds ⌊J⌋, frames come
+    out in capture order, and a stale delivery repeats the previous one exactly."""
+    n = 20_000
+    stage = Jitter(j, np.random.default_rng(5))
+    ages, last_index = [], -1
+    for k in range(n):
+        out = stage(k / 30.0, (float(k), 0.0, True))
+        if out is NO_ESTIMATE:
+            assert last_index == -1
+            continue
+        index = int(out[0])
+        assert index >= last_index  # capture order, never backwards
+        last_index = index
+        ages.append(k - index)
+    assert stage.deliveries == len(ages) and stage.age_sum == sum(ages)
+    ages = np.array(ages[50:])  # away from the start
+    assert ages.max() <= math.floor(j)
+    expected = _jitter_mean_age(j)
+    sd = ages.std() / math.sqrt(len(ages))  # successive ages are correlated: 8 σ
+    print(f"\nJ={j}: mean age {ages.mean():.4f}, closed form {expected:.4f}")
+    assert abs(ages.mean() - expected) <= 8 * sd + 1e-12
+
+
+def test_jitter_off_is_identity_and_deterministic():
+    rng = np.random.default_rng(3)
+    before = rng.bit_generator.state
+    est = (1.0, 2.0, True)
+    assert Jitter(0.0, rng)(0.0, est) is est
+    assert rng.bit_generator.state == before
+    with pytest.raises(ValueError, match="jitter_frames"):
+        Jitter(-1.0, rng)
+    stage_a, stage_b = Jitter(2.5, np.random.default_rng(9)), Jitter(2.5, np.random.default_rng(9))
+    seq_a = [stage_a(0.0, (float(k), 0.0, True)) for k in range(300)]
+    seq_b = [stage_b(0.0, (float(k), 0.0, True)) for k in range(300)]
+    assert seq_a == seq_b
+    stage_c = Jitter(2.5, np.random.default_rng(10))
+    assert [stage_c(0.0, (float(k), 0.0, True)) for k in range(300)] != seq_a
+
+
+def test_jitter_stream_independent_of_other_stages():
+    """Switching drops on does not change the jitter stream (fixed spawn order)."""
+    only = NoiseStages(jitter_frames=2.0).build(np.random.default_rng(4))[1]
+    both = NoiseStages(jitter_frames=2.0, drop_p=0.2).build(np.random.default_rng(4))[1]
+    assert isinstance(only[0], Jitter) and isinstance(both[-1], Jitter)
+    est = [(float(k), 0.0, True) for k in range(400)]
+    assert [only[0](0.0, e) for e in est] == [both[-1](0.0, e) for e in est]
