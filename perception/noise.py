@@ -7,9 +7,9 @@ caller, never the global ``np.random`` state):
   applied between the renderer and :class:`~.pipeline.StereoPipeline`. The order follows a
   camera's: optics (Gaussian blur) → sensor (shot + read noise, in the rendered intensity) →
   ISP response (gamma, contrast, brightness; per camera) → 8-bit quantisation → JPEG.
-* :class:`Latency`, :class:`FrameDrops` and :class:`Jitter` — ``(t, est) -> est`` on the perception *output*
-  stream, one call per camera frame, ``est = (x, y, valid)`` (robot frame, [m]). :class:`Chain`
-  composes them.
+* :class:`Latency`, :class:`FrameDrops` and :class:`Jitter` — ``(t, est) -> est`` on the
+  perception *output* stream, one call per camera frame, ``est = (x, y, valid)`` (robot frame,
+  [m]). :class:`Chain` composes them.
 
 :class:`NoiseStages` holds every parameter (all off by default) and builds the stages from one
 generator (:meth:`NoiseStages.build`). Everything off is an exact identity: the same objects
