@@ -132,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: LocalCluster)")
     p.add_argument("--out", type=Path, help="output folder (default: runs/sweep-SPEC); resumes")
 
+    p = sub.add_parser("bench", help="performance figures, each against a same-run baseline")
+    p.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
+    p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
+
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
@@ -326,7 +330,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return main_sweep(args)
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import main_bench
+
+    return main_bench(args)
+
+
 COMMANDS = {
+    "bench": cmd_bench,
     "run": cmd_run,
     "scenarios": cmd_scenarios,
     "step": cmd_step,

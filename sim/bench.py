@@ -1,0 +1,503 @@
+"""``stereotrack bench``: the project's performance figures, each against a baseline measured in
+the same run on the same machine.
+
+Every figure is a :class:`Figure` ``{value, baseline, ratio, target, unit}``: ``value`` is what
+stereotrack achieves, ``baseline`` what it is compared with (another implementation, real time,
+one worker, …, timed here and now), ``ratio`` the comparison the target applies to, and
+``target`` the bound from the performance issue (``better`` says which side of it passes).
+Absolute times are printed alongside for reference; tests never assert on them (shared
+machines are noisy), only on the structure and on what is not a timing (e.g. the fuzzy
+systems' largest difference from scikit-fuzzy).
+
+Timings are the best of a few repeats (the minimum is the least noisy estimate of what the code
+costs). Figures that depend on the process — peak memory, one-core throughput — are measured in
+a fresh child Python process, so what this process has already loaded does not count.
+
+The figures:
+
+``fuzzy_call``
+    One scalar evaluation of each shipped fuzzy system (the controllers' table path) against
+    ``skfuzzy.control.ControlSystemSimulation.compute()`` on a system built from the same
+    ``.fis`` (2001-point universes plus the sets' breakpoints; ``cache=False``, else skfuzzy
+    replays repeated inputs). Ratio = skfuzzy time / ours, the worse of the two systems. Also
+    the largest difference from skfuzzy over a grid of the input range (1001 points plus the
+    sets' breakpoints; skfuzzy's array compute costs ~1 ms a point), as a fraction of the
+    output span.
+``model_world_rtf``
+    ``paper_circle``, model world, ideal perception: simulated seconds per wall second of the
+    whole loop (no output files). Baseline: real time (1 s/s).
+``loop_overhead``
+    ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
+    whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
+    would mean everything else — matching, detection, triangulation, controllers, physics,
+    logging — is free. The real-time factor and the perception share are printed too.
+``offline_pairs_per_s``
+    ``stereotrack process`` on 640×480 pairs rendered here (PNG on disk, 128 disparities,
+    colour detector), in a child process pinned to one core with OpenCV single-threaded.
+``sweep_scaling``
+    The same small sweep (8 PyBullet runs of 40 s, ideal perception; ``--quick``: 4 of 15 s)
+    on the local pool with 2 workers against 1: wall time from the pool's start (worker
+    start-up included) to the last result; the report, a fixed serial cost, is left out.
+``memory_peak`` / ``memory_growth``
+    Peak RSS of the ``follow_circle`` stereo run above (child process; baseline: the RSS of a
+    fresh interpreter that has imported stereotrack, pybullet and OpenCV), and the RSS growth
+    between simulated minute 1 and minute 10 of a long model-world run with every timing
+    stage, the Kalman filter and trajectory.csv streaming on (target ≤ 20 MB). The stereo
+    run's own growth between its 10th second and its end is printed alongside.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FULL = {
+    "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
+    "model_duration": 60.0, "loop_duration": 60.0,
+    "offline_pairs": 60, "sweep_runs": 8, "sweep_duration": 40.0, "long_duration": 600.0,
+}  # fmt: skip
+QUICK = {
+    "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
+    "model_duration": 15.0, "loop_duration": 4.0,
+    "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0, "long_duration": 120.0,
+}  # fmt: skip
+"""Sizes of the measurements: the full bench takes ≤ 2 minutes here, ``--quick`` ≤ 30 s (with
+``--quick`` the long run is 2 minutes and its growth is taken between minute 1 and 2)."""
+
+
+@dataclass
+class Figure:
+    """One performance figure (the ``--json`` record is ``value, baseline, ratio, target,
+    unit``; the rest is printed)."""
+
+    name: str
+    value: float
+    baseline: float
+    ratio: float
+    target: float
+    unit: str
+    better: str  # "higher" or "lower": which side of ``target`` the ratio must be on
+    what: str  # one line: what value/baseline are
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def meets(self) -> bool:
+        if not math.isfinite(self.ratio):
+            return False
+        return self.ratio >= self.target if self.better == "higher" else self.ratio <= self.target
+
+    def record(self) -> dict[str, Any]:
+        d = {k: _finite(getattr(self, k)) for k in ("value", "baseline", "ratio", "target")}
+        d.update(unit=self.unit, better=self.better, meets=self.meets, what=self.what)
+        d.update({k: _finite(v) for k, v in self.extra.items()})
+        return d
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _best(fn, repeats: int) -> float:
+    """Smallest wall time of ``repeats`` calls of ``fn`` [s]."""
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+# ------------------------------------------------------------------------------ fuzzy
+def bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
+    from skfuzzy import control as skc
+
+    from stereotrack.control.fuzzy import load_fis, shipped_fis_path
+
+    rng = np.random.default_rng(0)
+    per: dict[str, tuple[float, float, float]] = {}
+    for name in ("distance", "angle"):
+        ctrl = load_fis(shipped_fis_path(name))
+        lo, hi = ctrl.input_range
+        xs = [float(x) for x in rng.uniform(lo, hi, n_calls)]
+
+        def fast(xs=xs, ctrl=ctrl):
+            for x in xs:
+                ctrl(x)
+
+        ours = _best(fast, 5) / n_calls
+        sim = skc.ControlSystemSimulation(ctrl.to_skfuzzy(2001), cache=False)
+        sk_xs = [float(x) for x in rng.uniform(lo, hi, n_sk)]
+
+        def skfuzzy_calls(sim=sim, sk_xs=sk_xs, ctrl=ctrl):
+            for x in sk_xs:  # cache=False: skfuzzy would otherwise replay repeated inputs
+                sim.input[ctrl.input_name] = x
+                sim.compute()
+
+        theirs = _best(skfuzzy_calls, 3) / n_sk
+        # the grid plus the input sets' breakpoints (where the control curve has its kinks)
+        kinks = [p for mf in ctrl.input_mfs for p in mf.params if lo <= p <= hi]
+        grid = np.unique(np.concatenate([np.linspace(lo, hi, n_grid), kinks]))
+        sim_arr = skc.ControlSystemSimulation(ctrl.to_skfuzzy(2001))
+        sim_arr.input[ctrl.input_name] = grid
+        sim_arr.compute()
+        ref = np.asarray(sim_arr.output[ctrl.output_name])
+        span = ctrl.output_range[1] - ctrl.output_range[0]
+        diff = float(np.max(np.abs(ctrl(grid) - ref)) / span)
+        per[name] = (ours, theirs, diff)
+    worst = min(per, key=lambda n: per[n][1] / per[n][0])
+    ours, theirs, _ = per[worst]
+    extra: dict[str, Any] = {}
+    for name, (o, t, d) in per.items():
+        extra[f"{name}_us"] = o * 1e6
+        extra[f"{name}_skfuzzy_ms"] = t * 1e3
+        extra[f"{name}_max_diff_of_span"] = d
+    return Figure(
+        "fuzzy_call", ours * 1e6, theirs * 1e6, theirs / ours, 1000.0, "us/call", "higher",
+        f"fast fuzzy call vs skfuzzy ControlSystemSimulation.compute() ({worst}, the slower)",
+        extra,
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ model world
+def bench_model_world(duration: float) -> Figure:
+    from .config import load_scenario
+    from .runner import run
+
+    cfg = load_scenario("paper_circle", [f"duration={duration}"])
+    wall = min(run(cfg).summary["wall_time"] for _ in range(3))
+    with tempfile.TemporaryDirectory() as tmp:
+        csv_wall = run(cfg, Path(tmp) / "run").summary["wall_time"]
+    rtf = duration / wall
+    return Figure(
+        "model_world_rtf", rtf, 1.0, rtf, 500.0, "sim s/wall s", "higher",
+        "paper_circle, model world, ideal perception: simulated s per wall s (baseline: real "
+        "time)",
+        {"with_csv_rtf": duration / csv_wall},
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ child processes
+def _child(code: str, *, one_core: bool = False, timeout: float = 600.0) -> dict[str, Any]:
+    """Run ``code`` (which prints one JSON line last) in a fresh interpreter."""
+    env = dict(os.environ)
+    if one_core:
+        env["STEREOTRACK_BENCH_ONE_CORE"] = "1"
+    prelude = (
+        "import os, json, sys\n"
+        "if os.environ.get('STEREOTRACK_BENCH_ONE_CORE'):\n"
+        "    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})\n"
+        "    import cv2; cv2.setNumThreads(1)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", prelude + code],
+        capture_output=True, text=True, env=env, timeout=timeout, check=False,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        tail = proc.stderr.strip().splitlines()[-1:] or ["(no output)"]
+        raise RuntimeError(f"bench child failed ({proc.returncode}): {tail[0]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def rss_bytes() -> int:
+    """This process's resident set size now [bytes] (Linux /proc)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def peak_rss_bytes() -> int:
+    """This process's peak resident set size [bytes]: VmHWM from /proc (``ru_maxrss`` would
+    not do in a child: Linux keeps it across exec, so it starts at the parent's RSS)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    raise RuntimeError("/proc/self/status has no VmHWM")
+
+
+class RssSampler:
+    """A run observer that records the RSS at given simulated times (sim seconds)."""
+
+    def __init__(self, times: list[float]) -> None:
+        self.times = sorted(times)
+        self.samples: dict[float, int] = {}
+
+    def __call__(self, t: float, truth, est) -> None:
+        while self.times and t >= self.times[0]:
+            self.samples[self.times.pop(0)] = rss_bytes()
+
+    def close(self) -> None:
+        pass
+
+
+class _Timed:
+    """Wraps a callable and sums the wall time spent in it."""
+
+    def __init__(self, fn) -> None:
+        self.fn, self.seconds, self.calls = fn, 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - t0
+            self.calls += 1
+
+
+def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
+    """In a child: follow_circle with stereo perception for ``duration`` s, timing rendering
+    and the perception pipeline, sampling the RSS; returns the figures (JSON-able)."""
+    from .config import load_scenario
+    from .runner import build, run
+
+    base = rss_bytes()
+    cfg = load_scenario("follow_circle", [f"duration={duration}"])
+    parts = build(cfg)
+    render = _Timed(parts.world.render_stereo)
+    parts.world.render_stereo = render  # the stereo stage calls world.render_stereo()
+    pipeline = parts.perception.pipeline
+    process = _Timed(pipeline.process)
+    pipeline.process = process
+    sampler = RssSampler([min(10.0, duration / 2), duration - 1.0 / cfg.rates.perception])
+    res = run(cfg, Path(out), parts=parts, observers=(sampler,))
+    samples = list(sampler.samples.values())
+    return {
+        "wall": res.summary["wall_time"], "render": render.seconds, "frames": render.calls,
+        "perception": process.seconds, "duration": duration, "base_rss": base,
+        "peak_rss": peak_rss_bytes(), "growth": samples[-1] - samples[0] if samples else 0,
+        "renderer": res.summary["renderer"],
+        "range_rmse": (res.summary["perception"] or {}).get("range_rmse"),
+    }  # fmt: skip
+
+
+def child_long_run(duration: float, out: str) -> dict[str, Any]:
+    """In a child: a long model-world run with noisy perception, every timing stage, the
+    Kalman filter and trajectory.csv streaming; the RSS at minute 1 and at the end."""
+    from .config import load_scenario
+    from .runner import run
+
+    overrides = [
+        f"duration={duration}", "perception=noisy", "controller.d_d=1.0",
+        "rates.perception=30.0", "noise.latency_frames=2", "noise.drop_p=0.1",
+        "noise.jitter_frames=2.0", "filter.enabled=true",
+    ]  # fmt: skip
+    cfg = load_scenario("paper_circle", overrides)
+    sampler = RssSampler([60.0, duration - 1.0])
+    run(cfg, Path(out), observers=(sampler,))
+    s = sampler.samples
+    return {"minute1": s[60.0], "end": s[duration - 1.0], "peak": peak_rss_bytes()}
+
+
+def child_baseline_rss() -> dict[str, Any]:
+    """In a child: the RSS of an interpreter with stereotrack's heavy imports loaded."""
+    import cv2  # noqa: F401
+    import pybullet  # noqa: F401
+
+    from . import runner  # noqa: F401
+
+    return {"rss": rss_bytes(), "peak": peak_rss_bytes()}
+
+
+def _call_child(fn: str, *args: Any, one_core: bool = False) -> dict[str, Any]:
+    code = f"from stereotrack.sim.bench import {fn}\nprint(json.dumps({fn}(*{args!r})))\n"
+    return _child(code, one_core=one_core)
+
+
+def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Figure]:
+    MB = 1024.0 * 1024.0
+    with tempfile.TemporaryDirectory() as tmp:
+        base = _call_child("child_baseline_rss")
+        loop = _call_child("child_stereo_loop", loop_duration, str(Path(tmp) / "loop"))
+        long = _call_child("child_long_run", long_duration, str(Path(tmp) / "long"))
+    overhead = loop["wall"] / loop["render"]
+    figures = [
+        Figure(
+            "loop_overhead", loop["wall"], loop["render"], overhead, 1.10, "s", "lower",
+            f"follow_circle {loop_duration:g} s, PyBullet + stereo 320x240 @ 30 Hz: loop wall "
+            "time / time rendering",
+            {
+                "rtf": loop["duration"] / loop["wall"],
+                "render_ms_per_pair": 1e3 * loop["render"] / max(loop["frames"], 1),
+                "perception_ms_per_frame": 1e3 * loop["perception"] / max(loop["frames"], 1),
+                "perception_over_render": loop["perception"] / loop["render"],
+                "renderer": loop["renderer"], "range_rmse": loop["range_rmse"],
+            },
+        ),
+        Figure(
+            "memory_peak", loop["peak_rss"] / MB, base["peak"] / MB,
+            loop["peak_rss"] / base["peak"], math.inf, "MB", "lower",
+            f"peak RSS of the {loop_duration:g} s stereo run vs an interpreter with the imports",
+            {"stereo_run_growth_mb": loop["growth"] / MB},
+        ),
+        Figure(
+            "memory_growth", (long["end"] - long["minute1"]) / MB, long["minute1"] / MB,
+            (long["end"] - long["minute1"]) / MB, 20.0, "MB", "lower",
+            f"RSS growth from minute 1 to the end of a {long_duration / 60:g}-minute model run "
+            "(noise stages, KF, CSV streamed); baseline: the RSS at minute 1",
+        ),
+    ]  # fmt: skip
+    return figures
+
+
+# ------------------------------------------------------------------------------ offline
+def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) -> Path:
+    """Render ``n_pairs`` stereo pairs of follow_circle at ``width``×``height`` into a dataset
+    folder (CONTRACT layout, what ``run --dump-images`` writes); returns that folder."""
+    from .config import load_scenario
+    from .recording import FrameRecorder
+    from .runner import build, run
+
+    cfg = load_scenario(
+        "follow_circle",
+        ["perception=ideal", "rates.perception=30.0", f"duration={n_pairs / 30.0}",
+         f"camera.width={width}", f"camera.height={height}"],
+    )  # fmt: skip
+    parts = build(cfg)
+    recorder = FrameRecorder(root, parts.world, 30.0, dump=True, video=False)
+    run(cfg, root / "run", parts=parts, observers=(recorder,))
+    return root / "frames"
+
+
+def child_offline(frames: str) -> dict[str, Any]:
+    """In a (one-core) child: ``process`` over a dataset; pairs per second, best of two."""
+    from stereotrack.perception.dataset import Dataset, process_dataset
+    from stereotrack.perception.pipeline import PipelineConfig
+
+    from .cli import _matcher_config
+
+    dataset = Dataset(Path(frames), None)
+    cfg = PipelineConfig(matcher=_matcher_config("sgbm", dataset.calib, 128))
+    best, counts = math.inf, {}
+    for _ in range(2):
+        t0 = time.perf_counter()
+        counts = process_dataset(dataset, cfg, Path(frames) / "estimates.csv")
+        best = min(best, time.perf_counter() - t0)
+    return {"pairs": counts["frames"], "valid": counts["valid"], "seconds": best}
+
+
+def bench_offline(n_pairs: int) -> Figure:
+    with tempfile.TemporaryDirectory() as tmp:
+        frames = make_dataset(Path(tmp), n_pairs)
+        got = _call_child("child_offline", str(frames), one_core=True)
+    rate = got["pairs"] / got["seconds"]
+    return Figure(
+        "offline_pairs_per_s", rate, 60.0, rate / 60.0, 1.0, "pairs/s", "higher",
+        "stereotrack process, 640x480 PNG pairs, 128 disparities, one core (baseline: the "
+        "60 pairs/s target)",
+        {"pairs": got["pairs"], "valid": got["valid"]},
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ sweeps
+def bench_sweep_scaling(n_runs: int, duration: float) -> Figure:
+    from .sweep import load_spec, run_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        spec_path = Path(tmp) / "scaling.toml"
+        seeds = ", ".join(str(s) for s in range(n_runs))
+        spec_path.write_text(
+            f'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
+            f"duration = {duration}\nseeds = [{seeds}]\n[grid]\n",
+            encoding="utf-8",
+        )
+        spec = load_spec(spec_path)
+        walls = {}
+        for workers in (1, 2):
+            out = Path(tmp) / f"w{workers}"
+            t0 = time.perf_counter()
+            run_sweep(spec, out, executor="local", workers=workers, progress=False, report=False)
+            walls[workers] = time.perf_counter() - t0
+            shutil.rmtree(out)
+    return Figure(
+        "sweep_scaling", walls[2], walls[1], walls[1] / walls[2], 1.8, "s", "higher",
+        f"the same sweep ({n_runs} PyBullet runs of {duration:g} s, ideal perception) with 2 "
+        "workers vs 1 (wall time, pool start-up included, report excluded)",
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ driver
+def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> list[Figure]:
+    """Measure every figure (or those named in ``only``); ``log`` gets one line per figure."""
+    sizes = QUICK if quick else FULL
+    steps = {
+        "fuzzy_call": lambda: [
+            bench_fuzzy(sizes["fuzzy_calls"], sizes["skfuzzy_calls"], sizes["fuzzy_grid"])
+        ],
+        "model_world_rtf": lambda: [bench_model_world(sizes["model_duration"])],
+        "loop_overhead": lambda: bench_loop_and_memory(
+            sizes["loop_duration"], sizes["long_duration"]
+        ),
+        "offline_pairs_per_s": lambda: [bench_offline(sizes["offline_pairs"])],
+        "sweep_scaling": lambda: [
+            bench_sweep_scaling(sizes["sweep_runs"], sizes["sweep_duration"])
+        ],
+    }
+    figures: list[Figure] = []
+    for name, step in steps.items():
+        if only and name not in only:
+            continue
+        t0 = time.perf_counter()
+        for fig in step():
+            figures.append(fig)
+            log(format_row(fig) + f"   [{time.perf_counter() - t0:.1f} s]")
+    return figures
+
+
+HEADER = (
+    f"{'figure':<20} {'value':>12} {'baseline':>12} {'unit':<13} {'ratio':>9} {'target':>9}  ok"
+)
+
+
+def _num(x: float) -> str:
+    if not math.isfinite(x):
+        return "-"
+    return f"{x:.4g}" if abs(x) < 1e5 else f"{x:.3e}"
+
+
+def format_row(f: Figure) -> str:
+    sign = ">=" if f.better == "higher" else "<="
+    target = f"{sign}{_num(f.target)}" if math.isfinite(f.target) else "-"
+    ok = ("yes" if f.meets else "NO") if math.isfinite(f.target) else ""
+    return (
+        f"{f.name:<20} {_num(f.value):>12} {_num(f.baseline):>12} {f.unit:<13} "
+        f"{_num(f.ratio):>9} {target:>9}  {ok}"
+    )
+
+
+def format_details(figures: list[Figure]) -> str:
+    lines = []
+    for f in figures:
+        lines.append(f"{f.name}: {f.what}")
+        for k, v in f.extra.items():
+            lines.append(f"    {k} = {_num(v) if isinstance(v, float) else v}")
+    return "\n".join(lines)
+
+
+def main_bench(args) -> int:
+    """``stereotrack bench [--json FILE] [--quick]``."""
+    print(HEADER, flush=True)
+    t0 = time.perf_counter()
+    figures = run_bench(quick=args.quick, log=lambda line: print(line, flush=True))
+    print()
+    print(format_details(figures))
+    print(f"\nbench took {time.perf_counter() - t0:.1f} s ({'quick' if args.quick else 'full'})")
+    if args.json:
+        doc = {f.name: f.record() for f in figures}
+        tmp = Path(str(args.json) + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        tmp.replace(args.json)
+        print(f"wrote {args.json}")
+    return 0
