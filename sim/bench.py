@@ -56,6 +56,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,6 +123,12 @@ def _best(fn, repeats: int) -> float:
 
 # ------------------------------------------------------------------------------ fuzzy
 def bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
+    with warnings.catch_warnings():  # skfuzzy 0.5 calls np.maximum(a, b, out) positionally
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return _bench_fuzzy(n_calls, n_sk, n_grid)
+
+
+def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
     from skfuzzy import control as skc
 
     from stereotrack.control.fuzzy import load_fis, shipped_fis_path
