@@ -29,6 +29,11 @@ def capture_index(distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE) ->
 def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray) -> dict:
     """Capture time [s] and the errors after it: RMS distance error [m], RMS bearing [deg], and
     the largest |distance error| [m] once the target first came within the capture band.
+    The RMS distance error splits as RMS² = mean² + std²: ``mean_distance_error`` (signed: > 0
+    the robot lags behind d_d, e.g. the fuzzy distance law's steady-state offset, or a range
+    under-estimate) and ``std_distance_error`` (the wobble around it, what noise adds). A bias
+    in perceived range shifts the mean either way, so the RMS alone can *fall* when a range
+    bias happens to cancel the lag; the std does not.
 
     ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
     ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
@@ -46,12 +51,16 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
             "rms_distance_error": None,
             "rms_bearing_error_deg": None,
             "max_distance_error": max_err,
+            "mean_distance_error": None,
+            "std_distance_error": None,
         }
     return {
         "capture_time": float(t[k]),
         "rms_distance_error": _rms(e_d_true[k:]),
         "rms_bearing_error_deg": math.degrees(_rms(e_phi_true[k:])),
         "max_distance_error": max_err,
+        "mean_distance_error": float(np.mean(e_d_true[k:])),
+        "std_distance_error": float(np.std(e_d_true[k:])),
     }
 
 

@@ -49,15 +49,16 @@ REQUIRED_SUMMARY = ("rms_distance_error", "rms_bearing_error_deg", "valid_fracti
                     "lost_events", "perception", "seed", "interrupted")  # fmt: skip
 METRICS = (
     "rms_distance_error", "rms_bearing_error_deg", "max_distance_error", "capture_time",
-    "valid_fraction", "lost_events", "torque_rms", "lateral_slip_max", "collisions", "duration",
+    "mean_distance_error", "std_distance_error", "valid_fraction", "lost_events", "torque_rms",
+    "lateral_slip_max", "collisions", "duration",
     "interrupted", "world", "perception_mode", "renderer",
     "perception.range_bias", "perception.range_rmse", "perception.bearing_rmse_deg",
 )  # fmt: skip
 """Summary metrics copied into results.csv (``perception.*`` flattened)."""
 TIMING = ("wall_time",)
 """The only results.csv columns that differ between repeats of the same sweep."""
-REPORT_METRICS = ("rms_distance_error", "rms_bearing_error_deg", "valid_fraction",
-                  "lost_events", "perception.range_rmse")  # fmt: skip
+REPORT_METRICS = ("rms_distance_error", "std_distance_error", "rms_bearing_error_deg",
+                  "valid_fraction", "lost_events", "perception.range_rmse")  # fmt: skip
 DASK_HINT = "install it: pip install 'stereotrack[dask]'"
 
 

@@ -1,0 +1,38 @@
+"""Summary metrics (sim/metrics.py) against hand-computed values."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stereotrack.sim.metrics import capture_index, tracking_metrics
+
+
+def test_capture_and_errors_by_hand():
+    t = np.arange(8) * 0.5
+    e_d = np.array([1.0, 0.5, 0.1, 0.3, 0.1, -0.1, 0.1, 0.1])  # leaves the band at row 3
+    e_phi = np.radians([10, 5, 1, 1, 2, -2, 2, 2])
+    m = tracking_metrics(t, e_d, e_phi)
+    assert capture_index(e_d) == 4 and m["capture_time"] == 2.0
+    after = e_d[4:]
+    assert m["rms_distance_error"] == math.sqrt(np.mean(after**2))
+    assert m["mean_distance_error"] == np.mean(after) == 0.05
+    assert math.isclose(m["std_distance_error"], np.std(after))
+    assert math.isclose(m["rms_bearing_error_deg"], 2.0)
+    assert m["max_distance_error"] == 0.3  # from the first entry into the band (row 2)
+
+
+def test_never_captured():
+    m = tracking_metrics(np.arange(3.0), np.array([1.0, 0.1, 0.9]), np.zeros(3))
+    assert m["capture_time"] is None and m["std_distance_error"] is None
+    assert m["mean_distance_error"] is None and m["max_distance_error"] == 0.9
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-0.2, 0.2, allow_nan=False), min_size=1, max_size=50))
+def test_rms_splits_into_mean_and_std(values):
+    e = np.array(values)
+    m = tracking_metrics(np.arange(e.size, dtype=float), e, np.zeros(e.size))
+    rms, mean, std = m["rms_distance_error"], m["mean_distance_error"], m["std_distance_error"]
+    assert math.isclose(rms**2, mean**2 + std**2, rel_tol=1e-9, abs_tol=1e-15)
