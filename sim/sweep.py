@@ -401,6 +401,7 @@ def run_sweep(
 
         bar = tqdm(total=len(plans), initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
     interrupted = False
+    futures: dict = {}
     if todo:
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
         pool = make_executor(executor, n, scheduler)
@@ -422,7 +423,15 @@ def run_sweep(
         finally:
             if bar is not None:
                 bar.close()
-            pool.close()
+            pool.close()  # waits for the runs in flight (workers ignore SIGINT)
+        # runs that finished while the pool wound down (in flight, or already queued to a
+        # worker) are kept too, so results.csv matches what is on disk
+        for fut, p in futures.items():
+            if p.index not in rows and fut.done() and not fut.cancelled():
+                try:
+                    rows[p.index] = fut.result()
+                except Exception:  # a run lost to the interrupt: the next sweep re-runs it
+                    pass
     all_rows = [rows[i] for i in sorted(rows)]
     write_results(results, spec, all_rows)
     if report:

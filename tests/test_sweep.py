@@ -196,3 +196,65 @@ def test_dask_missing_is_a_usage_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(UsageError, match=r"pip install 'stereotrack\[dask\]'"):
         make_executor("dask", 1)
+
+
+def test_external_dask_scheduler_gives_the_same_results(local_sweep, tmp_path):
+    """--scheduler ADDRESS: the runs go to a cluster started elsewhere (here a LocalCluster
+    the test starts, reached only through its TCP address)."""
+    distributed = pytest.importorskip("distributed")
+    spec, out, _ = local_sweep
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://")
+        outcome = run_sweep(
+            spec, tmp_path / "ext", executor="dask", scheduler=address, report=False
+        )
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "ext" / "results.csv") == read_results(out / "results.csv")
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_finished_runs_and_resume_finishes(tmp_path):
+    """SIGINT to `stereotrack sweep`: exit 130, every finished run kept (results.csv rows and
+    complete summaries, including the runs that were in flight and finished while the pool
+    wound down), nothing half-written counted; the same command then finishes the sweep,
+    running only what was missing."""
+    import signal
+    import subprocess
+    import time
+
+    spec = write_spec(
+        tmp_path,
+        'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
+        "duration = 20.0\nseeds = [0, 1, 2, 3, 4, 5, 6, 7]\n[grid]\n",
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--workers", "1",
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list(out.glob("*/summary.json"))) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    finished = [r for r in rows if r["status"] == "ok"]
+    assert 2 <= len(finished) < 8
+    for r in finished:  # what results.csv calls finished is complete on disk
+        assert (out / r["folder"] / "summary.json").is_file()
+    on_disk = {p.parent.name for p in out.glob("*/summary.json")}
+    assert {r["folder"] for r in finished} <= on_disk
+    assert {r["folder"] for r in finished} == on_disk  # runs that finished while winding down too
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(finished)} already finished" in done.stdout
+    with open(out / "results.csv", newline="") as f:
+        assert [r["status"] for r in csv.DictReader(f)] == ["ok"] * 8
