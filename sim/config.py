@@ -16,7 +16,7 @@ from typing import Annotated, Any, ClassVar, Literal
 
 import pydantic
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from stereotrack.control.pd import PDGains
 from stereotrack.control.robot import RobotParams
@@ -186,6 +186,11 @@ class CameraConfig(_Section):
         """Focal length f [px]."""
         return 0.5 * self.height / math.tan(0.5 * self.vfov)
 
+    @property
+    def hfov(self) -> float:
+        """Horizontal field of view [rad]: 2·atan((width/2)/f)."""
+        return 2.0 * math.atan(0.5 * self.width / self.focal_px)
+
 
 PerCamera = Annotated[tuple[float, float], Field(strict=False)]  # [left, right] in TOML
 
@@ -207,6 +212,11 @@ class NoiseConfig(_Section):
       scaled by ``calib_baseline_scale``, turned by ``calib_yaw``/``calib_pitch``/``calib_roll``
       [rad] about its optical Y/X/Z axes, its principal point moved by ``calib_cx_offset`` [px];
       perception keeps assuming the nominal calibration.
+    * Field of view of analytic perception: with ``model_fov = true`` the ideal and noisy
+      stages see the person only within the camera's horizontal field of view
+      (``camera.hfov``, from width, height and vfov; perception.scene.FieldOfView), as the
+      rendered camera does. Off by default: the paper's cases assume continuous sight. Stereo
+      perception has the real field of view of its images and ignores the key.
     """
 
     sigma_d: float = Field(0.25, ge=0)
@@ -226,6 +236,7 @@ class NoiseConfig(_Section):
     calib_pitch: float = Field(0.0, ge=-0.2, le=0.2)
     calib_roll: float = Field(0.0, ge=-0.2, le=0.2)
     calib_cx_offset: float = Field(0.0, ge=-50, le=50)
+    model_fov: bool = False
 
     CALIB_KEYS: ClassVar[tuple[str, ...]] = (
         "calib_baseline_scale", "calib_yaw", "calib_pitch", "calib_roll", "calib_cx_offset",
@@ -240,7 +251,7 @@ class NoiseConfig(_Section):
         from stereotrack.perception.noise import NoiseStages
 
         fields = self.model_dump()
-        for key in ("sigma_d", "sigma_u", *self.CALIB_KEYS):
+        for key in ("sigma_d", "sigma_u", "model_fov", *self.CALIB_KEYS):
             del fields[key]
         return NoiseStages(**fields)
 
@@ -347,15 +358,124 @@ class ObstacleConfig(_Section):
         return self
 
 
+class SidestepConfig(_Section):
+    """The human darts sideways (out of the camera's view) and comes back: a scene fault that
+    moves the target itself, so it acts in both worlds (sim.targets.Sidestep).
+
+    From ``time`` [s] the person is displaced by ``offset``·h(t) [m] perpendicular to the
+    walking direction at ``time`` (held fixed during the excursion; + = to the walker's left),
+    where h rises from 0 to 1 in a raised-cosine ramp of ``ramp`` [s], stays at 1, and falls
+    back to 0 in another ``ramp`` so that it is 0 again at ``time + duration``:
+    h = (1 − cos(π·s/ramp))/2 on the ramp up, s the time since ``time``. Position and velocity
+    are continuous; the peak lateral speed is π·|offset|/(2·ramp). ``ramp = duration/2`` is a
+    pure out-and-back bump. ``duration = 0`` (the default) or ``offset = 0`` switches it off.
+    Whether perception loses the person is the camera's business: the PyBullet camera sees
+    only its field of view; in the model world switch ``noise.model_fov`` on.
+    """
+
+    time: float = Field(0.0, ge=0, description="[s] start of the excursion")
+    offset: float = Field(0.0, ge=-20.0, le=20.0, description="[m] lateral, + to the left")
+    duration: float = Field(0.0, ge=0, description="[s] out, (stay) and back; 0 = off")
+    ramp: float = Field(1.0, gt=0, description="[s] each of the two raised-cosine ramps")
+
+    @property
+    def enabled(self) -> bool:
+        return self.duration > 0 and self.offset != 0
+
+    @model_validator(mode="after")
+    def _ramps_fit(self) -> SidestepConfig:
+        if self.duration > 0 and 2.0 * self.ramp > self.duration * (1 + _WHOLE):
+            raise ValueError(
+                f"two ramps of {self.ramp} s do not fit in duration {self.duration} s "
+                "(need ramp <= duration/2)"
+            )
+        return self
+
+
+class CrossingConfig(_Section):
+    """Occluders crossing the line of sight: every ``period`` [s] (0 = off, the default) a
+    tall box walks across the line from the camera to the human, at its midpoint,
+    perpendicular to it, at ``speed`` [m/s], from the camera's right to its left.
+
+    The box is placed afresh every physics step relative to the current camera and human
+    positions, so it always crosses whatever the robot does: its centre is at the midpoint of
+    the camera–human segment, moved by s(t) = speed·(t − t_k) along the segment's left normal,
+    t_k = ``first`` + k·``period`` (k = 0, 1, …) being the instant it is centred on the line.
+    It is on stage while |s| ≤ ``width``/2 + 1 m and parked out of sight otherwise, so
+    crossings must not overlap: period ≥ (width + 2 m)/speed. A point target is occluded
+    exactly while |t − t_k| ≤ width/(2·speed).
+
+    ``width`` [m] is the box's extent along its motion, ``height`` [m] its height (standing on
+    the floor); its thickness along the line of sight is 0.3 m. It is visual only (the robot
+    cannot hit it). The PyBullet world renders it (stereo perception loses the person behind it
+    as it would); analytic perception (ideal, noisy) is blanked over the same interval by
+    perception.scene.CrossingOcclusion — the same schedule, so both worlds blank comparable
+    frames. The camera is the axle midpoint in the model world and the stereo pair's midpoint
+    (``camera.mount_forward`` ahead of the axle) in the PyBullet world.
+    """
+
+    period: float = Field(0.0, ge=0, description="[s] between crossings; 0 = off")
+    first: float = Field(5.0, ge=0, description="[s] the first crossing's centre time")
+    width: float = Field(0.5, gt=0, le=5.0, description="[m] along the motion")
+    speed: float = Field(1.0, gt=0, le=20.0, description="[m/s]")
+    height: float = Field(2.2, gt=0, le=5.0, description="[m]")
+
+    @property
+    def enabled(self) -> bool:
+        return self.period > 0
+
+    @model_validator(mode="after")
+    def _no_overlap(self) -> CrossingConfig:
+        from stereotrack.perception.scene import CROSSING_MARGIN
+
+        need = (self.width + 2.0 * CROSSING_MARGIN) / self.speed
+        if self.period > 0 and self.period < need * (1 - _WHOLE):
+            raise ValueError(
+                f"period {self.period} s is shorter than one crossing ((width + "
+                f"{2 * CROSSING_MARGIN:g} m)/speed = {need:.3g} s): crossings would overlap"
+            )
+        return self
+
+    def schedule(self):
+        """The perception.scene.CrossingSchedule these settings describe."""
+        from stereotrack.perception.scene import CrossingSchedule
+
+        return CrossingSchedule(self.period, self.first, self.width, self.speed)
+
+
 class SceneConfig(_Section):
-    """What the PyBullet world contains besides the robot: the human, clutter, and the contact
-    friction of the wheels (μ against the floor) and of the passive caster (≈ 0: a ball caster
-    that slides freely)."""
+    """What the world contains besides the robot: the human, clutter, scene faults, and the
+    contact friction of the wheels (μ against the floor) and of the passive caster (≈ 0: a
+    ball caster that slides freely).
+
+    Scene faults (all off by default; scalar keys, so ``run --set`` and sweep grids vary them):
+    ``sidestep`` (the human darts out of view and back, both worlds), ``crossing`` (occluders
+    crossing the line of sight, both worlds), and ``clutter``: that many boxes of the person's
+    hue and texture, sized like a torso (0.35–0.55 m wide, 0.2–0.3 m deep, 0.6–0.8 m tall) at a
+    torso's height (bottom 0.8 m above the floor, a 1.7 m person's hips), turned at random,
+    placed uniformly over the area of the ring ``clutter_ring`` = [inner, outer] [m] around the
+    robot's start, from a generator spawned off the run's (``seed``; see
+    sim.pybullet_world.clutter_boxes). Clutter exists only in images, so only in the PyBullet
+    world (setting it with the model world is an error); visual only, the robot cannot hit it.
+    """
 
     human: HumanConfig = HumanConfig()
     obstacles: list[ObstacleConfig] = []
     wheel_friction: float = Field(1.0, gt=0, le=5.0)
     caster_friction: float = Field(0.0, ge=0, le=5.0)
+    sidestep: SidestepConfig = SidestepConfig()
+    crossing: CrossingConfig = CrossingConfig()
+    clutter: int = Field(0, ge=0, le=200, description="boxes of the person's hue; 0 = off")
+    clutter_ring: Annotated[tuple[float, float], Field(strict=False)] = (6.0, 10.0)
+
+    @field_validator("clutter_ring")
+    @classmethod
+    def _ring(cls, ring: tuple[float, float]) -> tuple[float, float]:
+        inner, outer = ring
+        if not (0 <= inner <= outer and outer > 0):
+            raise ValueError(f"expected [inner, outer] with 0 <= inner <= outer and outer > 0, "
+                             f"got [{inner}, {outer}]")  # fmt: skip
+        return ring
 
 
 class ScenarioConfig(_Section):
@@ -393,7 +513,7 @@ def _format_loc(loc: tuple) -> str:
 def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
     """Validate a raw mapping (from TOML) into a ScenarioConfig; errors name ``source``."""
     try:
-        return ScenarioConfig.model_validate(raw)
+        cfg = ScenarioConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
         errors = exc.errors()
         first = errors[0]
@@ -407,6 +527,12 @@ def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
             msg = f"{msg}, got {first['input']!r}"
         more = f" (and {len(errors) - 1} more problem(s))" if len(errors) > 1 else ""
         raise ConfigError(f"{source}: {loc}: {msg}{more}") from None
+    if cfg.scene.clutter and cfg.world != "pybullet":
+        raise ConfigError(
+            f"{source}: scene.clutter: clutter exists only in rendered images: needs "
+            f"world = 'pybullet', not {cfg.world!r} (set scene.clutter = 0)"
+        )
+    return cfg
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:

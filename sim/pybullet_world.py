@@ -47,7 +47,9 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -60,6 +62,9 @@ from .config import CameraConfig, ObstacleConfig, SceneConfig
 from .targets import PolylinePath
 from .world import TargetPath
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
 WHEEL_MASS = 0.1  # kg
 WHEEL_WIDTH = 0.03  # m
 CASTER_MASS = 0.01  # kg
@@ -69,6 +74,55 @@ REAR_CASTER_CLEARANCE = 0.003  # m
 CHASSIS_SIZE = (0.36, 0.30, 0.08)  # m
 TEXTURE_SEED = 20170  # fixed: assets are part of the world, not of a run's randomness
 HUMAN_RGB_HUE = 15.0  # degrees
+CROSSING_THICKNESS = 0.3  # m, the crossing box along the line of sight
+PARKED = (0.0, 0.0, -50.0)  # m, where off-stage scene bodies wait (below the opaque floor)
+CLUTTER_BOTTOM = 0.8  # m above the floor: a 1.7 m person's hips
+CLUTTER_SIZES = ((0.35, 0.55), (0.2, 0.3), (0.6, 0.8))  # m, [width, depth, height] ranges
+
+
+@dataclass(frozen=True)
+class ClutterBox:
+    """One clutter box: centre (x, y, z) [m] in the world frame, yaw [rad], and
+    size = (along its x, along its y, height) [m]."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+    size: tuple[float, float, float]
+
+
+def clutter_boxes(
+    n: int,
+    ring: tuple[float, float],
+    centre: tuple[float, float],
+    rng: np.random.Generator,
+) -> list[ClutterBox]:
+    """``n`` torso-like boxes placed at random over the ring ``ring`` = (inner, outer) [m]
+    around ``centre`` (the robot's start), uniformly over its area (radius √U(r_i², r_o²),
+    angle U(0, 2π)), yaw U(−π, π), depth along the box's x, width along its y, height from
+    :data:`CLUTTER_SIZES`, bottom at :data:`CLUTTER_BOTTOM`.
+
+    One ``rng.random((n, 6))`` draw, row i for box i: the same generator state gives the same
+    boxes, and n boxes are the first n of any larger number."""
+    inner, outer = ring
+    u = rng.random((n, 6))
+    radius = np.sqrt(inner**2 + u[:, 0] * (outer**2 - inner**2))
+    angle = 2.0 * math.pi * u[:, 1]
+    yaw = math.pi * (2.0 * u[:, 2] - 1.0)
+    (w0, w1), (d0, d1), (h0, h1) = CLUTTER_SIZES
+    width, depth = w0 + (w1 - w0) * u[:, 3], d0 + (d1 - d0) * u[:, 4]
+    height = h0 + (h1 - h0) * u[:, 5]
+    return [
+        ClutterBox(
+            float(centre[0] + radius[i] * math.cos(angle[i])),
+            float(centre[1] + radius[i] * math.sin(angle[i])),
+            float(CLUTTER_BOTTOM + 0.5 * height[i]),
+            float(yaw[i]),
+            (float(depth[i]), float(width[i]), float(height[i])),
+        )
+        for i in range(n)
+    ]
 
 
 def robot_urdf(robot: RobotParams, camera: CameraConfig | None = None) -> str:
@@ -204,6 +258,13 @@ class PyBulletWorld:
         scene: human, clutter and friction. camera: the stereo rig's configuration.
         right_error: a camera.RightCameraError the right camera is rendered with (a
             calibration error that perception does not know about), or None.
+        clutter: :class:`ClutterBox` es to add (``scene.clutter``; see :func:`clutter_boxes`),
+            textured like the human, visual only.
+
+    ``scene.crossing`` (when on) adds one visual-only box, re-placed every physics step
+    across the line from the camera (the stereo pair's midpoint on the floor plane,
+    ``camera.mount_forward`` ahead of the axle) to the human: see
+    sim.config.CrossingConfig and perception.scene.CrossingSchedule.
     """
 
     def __init__(
@@ -215,8 +276,10 @@ class PyBulletWorld:
         scene: SceneConfig | None = None,
         camera: CameraConfig | None = None,
         right_error=None,
+        clutter: Sequence[ClutterBox] = (),
     ) -> None:
         self.robot, self.target = robot, target
+        self._clutter_spec = list(clutter)
         self.scene = scene or SceneConfig()
         self.camera = camera or CameraConfig()
         self.physics_dt = 1.0 / physics_rate
@@ -304,11 +367,26 @@ class PyBulletWorld:
             for body, o in zip(self.obstacles, self.scene.obstacles, strict=True)
             if o.waypoints
         ]
+        self.clutter = [self._build_clutter(b) for b in self._clutter_spec]
+        crossing = self.scene.crossing
+        self.crossing, self._schedule = None, None
+        if crossing.enabled:
+            self._schedule = crossing.schedule()
+            half = [0.5 * CROSSING_THICKNESS, 0.5 * crossing.width, 0.5 * crossing.height]
+            vis = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.35, 0.4, 1], physicsClientId=c
+            )
+            self.crossing = p.createMultiBody(
+                baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=vis,
+                basePosition=PARKED, physicsClientId=c,
+            )  # fmt: skip
         self._contact = False
         self._collisions = 0
         self._walked = 0.0
         self._last_target = self.target.position(0.0)
         self._place_human(0.0)
+        if self.crossing is not None:
+            self._place_crossing(0.0)
 
     def _build_human(self) -> None:
         c, h = self.client, self.scene.human
@@ -364,6 +442,7 @@ class PyBulletWorld:
             p.changeVisualShape(
                 self.human, link, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c
             )
+        self._human_texture = tex
         self._stride = 1.4 * scale  # m per full gait cycle
         self._swing = 0.35 if h.gait else 0.0  # rad hip amplitude
 
@@ -392,6 +471,43 @@ class PyBulletWorld:
             baseOrientation=p.getQuaternionFromEuler([0, 0, o.yaw]),
             physicsClientId=c,
         )
+
+    def _build_clutter(self, b: ClutterBox) -> int:
+        c = self.client
+        half = [0.5 * b.size[0], 0.5 * b.size[1], 0.5 * b.size[2]]
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        body = p.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=vis,
+            basePosition=[b.x, b.y, b.z], baseOrientation=p.getQuaternionFromEuler([0, 0, b.yaw]),
+            physicsClientId=c,
+        )  # fmt: skip
+        p.changeVisualShape(
+            body, -1, textureUniqueId=self._human_texture, rgbaColor=[1, 1, 1, 1],
+            physicsClientId=c,
+        )  # fmt: skip
+        return body
+
+    def _place_crossing(self, t: float) -> None:
+        """Put the crossing box where the schedule says, across the camera–human line."""
+        c = self.client
+        s = self._schedule.offset(t)
+        if s is None:
+            p.resetBasePositionAndOrientation(
+                self.crossing, PARKED, [0, 0, 0, 1], physicsClientId=c
+            )
+            return
+        x, y, th = self.robot_pose()
+        cx = x + self.camera.mount_forward * math.cos(th)
+        cy = y + self.camera.mount_forward * math.sin(th)
+        hx, hy = self._last_target
+        dx, dy = hx - cx, hy - cy
+        length = math.hypot(dx, dy)
+        ux, uy = (dx / length, dy / length) if length > 1e-9 else (math.cos(th), math.sin(th))
+        mx, my = 0.5 * (cx + hx) - s * uy, 0.5 * (cy + hy) + s * ux  # midpoint + s·(left normal)
+        p.resetBasePositionAndOrientation(
+            self.crossing, [mx, my, 0.5 * self.scene.crossing.height],
+            p.getQuaternionFromEuler([0, 0, math.atan2(uy, ux)]), physicsClientId=c,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ the human
     def _place_human(self, t: float) -> None:
@@ -489,6 +605,8 @@ class PyBulletWorld:
             for mover, path, z in self._movers:
                 x, y = path.position(self.time)
                 p.resetBasePositionAndOrientation(mover, [x, y, z], [0, 0, 0, 1], physicsClientId=c)
+            if self.crossing is not None:
+                self._place_crossing(self.time)
         touching = bool(p.getContactPoints(body, self.human, physicsClientId=c))
         if touching and not self._contact:
             self._collisions += 1

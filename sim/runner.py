@@ -28,10 +28,11 @@ from stereotrack.control.robot import Odometry
 from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain
+from stereotrack.perception.scene import CrossingOcclusion, FieldOfView
 
 from . import metrics
 from .config import ConfigError, ScenarioConfig
-from .targets import CirclePath, PolylinePath, rectangle_path
+from .targets import CirclePath, PolylinePath, Sidestep, rectangle_path
 from .world import ModelWorld, World
 
 COLUMNS = (
@@ -50,14 +51,27 @@ _COL = {name: i for i, name in enumerate(COLUMNS)}
 _FLUSH_ROWS = 1024
 
 
-def make_target(cfg: ScenarioConfig) -> CirclePath | PolylinePath:
-    """The human's path from the ``target`` section."""
+def make_target(cfg: ScenarioConfig) -> CirclePath | PolylinePath | Sidestep:
+    """The human's path from the ``target`` section, with ``scene.sidestep`` if it is on."""
     t = cfg.target
     if t.path == "circle":
-        return CirclePath(t.center, t.radius, t.phase_rate, t.phase0)
-    if t.path == "rectangle":
-        return rectangle_path(t.corner, t.width, t.height, t.speed, t.clockwise)
-    return PolylinePath(t.waypoints, t.speed, t.pauses, t.loop)
+        path = CirclePath(t.center, t.radius, t.phase_rate, t.phase0)
+    elif t.path == "rectangle":
+        path = rectangle_path(t.corner, t.width, t.height, t.speed, t.clockwise)
+    else:
+        path = PolylinePath(t.waypoints, t.speed, t.pauses, t.loop)
+    s = cfg.scene.sidestep
+    return Sidestep(path, s.time, s.offset, s.duration, s.ramp) if s.enabled else path
+
+
+def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """The run's generators, children of ``default_rng(seed)`` spawned in a fixed order:
+    (perception, noise stages, scene). The scene's was spawned after the first two, so adding
+    it left their streams unchanged."""
+    rng = np.random.default_rng(seed)
+    perception_rng, noise_rng = rng.spawn(2)
+    (scene_rng,) = rng.spawn(1)
+    return perception_rng, noise_rng, scene_rng
 
 
 def load_controller(spec: str, key: str) -> FuzzyController:
@@ -71,14 +85,19 @@ def load_controller(spec: str, key: str) -> FuzzyController:
     return load_fis(path)
 
 
-def make_world(cfg: ScenarioConfig) -> World:
-    """The world named by ``cfg.world``."""
+def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None) -> World:
+    """The world named by ``cfg.world``; ``scene_rng`` places the clutter (default: the run's
+    scene generator, :func:`generators`)."""
     start = (cfg.start.x, cfg.start.y, cfg.start.theta)
     if cfg.world == "model":
         return ModelWorld(cfg.robot.params(), make_target(cfg), start, cfg.rates.physics)
     from .camera import RightCameraError
-    from .pybullet_world import PyBulletWorld
+    from .pybullet_world import PyBulletWorld, clutter_boxes
 
+    clutter = []
+    if cfg.scene.clutter:
+        rng = scene_rng if scene_rng is not None else generators(cfg.seed)[2]
+        clutter = clutter_boxes(cfg.scene.clutter, cfg.scene.clutter_ring, start[:2], rng)
     return PyBulletWorld(
         cfg.robot.params(),
         make_target(cfg),
@@ -87,26 +106,41 @@ def make_world(cfg: ScenarioConfig) -> World:
         cfg.scene,
         cfg.camera,
         RightCameraError(**cfg.noise.right_camera_error()),
+        clutter,
     )
+
+
+def scene_faults(cfg: ScenarioConfig, world: World, perception):
+    """Analytic perception wrapped in the scene faults that hide the target from it: the
+    camera's field of view (``noise.model_fov``) and the crossing occluder
+    (``scene.crossing``); perception.scene explains both. Off ⇒ ``perception`` itself."""
+    if cfg.noise.model_fov:
+        perception = FieldOfView(perception, cfg.camera.hfov)
+    if cfg.scene.crossing.enabled:
+        perception = CrossingOcclusion(
+            perception, cfg.scene.crossing.schedule(), lambda: world.time
+        )
+    return perception
 
 
 def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World, image_noise=None):
     """The perception stage named by ``cfg.perception``, with its own generator; image noise
-    (a perception.noise.ImageNoise) applies to rendered pairs, i.e. stereo perception."""
+    (a perception.noise.ImageNoise) applies to rendered pairs, i.e. stereo perception. Ideal
+    and noisy perception come wrapped in :func:`scene_faults`; stereo sees the scene itself."""
     if image_noise is not None and cfg.perception != "stereo":
         raise ConfigError(
             "noise: image noise (image_sigma, shot_gain, blur_sigma, brightness, contrast, gamma,"
             f" jpeg_quality) needs rendered images: --perception stereo, not {cfg.perception!r}"
         )
     if cfg.perception == "ideal":
-        return IdealPerception()
+        return scene_faults(cfg, world, IdealPerception())
     if cfg.perception == "noisy":
         model = StereoErrorModel(
             cfg.camera.focal_px, cfg.camera.baseline, cfg.noise.sigma_d, cfg.noise.sigma_u
         )
         n = cfg.noise  # the calibration error, seen through the disparity it corrupts
         offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
-        return NoisyPerception(model, rng, n.calib_baseline_scale, offset)
+        return scene_faults(cfg, world, NoisyPerception(model, rng, n.calib_baseline_scale, offset))
     if not hasattr(world, "render_stereo"):
         raise ConfigError(
             f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"
@@ -131,8 +165,7 @@ def build(cfg: ScenarioConfig) -> Parts:
     """Build the parts of a run. All randomness comes from one generator seeded by ``cfg.seed``;
     each consumer gets its own child (spawned in a fixed order), so adding a consumer later
     does not change the others' streams."""
-    rng = np.random.default_rng(cfg.seed)
-    perception_rng, noise_rng = rng.spawn(2)
+    perception_rng, noise_rng, scene_rng = generators(cfg.seed)
     image_noise, fault_stages = cfg.noise.stages().build(noise_rng)
     speed = SpeedController(
         cfg.robot.params(),
@@ -149,7 +182,7 @@ def build(cfg: ScenarioConfig) -> Parts:
         c.hold_time,
         c.search_rate,
     )
-    world = make_world(cfg)
+    world = make_world(cfg, scene_rng)
     try:
         perception = make_perception(cfg, perception_rng, world, image_noise)
     except Exception:

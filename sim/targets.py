@@ -156,3 +156,67 @@ def rectangle_path(
     if clockwise:
         pts = [pts[0], *pts[:0:-1]]
     return PolylinePath(pts, speed=speed, loop=True)
+
+
+def raised_cosine_plateau(t: ArrayLike, start: float, duration: float, ramp: float) -> np.ndarray:
+    """h(t) of a sidestep: 0 before ``start``; a raised-cosine ramp h = (1 − cos(π·s/ramp))/2
+    up to 1 over ``ramp`` [s] (s = t − start); 1 until ``start + duration − ramp``; the mirror
+    ramp down to 0 at ``start + duration``; 0 after. Continuous with a continuous first
+    derivative (peak slope π/(2·ramp)); needs 0 < 2·ramp ≤ duration."""
+    s = np.asarray(t, dtype=float) - start
+    up = np.clip(s / ramp, 0.0, 1.0)
+    down = np.clip((duration - s) / ramp, 0.0, 1.0)
+    return 0.5 * (1.0 - np.cos(np.pi * np.minimum(up, down)))
+
+
+class Sidestep:
+    """A path with a lateral excursion: the walker darts ``offset`` [m] sideways and back.
+
+    p(t) = base(t) + offset·h(t)·n, with h from :func:`raised_cosine_plateau` and n the unit
+    left normal (−sin ψ₀, cos ψ₀) of the base path's walking direction ψ₀ at ``start``; n is
+    held fixed for the whole excursion so that a corner walked meanwhile causes no jump. A
+    positive offset steps to the walker's left. The walking direction (``heading``, where the
+    person faces) stays the base path's: a sidestep, not a turn. Outside
+    [start, start + duration] the path is the base path exactly.
+
+    Args:
+        base: any path (position/positions/heading). start [s], duration [s] > 0,
+            ramp [s] with 0 < 2·ramp ≤ duration, offset [m].
+    """
+
+    def __init__(self, base, start: float, offset: float, duration: float, ramp: float) -> None:
+        if not (duration > 0 and 0 < 2.0 * ramp <= duration * (1 + 1e-9)):
+            raise ValueError(
+                f"sidestep: need duration > 0 and 0 < ramp <= duration/2, got duration "
+                f"{duration!r}, ramp {ramp!r}"
+            )
+        self.base = base
+        self.start, self.offset = float(start), float(offset)
+        self.duration, self.ramp = float(duration), min(float(ramp), 0.5 * float(duration))
+        psi = base.heading(self.start)
+        self.nx, self.ny = -math.sin(psi), math.cos(psi)
+
+    def lateral(self, t: ArrayLike) -> np.ndarray:
+        """offset·h(t) [m]: the signed displacement along the left normal n."""
+        return self.offset * raised_cosine_plateau(t, self.start, self.duration, self.ramp)
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Position [m] at time t [s] (scalar fast path)."""
+        x, y = self.base.position(t)
+        s = t - self.start
+        if s <= 0.0 or s >= self.duration:
+            return x, y
+        u = min(s, self.duration - s, self.ramp) / self.ramp
+        d = self.offset * 0.5 * (1.0 - math.cos(math.pi * u))
+        return x + d * self.nx, y + d * self.ny
+
+    def positions(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Positions [m] at an array of times [s]."""
+        t = np.asarray(t, dtype=float)
+        x, y = self.base.positions(t)
+        d = self.lateral(t)
+        return x + d * self.nx, y + d * self.ny
+
+    def heading(self, t: float) -> float:
+        """Walking direction [rad]: the base path's."""
+        return self.base.heading(t)
