@@ -34,8 +34,8 @@ class FieldOfView:
     """The target is seen only within the camera's horizontal field of view.
 
     The model world's camera sits at the axle midpoint looking along the robot's x axis, so the
-    target's bearing is atan2(y, x); the estimate is invalid when |bearing| > hfov/2 (a target
-    behind the camera, x ≤ 0, has |bearing| ≥ π/2 and is never seen). The vertical field of
+    target's bearing is atan2(y, x); the estimate is invalid when |bearing| > hfov/2 or the
+    target is not in front of the camera (x ≤ 0: behind it, or at it). The vertical field of
     view is not checked (the target is a point on the floor plane).
 
     Args:
@@ -52,7 +52,7 @@ class FieldOfView:
 
     def visible(self, x: float, y: float) -> bool:
         """Whether a target at (x, y) [m] (robot frame) is inside the field of view."""
-        return abs(math.atan2(y, x)) <= self._half
+        return x > 0.0 and abs(math.atan2(y, x)) <= self._half
 
     def __call__(self, x: float, y: float) -> Est:
         est = self.perception(x, y)

@@ -455,8 +455,9 @@ class SceneConfig(_Section):
     torso's height (bottom 0.8 m above the floor, a 1.7 m person's hips), turned at random,
     placed uniformly over the area of the ring ``clutter_ring`` = [inner, outer] [m] around the
     robot's start, from a generator spawned off the run's (``seed``; see
-    sim.pybullet_world.clutter_boxes). Clutter exists only in images, so only in the PyBullet
-    world (setting it with the model world is an error); visual only, the robot cannot hit it.
+    sim.pybullet_world.clutter_boxes). Clutter is visual only (the robot cannot hit it) and,
+    like ``human`` and ``obstacles``, exists only in the PyBullet world: the model world has no
+    images for it to appear in and ignores it, so one scenario runs in both worlds.
     """
 
     human: HumanConfig = HumanConfig()
@@ -513,7 +514,7 @@ def _format_loc(loc: tuple) -> str:
 def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
     """Validate a raw mapping (from TOML) into a ScenarioConfig; errors name ``source``."""
     try:
-        cfg = ScenarioConfig.model_validate(raw)
+        return ScenarioConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
         errors = exc.errors()
         first = errors[0]
@@ -527,12 +528,6 @@ def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
             msg = f"{msg}, got {first['input']!r}"
         more = f" (and {len(errors) - 1} more problem(s))" if len(errors) > 1 else ""
         raise ConfigError(f"{source}: {loc}: {msg}{more}") from None
-    if cfg.scene.clutter and cfg.world != "pybullet":
-        raise ConfigError(
-            f"{source}: scene.clutter: clutter exists only in rendered images: needs "
-            f"world = 'pybullet', not {cfg.world!r} (set scene.clutter = 0)"
-        )
-    return cfg
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
