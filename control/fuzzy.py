@@ -541,6 +541,7 @@ class FuzzyController:
         self._ky_list = ys.tolist()
         with np.errstate(divide="ignore", invalid="ignore"):
             self._kslope_list = [*(np.diff(ys) / np.diff(xs)).tolist(), 0.0]
+        self._kslope = np.array(self._kslope_list)
 
     def _make_scalar(self) -> Callable[[float], float]:
         xs = self._kx_list
@@ -586,6 +587,30 @@ class FuzzyController:
                 f"has no defined control output"
             )
         return np.asarray(np.interp(arr, self._kx, self._ky)).reshape(arr.shape)
+
+    def lanes(self, x: np.ndarray) -> np.ndarray:
+        """The scalar fast path, elementwise over a float array: ``out[i]`` is bit for bit
+        ``self(float(x[i]))`` (the same knot search — ``searchsorted`` is ``bisect_right`` —
+        and the same ``slope·(x − x_j) + y_j`` formula), which ``np.interp`` (the array path
+        of ``__call__``) does not promise. For batched simulations (:mod:`stereotrack.sim.batch`)
+        that must reproduce single runs exactly. NaN raises ValueError, like the scalar call.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        if np.isnan(x).any():
+            raise ValueError(
+                f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
+                f"has no defined control output"
+            )
+        kx, ky = self._kx, self._ky
+        slopes = self._kslope
+        j = np.searchsorted(kx, x, side="right") - 1
+        np.clip(j, 0, len(kx) - 1, out=j)
+        xj, yj = kx[j], ky[j]
+        with np.errstate(invalid="ignore"):  # ±inf: replaced by the end values below
+            out = slopes[j] * (x - xj) + yj
+        out = np.where(x == xj, yj, out)
+        out = np.where(x <= kx[0], ky[0], out)
+        return np.where(x >= kx[-1], ky[-1], out)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

@@ -127,12 +127,18 @@ class Parts:
     faults: Chain | None = None  # timing faults on the estimates (latency, drops)
 
 
+def spawn_generators(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """(perception, noise) generators of a run: children of ``default_rng(seed)``, spawned in
+    this fixed order (the batched engine, :mod:`.batch`, takes its lanes' streams from here)."""
+    perception_rng, noise_rng = np.random.default_rng(seed).spawn(2)
+    return perception_rng, noise_rng
+
+
 def build(cfg: ScenarioConfig) -> Parts:
     """Build the parts of a run. All randomness comes from one generator seeded by ``cfg.seed``;
     each consumer gets its own child (spawned in a fixed order), so adding a consumer later
     does not change the others' streams."""
-    rng = np.random.default_rng(cfg.seed)
-    perception_rng, noise_rng = rng.spawn(2)
+    perception_rng, noise_rng = spawn_generators(cfg.seed)
     image_noise, fault_stages = cfg.noise.stages().build(noise_rng)
     speed = SpeedController(
         cfg.robot.params(),

@@ -123,10 +123,18 @@ class PolylinePath:
         )
 
     def positions(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """Positions [m] at an array of times [s]."""
+        """Positions [m] at an array of times [s]: elementwise bit for bit what
+        :meth:`position` gives (same knot search, same interpolation formula), so a batched
+        simulation reproduces a single run exactly."""
         t = np.asarray(t, dtype=float)
-        t = t % self.period if self.loop else np.clip(t, 0.0, self.period)
-        return np.interp(t, self._ta, self._xa), np.interp(t, self._ta, self._ya)
+        t = t % self.period if self.loop else np.minimum(np.maximum(t, 0.0), self.period)
+        ta = self._ta
+        i = np.minimum(np.searchsorted(ta, t, side="right"), len(ta) - 1)
+        t0, t1 = ta[i - 1], ta[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(t1 > t0, (t - t0) / (t1 - t0), 1.0)
+        xa, ya = self._xa, self._ya
+        return xa[i - 1] + s * (xa[i] - xa[i - 1]), ya[i - 1] + s * (ya[i] - ya[i - 1])
 
     def heading(self, t: float) -> float:
         """Walking direction [rad] at time t (during a pause: of the segment just walked)."""
