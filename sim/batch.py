@@ -1,0 +1,715 @@
+"""Many model-world runs at once: N independent lanes integrated together, one numpy pass per
+control step, each lane giving exactly (bit for bit) what :func:`.runner.run` gives for its config.
+
+What a lane is: one scenario run of the model world (eq. 4 + eq. 13 by RK4 at the physics
+rate, the PD law of eq. 19–20, the two fuzzy controllers of eq. 17–18 behind the
+track/hold/search policy of :class:`~stereotrack.control.follower.TargetFollower`, and ideal or
+noisy perception with its timing faults). Every per-lane quantity — robot parameters, start
+pose, PD gains and torque limit, d_d, φ_d, hold time, search rate, the target path, the stereo
+error model (σ_d, σ_u, focal length, baseline, calibration error), frame drops, latency, seed —
+is a numpy array over lanes; the loop over control steps is shared.
+
+Which runs are batched together (:func:`batch_key`): those with the same loop rates (physics,
+control, perception), the same number of control steps (duration × control rate) and the same
+two ``.fis`` files — those decide the shape of the loop and the fuzzy tables. Other values may
+differ lane by lane.
+
+What is *not* batched (:func:`unsupported_reason`; such runs go through :func:`.runner.run`
+unchanged): the PyBullet world, stereo perception, image noise (it needs rendered images: the
+single run rejects it with a ConfigError, and so it is reported here), the Kalman filter
+(``filter.enabled``: its 4×4 linear algebra is not reproduced lane-wise). A lane whose numbers
+go non-finite (the PD law or the torque check of the world would raise) is re-run singly, so it
+fails exactly as the single run fails.
+
+Why the results are identical, not merely close:
+
+* numpy's float64 ``+ − × ÷ √`` are correctly rounded, like Python's, and every expression is
+  written in the single run's order of operations.
+* ``np.cos``/``np.sin`` and ``np.remainder`` give the same bits as ``math.cos``/``math.sin``
+  and Python's ``%`` on this numpy; :func:`numerics_match` checks that at first use, and if it
+  ever fails the whole batch falls back to single runs (correct, only slower).
+* ``math.hypot`` is CPython's own algorithm (scaling, exact squares, compensated sum,
+  corrected square root), not libm's ``hypot``: :func:`exact_hypot` is that algorithm in numpy
+  (the exact product error by Dekker's split instead of ``fma`` — both give the exact error).
+* ``math.atan2`` is libm's ``atan2``; numpy's ``arctan2`` uses its own SIMD code on AVX-512
+  machines and differs in the last bit for ~8 % of inputs. There is no vectorised libm
+  ``atan2``, so :func:`exact_atan2` calls ``math.atan2`` element by element (``map`` over
+  lists): the largest single cost of the engine, see :func:`batch_throughput`.
+* Random numbers: each lane owns the generators its single run would own
+  (:func:`.runner.spawn_generators`, then ``NoiseStages.build``). Per-lane buffers are
+  pre-drawn in blocks — ``standard_normal(n)`` gives the same numbers as n successive draws of
+  the same stream — and consumed in the single run's order: two normals per perception frame
+  with the target in front (NoisyPerception), one uniform per frame (FrameDrops).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
+from stereotrack.control.pd import SpeedController
+from stereotrack.perception.model import NoisyPerception
+from stereotrack.perception.noise import FrameDrops, Latency
+
+from . import runner
+from .config import ScenarioConfig
+from .runner import COLUMNS, CsvStream, RunResult
+
+__all__ = [
+    "batch_key",
+    "batch_throughput",
+    "exact_atan2",
+    "exact_hypot",
+    "numerics_match",
+    "run_batch",
+    "unsupported_reason",
+]
+
+_C = {name: i for i, name in enumerate(COLUMNS)}
+_NCOL = len(COLUMNS)
+_BLOCK = 1024  # control steps per block of pre-drawn random numbers and target positions
+_MEMORY = 1.0e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
+_MAX_LANES = 1024
+
+
+# ---------------------------------------------------------------- exact elementwise math
+_SPLIT = 134217729.0  # Veltkamp's constant 2**27 + 1
+
+
+def _square_error(a: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """a² − p exactly, for p = fl(a²): Dekker's TwoProduct with Veltkamp's split (the unique
+    exact error, so the same number CPython's ``fma(a, a, −p)`` gives)."""
+    t = a * _SPLIT
+    ah = t - (t - a)
+    al = a - ah
+    m = ah * al
+    return al * al - (((p - ah * ah) - m) - m)
+
+
+_MIN_NORMAL = 2.2250738585072014e-308
+_MAX_FLOAT = 1.7976931348623157e308
+
+
+def exact_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Elementwise ``math.hypot(x, y)``, bit for bit: CPython's ``vector_norm`` for two
+    coordinates (Modules/mathmodule.c: power-of-two scaling, exact squares, compensated sum,
+    differentially corrected square root) in numpy operations. Zero, subnormal and non-finite
+    inputs (where CPython takes other branches) go through ``math.hypot`` itself."""
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    ax, ay = np.abs(x), np.abs(y)
+    mx = np.maximum(ax, ay)
+    good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
+    all_good = bool(good.all())
+    if not all_good:
+        mx, ax, ay = np.where(good, mx, 1.0), np.where(good, ax, 0.5), np.where(good, ay, 0.5)
+    scale = np.ldexp(1.0, -np.frexp(mx)[1])
+    sx, sy = ax * scale, ay * scale
+    hx, hy = sx * sx, sy * sy
+    c1 = 1.0 + hx
+    f2 = (1.0 - c1) + hx
+    f1 = 0.0 + _square_error(sx, hx)
+    c2 = c1 + hy
+    f2 = f2 + ((c1 - c2) + hy)
+    f1 = f1 + _square_error(sy, hy)
+    h = np.sqrt(c2 - 1.0 + (f1 + f2))
+    hh = h * h
+    ph, pl = -hh, -_square_error(h, hh)  # dl_mul(−h, h): the negated exact square
+    c3 = c2 + ph
+    f2 = f2 + ((c2 - c3) + ph)
+    f1 = f1 + pl
+    out = (h + (c3 - 1.0 + (f1 + f2)) / (2.0 * h)) / scale
+    if not all_good:
+        bad = np.flatnonzero(~good.ravel())
+        flat = out.reshape(-1)
+        xs, ys = x.reshape(-1), y.reshape(-1)
+        flat[bad] = [math.hypot(xs[i], ys[i]) for i in bad]
+    return out
+
+
+def _atan2_reversed(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    # numpy's SIMD (SVML) arctan2 takes only forward strides; on reversed views it runs its
+    # scalar loop, i.e. libm's atan2, which is what math.atan2 calls. Checked by
+    # numerics_match() before it is trusted.
+    return np.arctan2(y[::-1], x[::-1])[::-1]
+
+
+def _atan2_mapped(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.fromiter(map(math.atan2, y.tolist(), x.tolist()), float, y.size)
+    return out
+
+
+def exact_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Elementwise ``math.atan2(y, x)``, bit for bit (see the module docstring)."""
+    y, x = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(x, dtype=float))
+    shape = y.shape
+    y, x = y.reshape(-1), x.reshape(-1)
+    fn = _atan2_reversed if _atan2_reversed_ok() else _atan2_mapped
+    return fn(y, x).reshape(shape)
+
+
+@cache
+def _atan2_reversed_ok() -> bool:
+    rng = np.random.default_rng(16)
+    y = np.concatenate([rng.uniform(-9, 9, 4000), [0.0, -0.0, 0.0, -0.0, 1.0, -1.0]])
+    x = np.concatenate([rng.uniform(-9, 9, 4000), [0.0, 0.0, -1.0, -1.0, 0.0, 0.0]])
+    want = np.array([math.atan2(a, b) for a, b in zip(y.tolist(), x.tolist(), strict=True)])
+    return np.array_equal(_atan2_reversed(y, x).view(np.int64), want.view(np.int64))
+
+
+def tracking_errors(x, y, d_d, phi_d) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 15–16 elementwise, bit for bit :func:`stereotrack.control.errors.tracking_errors`:
+    (e_d [m], e_φ [rad, positive = target to the right]) of robot-frame points (x, y)."""
+    e_d = exact_hypot(x, y) - d_d
+    e_phi = np.remainder(-exact_atan2(y, x) - phi_d + math.pi, 2.0 * math.pi) - math.pi
+    return e_d, e_phi
+
+
+@cache
+def numerics_match() -> bool:
+    """Whether this numpy's elementwise functions give Python's bits (checked once on a few
+    thousand values over the ranges a simulation sees): np.cos, np.sin, np.remainder and
+    :func:`exact_hypot`. If not, :func:`run_batch` runs everything singly."""
+    rng = np.random.default_rng(20170101)
+    a = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e3, 1e3, 2000), [0.0, -0.0]])
+    b = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e-3, 1e-3, 2000), [0.0, 3.0]])
+    la, lb = a.tolist(), b.tolist()
+    checks = (
+        (np.cos(a), [math.cos(v) for v in la]),
+        (np.sin(a), [math.sin(v) for v in la]),
+        (np.remainder(a, 2.0 * math.pi), [v % (2.0 * math.pi) for v in la]),
+        (exact_hypot(a, b), [math.hypot(u, v) for u, v in zip(la, lb, strict=True)]),
+        (exact_atan2(a, b), [math.atan2(u, v) for u, v in zip(la, lb, strict=True)]),
+    )
+    return all(
+        np.array_equal(got.view(np.int64), np.array(want).view(np.int64)) for got, want in checks
+    )
+
+
+def _beyond(x: np.ndarray, y: np.ndarray, limit: float) -> np.ndarray:
+    """``math.hypot(x, y) > limit`` elementwise: numpy's hypot (within an ulp or two of
+    CPython's) decides, :func:`exact_hypot` only where it is too close to call."""
+    approx = np.hypot(x, y)
+    close = np.abs(approx - limit) <= 1e-12 * limit
+    if close.any():
+        approx = np.where(close, exact_hypot(x, y), approx)
+    return approx > limit
+
+
+# ---------------------------------------------------------------- what is batched
+
+
+def unsupported_reason(cfg: ScenarioConfig) -> str | None:
+    """Why ``cfg`` cannot run in a batch (None if it can); such runs use :func:`runner.run`."""
+    if cfg.world != "model":
+        return f"world {cfg.world!r} (only the model world is batched)"
+    if cfg.perception not in ("ideal", "noisy"):
+        return f"perception {cfg.perception!r} (only ideal and noisy are batched)"
+    if cfg.filter.enabled:
+        return "the Kalman filter (filter.enabled)"
+    if cfg.noise.stages().image_enabled:
+        return "image noise (needs rendered images; the single run reports the error)"
+    return None
+
+
+def batch_key(cfg: ScenarioConfig) -> tuple:
+    """Runs with equal keys can share a batch: same loop rates, number of control steps and
+    fuzzy systems."""
+    r = cfg.rates
+    n_steps = max(1, round(cfg.duration * r.control))
+    return (r.physics, r.control, r.perception, n_steps, cfg.controller.distance_fis,
+            cfg.controller.angle_fis)  # fmt: skip
+
+
+# ---------------------------------------------------------------- the engine
+
+
+@dataclass
+class _Outcome:
+    data: np.ndarray  # (steps run, columns, lanes)
+    failed: np.ndarray  # bool per lane: went non-finite (re-run singly)
+    interrupted: bool
+    wall_time: float
+
+
+def _lane_array(cfgs: Sequence[ScenarioConfig], get) -> np.ndarray:
+    return np.array([float(get(c)) for c in cfgs], dtype=float)
+
+
+def _simulate(
+    cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: FuzzyController
+) -> _Outcome:
+    """Run the lanes (configs sharing :func:`batch_key`) to the end; the trajectory of every
+    lane in COLUMNS order, exactly as runner.run records it."""
+    n = len(cfgs)
+    c0 = cfgs[0]
+    rates = c0.rates
+    every, substeps = rates.perception_every, rates.substeps
+    control_rate = rates.control
+    dt = 1.0 / control_rate
+    h = 1.0 / rates.physics  # ModelWorld.physics_dt
+    h2, h6 = 0.5 * h, h / 6.0
+    n_steps = max(1, round(c0.duration * control_rate))
+    lanes = np.arange(n)
+    L = lambda get: _lane_array(cfgs, get)  # noqa: E731
+
+    # robot (ModelWorld and the runner's encoder model)
+    r, rc = L(lambda c: c.robot.wheel_radius), L(lambda c: c.robot.half_axle)
+    k_omega = r / (2.0 * rc)
+    mass, inertia = L(lambda c: c.robot.mass), L(lambda c: c.robot.inertia)
+    inv_m, inv_i = 1.0 / mass, 1.0 / inertia
+    md = mass * L(lambda c: c.robot.com_offset)
+    cv, cw = md * inv_m, md * inv_i
+    x, y, th = L(lambda c: c.start.x), L(lambda c: c.start.y), L(lambda c: c.start.theta)
+    v = np.zeros(n)
+    w = np.zeros(n)
+    f_m = np.zeros(n)
+    moment_i = np.zeros(n)
+
+    # PD speed loop: the constants of each lane's own SpeedController
+    pds = [
+        SpeedController(c.robot.params(), c.controller.gains(), 1.0 / c.rates.control,
+                        c.controller.torque_limit)
+        for c in cfgs
+    ]  # fmt: skip
+    P = lambda name: np.array([getattr(p, name) for p in pds], dtype=float)  # noqa: E731
+    kappa_v, kappa_w, pcv, pcw = P("_kappa_v"), P("_kappa_w"), P("_cv"), P("_cw")
+    decay_v, decay_w, inv_h = P("_decay_v"), P("_decay_w"), P("_inv_h")
+    pm, pinertia, pmd, half_r, inv_rc = P("_m"), P("_inertia"), P("_md"), P("_half_r"), P("_inv_rc")
+    limit = np.array([math.inf if p.torque_limit is None else p.torque_limit for p in pds])
+    limited = bool(np.isfinite(limit).any())
+    prev_v_ref = np.zeros(n)
+    prev_w_ref = np.zeros(n)
+
+    # follower
+    ctl = [c.controller for c in cfgs]
+    d_d, phi_d = L(lambda c: c.controller.d_d), L(lambda c: c.controller.phi_d)
+    hold_time = np.array([c.hold_time for c in ctl], dtype=float)
+    search_rate = np.array([c.search_rate for c in ctl], dtype=float)
+    last_seen = np.full(n, -math.inf)
+    last_e_phi = np.zeros(n)
+    hx = np.zeros(n)
+    hy = np.zeros(n)
+    turn = np.full(n, -1.0)
+    cap = int(control_rate / every) + 8  # sightings within the last second, plus margin
+    hist_t = np.zeros((n, cap))
+    hist_x = np.zeros((n, cap))
+    hist_y = np.zeros((n, cap))
+    head = np.zeros(n, dtype=np.int64)
+    tail = np.zeros(n, dtype=np.int64)
+
+    # odometry (control.robot.Odometry), and the cos/sin of its heading, carried along
+    ox, oy, oth = np.zeros(n), np.zeros(n), np.zeros(n)
+    co, so = np.cos(oth), np.sin(oth)
+
+    # targets
+    paths = [runner.make_target(c) for c in cfgs]
+
+    # perception and timing faults, each lane with its single run's generators
+    block = every * -(-_BLOCK // every)  # a whole number of perception frames
+    frames_per_block = block // every
+    noisy = np.zeros(n, dtype=bool)
+    p_rngs: list[np.random.Generator | None] = [None] * n
+    scale_fb, fb, offset, negf, focal, sig_d, sig_u = (np.ones(n) for _ in range(7))
+    drop_rngs: list[np.random.Generator | None] = [None] * n
+    drop_p, drop_stay, drop_enter = np.zeros(n), np.zeros(n), np.zeros(n)
+    latency = np.zeros(n, dtype=np.int64)
+    for i, c in enumerate(cfgs):
+        perception_rng, noise_rng = runner.spawn_generators(c.seed)
+        _, stages = c.noise.stages().build(noise_rng)
+        perceive = runner.make_perception(c, perception_rng, None)
+        if isinstance(perceive, NoisyPerception):
+            noisy[i] = True
+            p_rngs[i] = perceive.rng
+            fb[i], offset[i] = perceive._fb, perceive._offset
+            scale_fb[i] = perceive._scale * perceive._fb
+            focal[i], negf[i] = perceive.model.focal_px, -perceive.model.focal_px
+            sig_d[i], sig_u[i] = perceive.model.sigma_d, perceive.model.sigma_u
+        for stage in stages:
+            if isinstance(stage, FrameDrops):
+                drop_rngs[i] = stage.rng
+                drop_p[i], drop_stay[i], drop_enter[i] = stage.p, stage.p_stay, stage._p_enter
+            elif isinstance(stage, Latency):
+                latency[i] = stage.n
+    any_noisy, drops = bool(noisy.any()), drop_p > 0
+    any_drops = bool(drops.any())
+    noisy_idx, drop_idx = np.flatnonzero(noisy), np.flatnonzero(drops)
+    normals = np.zeros((n, 2 * frames_per_block + 2))
+    for i in noisy_idx:
+        normals[i] = p_rngs[i].standard_normal(normals.shape[1])
+    used = np.zeros(n, dtype=np.int64)  # normals consumed in the current block
+    uniforms = np.zeros((n, frames_per_block))
+    bad = np.zeros(n, dtype=bool)
+    ring = int(latency.max()) + 1
+    lat_x, lat_y = np.full((n, ring), math.nan), np.full((n, ring), math.nan)
+    lat_valid = np.zeros((n, ring), dtype=bool)
+    any_latency = bool(latency.any())
+
+    # the loop state the runner carries between perception updates
+    est_x = np.full(n, math.nan)
+    est_y = np.full(n, math.nan)
+    valid = np.zeros(n, dtype=bool)
+    e_d = np.full(n, math.nan)
+    e_phi = np.full(n, math.nan)
+    v_ref = np.zeros(n)
+    omega_ref = np.zeros(n)
+    mode = np.full(n, 2.0)
+    failed = np.zeros(n, dtype=bool)
+
+    data = np.empty((n_steps, _NCOL, n))
+    data[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    frame = 0
+    tx_blk = ty_blk = np.empty((n, 0))
+    wall0 = time.perf_counter()
+    with runner._sigint_flag() as stop, np.errstate(all="ignore"):
+        k = 0
+        for k in range(n_steps):
+            if stop:
+                break
+            j = k % block
+            if j == 0:  # next block: target positions, refilled random-number buffers
+                steps = np.arange(k, min(k + block, n_steps), dtype=np.int64) * substeps
+                tw = steps * h  # ModelWorld.time = step count × physics_dt
+                tx_blk, ty_blk = np.empty((n, len(tw))), np.empty((n, len(tw)))
+                for i, path in enumerate(paths):
+                    tx_blk[i], ty_blk[i] = path.positions(tw)
+                for i in noisy_idx:
+                    u = int(used[i])
+                    if u:
+                        normals[i, :-u] = normals[i, u:]
+                        normals[i, -u:] = p_rngs[i].standard_normal(u)
+                used[:] = 0
+                for i in drop_idx:
+                    uniforms[i] = drop_rngs[i].random(frames_per_block)
+            t = k / control_rate
+            row = data[k]
+            row[_C["t"]] = t
+            row[_C["robot_x"]], row[_C["robot_y"]], row[_C["robot_theta"]] = x, y, th
+            phi_r, phi_l = (v + rc * w) / r, (v - rc * w) / r
+            vm, wm = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            if k:  # Odometry.update(phi_r, phi_l, dt)
+                ov = r * (phi_r + phi_l) / 2.0
+                dth = wm * dt
+                c_new, s_new = np.cos(oth + dth), np.sin(oth + dth)
+                radius = ov / wm
+                nx = ox + radius * (s_new - so)
+                ny = oy - radius * (c_new - co)
+                straight = np.abs(dth) < 1e-9
+                if straight.any():
+                    half = oth + 0.5 * dth
+                    nx = np.where(straight, ox + ov * dt * np.cos(half), nx)
+                    ny = np.where(straight, oy + ov * dt * np.sin(half), ny)
+                ox, oy, oth = nx, ny, oth + dth
+                co, so = c_new, s_new
+            tx, ty = tx_blk[:, j], ty_blk[:, j]
+            c, s = np.cos(th), np.sin(th)
+            dx, dy = tx - x, ty - y
+            xr, yr = c * dx + s * dy, -s * dx + c * dy
+            if k % every == 0:
+                fj = frame % frames_per_block
+                # perception
+                if any_noisy:
+                    ahead = noisy & ~(xr <= 0.0)  # NoisyPerception's test, NaN included
+                    n_d, n_u = normals[lanes, used], normals[lanes, used + 1]
+                    used += 2 * ahead
+                    disparity = scale_fb / xr + offset + sig_d * n_d
+                    seen = ahead & ~(disparity <= 0.0)
+                    z = fb / disparity
+                    u_col = negf * yr / xr + sig_u * n_u
+                    ey_noisy = -u_col * z / focal
+                    est_x = np.where(noisy, np.where(seen, z, math.nan), xr)
+                    est_y = np.where(noisy, np.where(seen, ey_noisy, math.nan), yr)
+                    valid = np.where(noisy, seen, True)
+                else:
+                    est_x, est_y, valid = xr, yr, np.ones(n, dtype=bool)
+                # timing faults: drops, then latency
+                if any_drops:
+                    uj = uniforms[:, fj]
+                    if frame == 0:
+                        now_bad = uj < drop_p
+                    else:
+                        thr = np.where(bad, drop_stay, drop_enter)
+                        now_bad = uj < np.where(drop_stay == 0.0, drop_p, thr)
+                    bad = np.where(drops, now_bad, False)
+                    est_x = np.where(bad, math.nan, est_x)
+                    est_y = np.where(bad, math.nan, est_y)
+                    valid = valid & ~bad
+                if any_latency:
+                    slot = frame % ring
+                    lat_x[:, slot], lat_y[:, slot], lat_valid[:, slot] = est_x, est_y, valid
+                    late = frame >= latency
+                    src = (frame - latency) % ring
+                    est_x = np.where(late, lat_x[lanes, src], math.nan)
+                    est_y = np.where(late, lat_y[lanes, src], math.nan)
+                    valid = late & lat_valid[lanes, src]
+                frame += 1
+                # the follower (TargetFollower.update)
+                fin = valid & np.isfinite(est_x) & np.isfinite(est_y)
+                hold = ~fin & (t - last_seen <= hold_time)
+                steer = fin | hold
+                last_seen = np.where(fin, t, last_seen)
+                hx = np.where(fin, ox + co * est_x - so * est_y, hx)
+                hy = np.where(fin, oy + so * est_x + co * est_y, hy)
+                hdx, hdy = hx - ox, hy - oy
+                sx = np.where(fin, est_x, co * hdx + so * hdy)
+                sy = np.where(fin, est_y, -so * hdx + co * hdy)
+                sd, sphi = tracking_errors(
+                    np.where(steer, sx, 1.0), np.where(steer, sy, 0.0), d_d, phi_d
+                )
+                nan_in = steer & (np.isnan(sd) | np.isnan(sphi))  # a state gone non-finite
+                failed |= nan_in
+                sd = np.where(steer & ~nan_in, sd, 0.0)
+                sphi = np.where(steer & ~nan_in, sphi, 0.0)
+                last_e_phi = np.where(steer, sphi, last_e_phi)
+                v_ref = np.where(steer, distance.lanes(sd), 0.0)
+                omega_ref = np.where(steer, angle.lanes(sphi), turn * search_rate)
+                e_d = np.where(steer, sd, math.nan)
+                e_phi = np.where(steer, sphi, math.nan)
+                mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
+                if fin.any():  # TargetFollower._remember
+                    idx = np.flatnonzero(fin)
+                    put = tail[idx] % cap
+                    hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[idx], hy[idx]
+                    tail[idx] += 1
+                    old = t - 1.0
+                    while True:
+                        stale = hist_t[idx, head[idx] % cap] < old
+                        if not stale.any():
+                            break
+                        head[idx[stale]] += 1
+                    first = head[idx] % cap
+                    x0, y0 = hist_x[idx, first], hist_y[idx, first]
+                    hxi, hyi = hx[idx], hy[idx]
+                    rx, ry = hxi - ox[idx], hyi - oy[idx]
+                    cross = rx * (hyi - y0) - ry * (hxi - x0)
+                    moved = _beyond(hxi - x0, hyi - y0, 0.1)
+                    side = np.where(last_e_phi[idx] >= 0, -1.0, 1.0)
+                    turn[idx] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
+            # PD speed loop (SpeedController.__call__)
+            failed |= ~(np.isfinite(v_ref) & np.isfinite(omega_ref) & np.isfinite(vm)
+                        & np.isfinite(wm))  # fmt: skip
+            v_plus = vm + kappa_v * (v_ref - prev_v_ref)
+            w_plus = wm + kappa_w * (omega_ref - prev_w_ref)
+            prev_v_ref, prev_w_ref = v_ref, omega_ref
+            v_inf = v_ref + pcv * wm * wm
+            w_inf = omega_ref - pcw * wm * vm
+            v_dot = (v_inf - (v_inf - v_plus) * decay_v - vm) * inv_h
+            omega_dot = (w_inf - (w_inf - w_plus) * decay_w - wm) * inv_h
+            g1 = pm * v_dot - pmd * wm * wm
+            g2 = pinertia * omega_dot + pmd * wm * vm
+            tau_r = half_r * (g1 + g2 * inv_rc)
+            tau_l = half_r * (g1 - g2 * inv_rc)
+            if limited:
+                over = np.maximum(np.abs(tau_r), np.abs(tau_l)) > limit
+                if over.any():
+                    common, diff = 0.5 * (tau_r + tau_l), 0.5 * (tau_r - tau_l)
+                    diff = np.maximum(-limit, np.minimum(limit, diff))
+                    room = limit - np.abs(diff)
+                    common = np.maximum(-room, np.minimum(room, common))
+                    tau_r = np.where(over, common + diff, tau_r)
+                    tau_l = np.where(over, common - diff, tau_l)
+            failed |= ~(np.isfinite(tau_r) & np.isfinite(tau_l))
+            row[_C["v"]], row[_C["omega"]] = vm, wm
+            row[_C["v_ref"]], row[_C["omega_ref"]] = v_ref, omega_ref
+            row[_C["tau_r"]], row[_C["tau_l"]] = tau_r, tau_l
+            row[_C["target_x"]], row[_C["target_y"]] = tx, ty
+            row[_C["est_x"]], row[_C["est_y"]], row[_C["est_valid"]] = est_x, est_y, valid
+            row[_C["e_d"]], row[_C["e_phi"]] = e_d, e_phi
+            row[_C["true_x"]], row[_C["true_y"]], row[_C["mode"]] = xr, yr, mode
+            # ModelWorld.apply_torques, then step(substeps): RK4 of eq. 4 and eq. 13
+            f_m = (tau_r + tau_l) / r * inv_m
+            moment_i = rc * (tau_r - tau_l) / r * inv_i
+            for _ in range(substeps):
+                c1, s1 = np.cos(th), np.sin(th)
+                a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
+                v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
+                c2, s2 = np.cos(th2), np.sin(th2)
+                a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
+                v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
+                c3, s3 = np.cos(th3), np.sin(th3)
+                a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
+                v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
+                c4, s4 = np.cos(th4), np.sin(th4)
+                a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
+                x = x + h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
+                y = y + h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
+                th = th + h6 * (w + 2.0 * (w2 + w3) + w4)
+                v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+                w = w + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+        else:
+            k = n_steps
+        interrupted = bool(stop)
+    wall = time.perf_counter() - wall0
+    data = data[:k]
+    # the true errors (eq. 15–16 from ground truth), for all steps at once
+    rows = max(1, 65536 // n)  # in slices: big temporaries cost more in page faults than math
+    for s0 in range(0, len(data), rows):
+        part = data[s0 : s0 + rows]
+        part[:, _C["e_d_true"]], part[:, _C["e_phi_true"]] = tracking_errors(
+            part[:, _C["true_x"]], part[:, _C["true_y"]], d_d, phi_d
+        )
+    return _Outcome(data, failed, interrupted, wall)
+
+
+# ---------------------------------------------------------------- public API
+
+
+_CONTROLLERS: dict[tuple, FuzzyController] = {}
+
+
+def _controller(spec: str, key: str) -> FuzzyController:
+    """runner.load_controller, kept per (file, size, mtime): building a fast table takes
+    ~0.2 s, as long as hundreds of lane-seconds."""
+    path = Path(spec)
+    if not path.is_file():
+        try:
+            path = shipped_fis_path(spec)
+        except ValueError:
+            return runner.load_controller(spec, key)  # raises the single run's error
+    st = path.stat()
+    ident = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if ident not in _CONTROLLERS:
+        _CONTROLLERS[ident] = runner.load_controller(str(path), key)
+    return _CONTROLLERS[ident]
+
+
+def _write_outputs(result: RunResult, out_dir: Path) -> None:
+    """config.toml, trajectory.csv, summary.json — the bytes runner.run writes."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.toml").write_text(result.config.to_toml(), encoding="utf-8")
+    stream = CsvStream(out_dir / "trajectory.csv")
+    try:
+        rows = list(map(tuple, result.data.tolist()))
+        for s in range(0, len(rows), runner._FLUSH_ROWS):
+            stream.write(rows[s : s + runner._FLUSH_ROWS])
+    finally:
+        stream.close()
+    result.write_summary(out_dir)
+
+
+def _single(cfg: ScenarioConfig, out_dir: Path | None, return_exceptions: bool):
+    try:
+        return runner.run(cfg, out_dir)
+    except Exception as exc:
+        if not return_exceptions:
+            raise
+        return exc
+
+
+def run_batch(
+    cfgs: Sequence[ScenarioConfig],
+    out_dirs: Sequence[Path | None] | None = None,
+    *,
+    return_exceptions: bool = False,
+    keep_data: bool = True,
+    max_lanes: int | None = None,
+) -> list:
+    """Run many scenarios, batching the model-world ones (module docstring); the result of
+    lane i equals ``runner.run(cfgs[i], out_dirs[i])``'s — the same trajectory array, the same
+    summary apart from ``wall_time`` (a batched lane reports its share of the batch's loop
+    time), the same bytes of config.toml, trajectory.csv and summary.json in ``out_dirs[i]``
+    (None: write nothing).
+
+    Args:
+        cfgs: resolved configurations; unsupported ones (:func:`unsupported_reason`) and lanes
+            that go non-finite run singly through :func:`runner.run`.
+        out_dirs: one output folder (or None) per config; None for all: write nothing.
+        return_exceptions: put a failing run's exception in its place in the result list
+            instead of raising it (other runs still finish either way before it is raised).
+        keep_data: False drops each result's trajectory array once its files and summary are
+            written (``data`` is then an empty (0, columns) array), to bound memory.
+        max_lanes: lanes integrated at once (default: as many as fit ~1 GB of trajectory,
+            at most 1024).
+
+    Returns the list of :class:`RunResult` (or exceptions), in the order of ``cfgs``.
+    """
+    cfgs = list(cfgs)
+    dirs = list(out_dirs) if out_dirs is not None else [None] * len(cfgs)
+    if len(dirs) != len(cfgs):
+        raise ValueError(f"run_batch: {len(cfgs)} configs but {len(dirs)} output folders")
+    results: list = [None] * len(cfgs)
+    groups: dict[tuple, list[int]] = {}
+    batched = numerics_match()
+    for i, cfg in enumerate(cfgs):
+        if batched and unsupported_reason(cfg) is None:
+            groups.setdefault(batch_key(cfg), []).append(i)
+        else:
+            results[i] = _single(cfg, dirs[i], return_exceptions)
+    first_error: BaseException | None = None
+    for key, members in groups.items():
+        n_steps = key[3]
+        per_pass = max_lanes or max(1, min(_MAX_LANES, int(_MEMORY / (n_steps * _NCOL * 8))))
+        try:
+            c = cfgs[members[0]].controller
+            distance = _controller(c.distance_fis, "distance_fis")
+            angle = _controller(c.angle_fis, "angle_fis")
+        except Exception:  # a bad .fis: every member fails as its single run does
+            for i in members:
+                results[i] = _single(cfgs[i], dirs[i], True)
+            continue
+        for s in range(0, len(members), per_pass):
+            part = members[s : s + per_pass]
+            outcome = _simulate([cfgs[i] for i in part], distance, angle)
+            share = outcome.wall_time / len(part)
+            every = cfgs[part[0]].rates.perception_every
+            for lane, i in enumerate(part):
+                if outcome.failed[lane]:
+                    results[i] = _single(cfgs[i], dirs[i], True)
+                    continue
+                data = outcome.data[:, :, lane]  # a view; copied only if kept
+                if keep_data:
+                    data = np.ascontiguousarray(data)
+                summary = runner.summarize(
+                    cfgs[i],
+                    data,
+                    np.arange(0, len(data), every),
+                    wall_time=share,
+                    interrupted=outcome.interrupted,
+                    collisions=None,
+                    renderer=None,
+                )
+                result = RunResult(cfgs[i], data, summary)
+                if dirs[i] is not None:
+                    _write_outputs(result, dirs[i])
+                if not keep_data:
+                    result.data = np.empty((0, _NCOL))
+                results[i] = result
+            del outcome
+    for r in results:
+        if isinstance(r, BaseException) and first_error is None:
+            first_error = r
+    if first_error is not None and not return_exceptions:
+        raise first_error
+    return results
+
+
+def batch_throughput(
+    n_lanes: int = 256,
+    duration: float = 60.0,
+    scenario: str = "paper_circle",
+    perception: str = "noisy",
+) -> tuple[float, float]:
+    """(simulated robot-seconds, wall seconds) of one batch of ``n_lanes`` runs of a shipped
+    scenario in the model world (seeds 0…n−1, σ_d varied over lanes), writing no files —
+    what ``stereotrack bench`` reports as robot-s per wall-second. The wall time covers the
+    whole :func:`run_batch` call (set-up, loop, summaries), not the fuzzy tables' build."""
+    from .config import load_scenario
+
+    overrides = [f'perception="{perception}"', f"duration={float(duration)!r}", 'world="model"']
+    base = load_scenario(scenario, overrides)
+    cfgs = [
+        base.model_copy(update={"seed": i, "noise": base.noise.model_copy(
+            update={"sigma_d": 0.25 + 0.01 * (i % 50)})})
+        for i in range(n_lanes)
+    ]  # fmt: skip
+    wall0 = time.perf_counter()
+    results = run_batch(cfgs, keep_data=False)
+    wall = time.perf_counter() - wall0
+    robot_seconds = sum(r.summary["duration"] for r in results)
+    return robot_seconds, wall
