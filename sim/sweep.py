@@ -218,13 +218,48 @@ def run_one(p: RunPlan) -> dict:
     try:
         result = runner.run(p.config, p.folder)
     except Exception as exc:
-        p.folder.mkdir(parents=True, exist_ok=True)
-        (p.folder / "error.txt").write_text(traceback.format_exc(), encoding="utf-8")
-        message = " ".join(f"{type(exc).__name__}: {exc}".split())
-        return _row(p, "failed", message, None)
-    summary = json.loads(json.dumps(result.summary))  # exactly what summary.json holds
+        return _failed(p, exc)
+    return _finished(p, result.summary)
+
+
+def run_chunk(plans: list[RunPlan]) -> list[dict]:
+    """Run model-world plans together through :func:`.batch.run_batch` (one vectorised pass;
+    each run's folder gets exactly what run_one would write). Never raises: a lane that fails
+    is a ``failed`` row (error.txt in its folder), the others finish; if the batch engine
+    itself breaks, the plans run one by one."""
+    from . import batch
+
+    for p in plans:
+        if p.folder.exists():
+            shutil.rmtree(p.folder)  # partial files of an unfinished run
+    try:
+        results = batch.run_batch(
+            [p.config for p in plans],
+            [p.folder for p in plans],
+            return_exceptions=True,
+            keep_data=False,
+        )
+    except Exception:
+        return [run_one(p) for p in plans]
+    return [
+        _failed(p, r) if isinstance(r, BaseException) else _finished(p, r.summary)
+        for p, r in zip(plans, results, strict=True)
+    ]
+
+
+def _finished(p: RunPlan, summary: dict) -> dict:
+    summary = json.loads(json.dumps(summary))  # exactly what summary.json holds
     status = "interrupted" if summary["interrupted"] else "ok"
     return _row(p, status, "", summary)
+
+
+def _failed(p: RunPlan, exc: BaseException) -> dict:
+    """A failed run's row; the traceback goes to its folder's error.txt."""
+    p.folder.mkdir(parents=True, exist_ok=True)
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    (p.folder / "error.txt").write_text(text, encoding="utf-8")
+    message = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return _row(p, "failed", message, None)
 
 
 def _row(p: RunPlan, status: str, error: str, summary: dict | None) -> dict:
@@ -293,8 +328,8 @@ class LocalPool:
             workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
         )
 
-    def submit(self, p: RunPlan):
-        return self._pool.submit(run_one, p)
+    def submit(self, fn, arg, key: str):
+        return self._pool.submit(fn, arg)
 
     def as_completed(self, futures):
         return cf.as_completed(futures)
@@ -333,9 +368,8 @@ class DaskPool:
                 )
             self._client = distributed.Client(self._cluster)
 
-    def submit(self, p: RunPlan):
-        key = f"stereotrack-run-{p.folder.name}-{os.getpid()}"
-        return self._client.submit(run_one, p, key=key, pure=False)
+    def submit(self, fn, arg, key: str):
+        return self._client.submit(fn, arg, key=f"stereotrack-{key}-{os.getpid()}", pure=False)
 
     def as_completed(self, futures):
         return self._distributed.as_completed(futures)
@@ -359,6 +393,38 @@ def make_executor(kind: str, workers: int, scheduler: str | None = None):
 
 # ---------------------------------------------------------------- the sweep
 
+MAX_CHUNK = 256
+"""Most runs in one batched task (a batch interrupted loses at most its runs in flight)."""
+
+
+def batch_ok(p: RunPlan) -> bool:
+    """Whether a plan can run in a batch (model world, see :func:`.batch.unsupported_reason`)."""
+    from . import batch
+
+    return batch.unsupported_reason(p.config) is None
+
+
+def tasks(todo: list[RunPlan], workers: int, *, batched: bool = True) -> list[list[RunPlan]]:
+    """The units of work: plans that can share a batch (:func:`.batch.batch_key`) in chunks of
+    at most :data:`MAX_CHUNK`, about one chunk per worker and group so that the workers stay
+    busy; every other plan alone. Chunks keep the plans' index order."""
+    from . import batch
+
+    if not batched:
+        return [[p] for p in todo]
+    singles: list[list[RunPlan]] = []
+    groups: dict[tuple, list[RunPlan]] = {}
+    for p in todo:
+        if batch_ok(p):
+            groups.setdefault(batch.batch_key(p.config), []).append(p)
+        else:
+            singles.append([p])
+    chunks = []
+    for members in groups.values():
+        size = max(1, min(MAX_CHUNK, math.ceil(len(members) / max(1, workers))))
+        chunks += [members[s : s + size] for s in range(0, len(members), size)]
+    return chunks + singles
+
 
 @dataclass
 class SweepOutcome:
@@ -377,9 +443,14 @@ def run_sweep(
     scheduler: str | None = None,
     progress: bool = False,
     report: bool = True,
+    batch: bool = True,
 ) -> SweepOutcome:
     """Plan (validating every run), skip finished runs, run the rest, keep results.csv current,
-    then write the report. Ctrl-C stops after the runs in flight, keeping what finished."""
+    then write the report. Ctrl-C stops after the runs in flight, keeping what finished.
+
+    With ``batch`` (the default) model-world runs that :mod:`.batch` supports go to the
+    workers in chunks that run as one vectorised batch (:func:`tasks`); results.csv and every
+    run folder are the same as without (only ``wall_time`` differs)."""
     plans = plan(spec, out)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(spec.path, out / "sweep.toml")
@@ -404,18 +475,26 @@ def run_sweep(
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
         pool = make_executor(executor, n, scheduler)
         try:
-            futures = {pool.submit(p): p for p in todo}
+            futures = {}
+            for task in tasks(todo, n, batched=batch):
+                if not batch or (len(task) == 1 and not batch_ok(task[0])):
+                    fut = pool.submit(run_one, task[0], f"run-{task[0].folder.name}")
+                else:
+                    fut = pool.submit(run_chunk, task, f"batch-{task[0].folder.name}-{len(task)}")
+                futures[fut] = task
             for fut in pool.as_completed(list(futures)):
                 try:
-                    row = fut.result()
+                    got = fut.result()
+                    done = got if isinstance(got, list) else [got]
                 except Exception as exc:  # the worker died (a crash in native code, OOM …)
                     message = " ".join(f"{type(exc).__name__}: {exc}".split())
-                    row = _row(futures[fut], "failed", message, None)
-                rows[row["index"]] = row
-                interrupted = interrupted or row["status"] == "interrupted"
+                    done = [_row(p, "failed", message, None) for p in futures[fut]]
+                for row in done:
+                    rows[row["index"]] = row
+                    interrupted = interrupted or row["status"] == "interrupted"
                 write_results(results, spec, list(rows.values()))
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(len(done))
         except KeyboardInterrupt:
             interrupted = True
         finally:

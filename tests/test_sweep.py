@@ -196,3 +196,19 @@ def test_dask_missing_is_a_usage_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(UsageError, match=r"pip install 'stereotrack\[dask\]'"):
         make_executor("dask", 1)
+
+
+def test_batched_and_unbatched_sweeps_agree(local_sweep, tmp_path):
+    from stereotrack.sim.sweep import tasks
+
+    spec, out, _ = local_sweep
+    plans = plan(spec, out)
+    assert [len(t) for t in tasks(plans, 2)] == [2, 2]  # model world: two batches of two
+    assert [len(t) for t in tasks(plans, 2, batched=False)] == [1, 1, 1, 1]
+    outcome = run_sweep(spec, tmp_path / "single", workers=2, report=False, batch=False)
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "single" / "results.csv") == read_results(out / "results.csv")
+    for p in plans:
+        for name in ("config.toml", "trajectory.csv"):
+            single = tmp_path / "single" / p.folder.name / name
+            assert single.read_bytes() == (out / p.folder.name / name).read_bytes()
