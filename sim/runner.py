@@ -67,7 +67,8 @@ def make_target(cfg: ScenarioConfig) -> CirclePath | PolylinePath | Sidestep:
 def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
     """The run's generators, children of ``default_rng(seed)`` spawned in a fixed order:
     (perception, noise stages, scene). The scene's was spawned after the first two, so adding
-    it left their streams unchanged."""
+    it left their streams unchanged. The batched engine (:mod:`.batch`) takes its lanes'
+    streams from here too."""
     rng = np.random.default_rng(seed)
     perception_rng, noise_rng = rng.spawn(2)
     (scene_rng,) = rng.spawn(1)

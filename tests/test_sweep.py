@@ -251,10 +251,25 @@ def test_ctrl_c_keeps_finished_runs_and_resume_finishes(tmp_path):
     for r in finished:  # what results.csv calls finished is complete on disk
         assert (out / r["folder"] / "summary.json").is_file()
     on_disk = {p.parent.name for p in out.glob("*/summary.json")}
-    assert {r["folder"] for r in finished} <= on_disk
     assert {r["folder"] for r in finished} == on_disk  # runs that finished while winding down too
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert f"{len(finished)} already finished" in done.stdout
     with open(out / "results.csv", newline="") as f:
         assert [r["status"] for r in csv.DictReader(f)] == ["ok"] * 8
+
+
+def test_batched_and_unbatched_sweeps_agree(local_sweep, tmp_path):
+    from stereotrack.sim.sweep import tasks
+
+    spec, out, _ = local_sweep
+    plans = plan(spec, out)
+    assert [len(t) for t in tasks(plans, 2)] == [2, 2]  # model world: two batches of two
+    assert [len(t) for t in tasks(plans, 2, batched=False)] == [1, 1, 1, 1]
+    outcome = run_sweep(spec, tmp_path / "single", workers=2, report=False, batch=False)
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "single" / "results.csv") == read_results(out / "results.csv")
+    for p in plans:
+        for name in ("config.toml", "trajectory.csv"):
+            single = tmp_path / "single" / p.folder.name / name
+            assert single.read_bytes() == (out / p.folder.name / name).read_bytes()
