@@ -26,6 +26,10 @@ The figures:
 ``model_world_rtf``
     ``paper_circle``, model world, ideal perception: simulated seconds per wall second of the
     whole loop (no output files). Baseline: real time (1 s/s).
+``batch_model_world``
+    512 noisy ``paper_circle`` runs of 60 s integrated together by :mod:`.batch` (results
+    bit-identical to single runs): simulated robot-seconds per wall second, against single
+    runs of the same configuration one after the other. Target ≥ 10⁴ robot-s/s.
 ``loop_overhead``
     ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
     whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
@@ -65,12 +69,12 @@ import numpy as np
 
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
-    "model_duration": 60.0, "loop_duration": 60.0,
+    "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 60.0,
     "offline_pairs": 60, "sweep_runs": 8, "sweep_duration": 40.0, "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
     "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
-    "model_duration": 15.0, "loop_duration": 4.0,
+    "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": 256, "batch_duration": 10.0,
     "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0, "long_duration": 120.0,
 }  # fmt: skip
 """Sizes of the measurements: the full bench takes ≤ 2 minutes here, ``--quick`` ≤ 30 s (with
@@ -88,19 +92,22 @@ class Figure:
     ratio: float
     target: float
     unit: str
-    better: str  # "higher" or "lower": which side of ``target`` the ratio must be on
+    better: str  # "higher" or "lower": which side of ``target`` passes
     what: str  # one line: what value/baseline are
     extra: dict[str, Any] = field(default_factory=dict)
+    target_on: str = "ratio"  # the target bounds the "ratio" or the "value" itself
 
     @property
     def meets(self) -> bool:
-        if not math.isfinite(self.ratio):
+        x = self.ratio if self.target_on == "ratio" else self.value
+        if not math.isfinite(x):
             return False
-        return self.ratio >= self.target if self.better == "higher" else self.ratio <= self.target
+        return x >= self.target if self.better == "higher" else x <= self.target
 
     def record(self) -> dict[str, Any]:
         d = {k: _finite(getattr(self, k)) for k in ("value", "baseline", "ratio", "target")}
-        d.update(unit=self.unit, better=self.better, meets=self.meets, what=self.what)
+        d.update(unit=self.unit, better=self.better, target_on=self.target_on, meets=self.meets,
+                 what=self.what)  # fmt: skip
         d.update({k: _finite(v) for k, v in self.extra.items()})
         return d
 
@@ -192,7 +199,28 @@ def bench_model_world(duration: float) -> Figure:
         "model_world_rtf", rtf, 1.0, rtf, 500.0, "sim s/wall s", "higher",
         "paper_circle, model world, ideal perception: simulated s per wall s (baseline: real "
         "time)",
-        {"with_csv_rtf": duration / csv_wall},
+        {"with_csv_rtf": duration / csv_wall}, target_on="value",
+    )  # fmt: skip
+
+
+def bench_batch(n_lanes: int, duration: float) -> Figure:
+    """The batched model world (sim.batch) against single runs of the same configuration."""
+    from .batch import batch_throughput
+    from .config import load_scenario
+    from .runner import run
+
+    robot_s, wall = min(
+        (batch_throughput(n_lanes, duration) for _ in range(2)), key=lambda rw: rw[1]
+    )
+    cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
+    single_wall = min(run(cfg).summary["wall_time"] for _ in range(2))
+    rate, single_rate = robot_s / wall, duration / single_wall
+    return Figure(
+        "batch_model_world", rate, single_rate, rate / single_rate, 1e4, "robot s/wall s",
+        "higher",
+        f"{n_lanes} noisy paper_circle runs of {duration:g} s in one vectorised batch vs one "
+        "run at a time (runner.run); results bit-identical",
+        {"lanes": n_lanes}, target_on="value",
     )  # fmt: skip
 
 
@@ -351,9 +379,10 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
         ),
         Figure(
             "memory_growth", (long["end"] - long["minute1"]) / MB, long["minute1"] / MB,
-            (long["end"] - long["minute1"]) / MB, 20.0, "MB", "lower",
+            long["end"] / long["minute1"], 20.0, "MB", "lower",
             f"RSS growth from minute 1 to the end of a {long_duration / 60:g}-minute model run "
             "(noise stages, KF, CSV streamed); baseline: the RSS at minute 1",
+            target_on="value",
         ),
     ]  # fmt: skip
     return figures
@@ -444,6 +473,7 @@ def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> 
             bench_fuzzy(sizes["fuzzy_calls"], sizes["skfuzzy_calls"], sizes["fuzzy_grid"])
         ],
         "model_world_rtf": lambda: [bench_model_world(sizes["model_duration"])],
+        "batch_model_world": lambda: [bench_batch(sizes["batch_lanes"], sizes["batch_duration"])],
         "loop_overhead": lambda: bench_loop_and_memory(
             sizes["loop_duration"], sizes["long_duration"]
         ),
@@ -476,7 +506,8 @@ def _num(x: float) -> str:
 
 def format_row(f: Figure) -> str:
     sign = ">=" if f.better == "higher" else "<="
-    target = f"{sign}{_num(f.target)}" if math.isfinite(f.target) else "-"
+    on = "" if f.target_on == "ratio" else "v"  # "v": the target bounds the value
+    target = f"{on}{sign}{_num(f.target)}" if math.isfinite(f.target) else "-"
     ok = ("yes" if f.meets else "NO") if math.isfinite(f.target) else ""
     return (
         f"{f.name:<20} {_num(f.value):>12} {_num(f.baseline):>12} {f.unit:<13} "

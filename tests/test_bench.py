@@ -17,7 +17,8 @@ from stereotrack.sim.bench import Figure, format_row
 from stereotrack.sim.cli import main
 
 REQUIRED = (
-    "fuzzy_call", "model_world_rtf", "loop_overhead", "offline_pairs_per_s", "sweep_scaling",
+    "fuzzy_call", "model_world_rtf", "batch_model_world", "loop_overhead", "offline_pairs_per_s",
+    "sweep_scaling",
     "memory_peak", "memory_growth",
 )  # fmt: skip
 
