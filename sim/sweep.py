@@ -57,8 +57,9 @@ METRICS = (
 """Summary metrics copied into results.csv (``perception.*`` flattened)."""
 TIMING = ("wall_time",)
 """The only results.csv columns that differ between repeats of the same sweep."""
-REPORT_METRICS = ("rms_distance_error", "std_distance_error", "rms_bearing_error_deg",
-                  "valid_fraction", "lost_events", "perception.range_rmse")  # fmt: skip
+REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_error",
+                  "rms_bearing_error_deg", "valid_fraction", "lost_events",
+                  "perception.range_rmse")  # fmt: skip
 DASK_HINT = "install it: pip install 'stereotrack[dask]'"
 
 
