@@ -231,9 +231,6 @@ class DisparityMatcher:
         m.setSpeckleWindowSize(0)
         self._matcher = m
         self._channels = 0  # channel count the SGBM penalties are currently set for
-        # columns of padding on the left / right so that every column has its full search range
-        self._pad_left = max(c.max_disparity, 0)
-        self._pad_right = max(-c.min_disparity, 0)
         self._roi_margins = self._margins(c)
 
     @staticmethod
@@ -289,6 +286,7 @@ class DisparityMatcher:
         left_gray: np.ndarray,
         right_gray: np.ndarray,
         roi: tuple[int, int, int, int] | None = None,
+        disparities: tuple[int, int] | None = None,
     ) -> np.ndarray:
         """Disparity [px] of a rectified pair, float32 H×W, NaN = invalid.
 
@@ -298,13 +296,46 @@ class DisparityMatcher:
             roi: ``(x0, y0, x1, y1)`` inclusive pixel box of the left image; only a band around it
                 is matched and everything outside the box is NaN. The box is clipped to the
                 image; an empty box gives an all-NaN map.
+            disparities: ``(min_disparity, num_disparities)`` to search in this call instead of
+                the configured range (``num_disparities`` a positive multiple of 16). The cost of
+                a match is proportional to the number of disparities, so a narrow band around a
+                predicted disparity is cheap. A pixel whose true disparity lies outside the band
+                gets the band's nearest candidate or no match: callers that search a band
+                should distrust values at its edges (see ``StereoPipeline``).
         """
         left, right = self._check(left_gray, right_gray)
-        h, w = left.shape[:2]
         self._set_channels(1 if left.ndim == 2 else 3)
+        c = self.cfg
+        if disparities is not None and tuple(disparities) != (c.min_disparity, c.num_disparities):
+            d_min, n_disp = (int(v) for v in disparities)
+            if n_disp <= 0 or n_disp % 16:
+                raise ValueError(f"disparities: num_disparities must be a positive multiple of "
+                                 f"16, got {n_disp}")  # fmt: skip
+            m = self._matcher
+            m.setMinDisparity(d_min)
+            m.setNumDisparities(n_disp)
+            try:
+                return self._compute(left, right, roi, d_min, n_disp)
+            finally:
+                m.setMinDisparity(c.min_disparity)
+                m.setNumDisparities(c.num_disparities)
+        return self._compute(left, right, roi, c.min_disparity, c.num_disparities)
+
+    def _compute(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        roi: tuple[int, int, int, int] | None,
+        d_min: int,
+        n_disp: int,
+    ) -> np.ndarray:
+        """:meth:`compute` with the matcher set to search ``[d_min, d_min + n_disp)``."""
+        h, w = left.shape[:2]
         c, side = self.cfg, self._side
         out = np.full((h, w), np.nan, np.float32)
-        lpad, rpad = self._pad_left + side, self._pad_right + side
+        # columns of padding on the left / right so that every column has its full search range
+        lpad = max(d_min + n_disp, 0) + side
+        rpad = max(-d_min, 0) + side
         if roi is None:
             box = (0, 0, w - 1, h - 1)
             # the band matched (the padded image), in original-image coordinates
@@ -328,18 +359,18 @@ class DisparityMatcher:
         # the part of the band inside the image (the padding cropped off)
         vx0, vx1, vy0, vy1 = bx0 + lpad, bx1 - rpad, by0 + side, by1 - side
         disp = raw[side : side + vy1 - vy0, lpad : lpad + vx1 - vx0].copy()
-        invalid = (c.min_disparity - 1) * _DISP_SCALE
+        invalid = (d_min - 1) * _DISP_SCALE
         # geometric check: the match x - d must lie in the right image, not in its padding
         # (d > x + 1/2, or d < x - (w - 1) - 1/2 when negative disparities are searched)
         cols = np.arange(vx0, vx1, dtype=np.int32) * _DISP_SCALE
         disp[disp > cols + _DISP_SCALE // 2] = invalid
-        if c.min_disparity < 0:
+        if d_min < 0:
             disp[disp < cols - ((w - 1) * _DISP_SCALE + _DISP_SCALE // 2)] = invalid
         if c.speckle_window > 0:
             cv2.filterSpeckles(disp, invalid, c.speckle_window, c.speckle_range * _DISP_SCALE)
         d = disp.astype(np.float32)
         d *= 1.0 / _DISP_SCALE
-        d[disp < c.min_disparity * _DISP_SCALE] = np.nan
+        d[disp < d_min * _DISP_SCALE] = np.nan
         if roi is None:
             return d
         bx, by, ex, ey = box
@@ -411,6 +442,7 @@ def refine_disparity(
     interpolation: Literal["spline", "linear"] = "spline",
     photometric: bool = True,
     robust: bool = True,
+    max_pixels: int | None = None,
 ) -> tuple[float, float]:
     """One sub-pixel disparity [px] for a whole region, and its standard error [px].
 
@@ -439,6 +471,11 @@ def refine_disparity(
         photometric: also fit a gain ``a`` and offset ``b`` between the cameras.
         robust: Huber loss (k = 1.345·σ̂, σ̂ from the MAD of the residuals) instead of squares,
             so that a few background pixels inside the mask do not drag ``d``.
+        max_pixels: with more usable pixels than this, fit only those on a regular grid of
+            stride k = ⌈√(n / max_pixels)⌉ (rows and columns ≡ 0 mod k, counted from the
+            region's corner): the cost drops by k² while ``sigma_d`` rises by less than k,
+            since neighbours within the pre-smoothing are correlated anyway (the standard error
+            is computed for the pixels actually used). None: all pixels.
 
     Returns:
         ``(d, sigma_d)`` [px]. ``sigma_d`` is the Gauss–Newton (sandwich) standard error from
@@ -487,6 +524,11 @@ def refine_disparity(
     right_c = _bspline_coeffs(right_s) if spline else right_s.astype(np.float64)
     rows = ys - y_lo
     lcols = xs - lx_lo
+    k = 1
+    if max_pixels is not None and ys.size > max_pixels:
+        k = math.ceil(math.sqrt(ys.size / max(int(max_pixels), 1)))
+        on_grid = (rows % k == 0) & (lcols % k == 0)
+        rows, lcols, xs = rows[on_grid], lcols[on_grid], xs[on_grid]
     keep = np.abs(_xgrad(left_s)[rows, lcols]) >= min_gradient
     rows, lcols = rows[keep], lcols[keep]
     rcols = (xs[keep] - rx_lo).astype(np.float64)
@@ -543,11 +585,14 @@ def refine_disparity(
     psi, dpsi = huber(res)
     A = jac.T @ (jac * dpsi[:, None])
     s2 = float(psi @ psi) / (n - npar)
-    planes = np.zeros((npar, *left_s.shape), np.float64)
-    planes[:, rows, lcols] = jac.T
+    # the residuals' correlation, on the grid of the pixels used (stride k)
+    grid = (-(-left_s.shape[0] // k), -(-left_s.shape[1] // k))
+    planes = np.zeros((npar, *grid), np.float64)
+    planes[:, rows // k, lcols // k] = jac.T
     if smooth_sigma > 0:
         sg = math.sqrt(2.0) * smooth_sigma
-        u = np.arange(-math.ceil(4.0 * sg), math.ceil(4.0 * sg) + 1, dtype=np.float64)
+        reach = math.ceil(4.0 * sg / k)
+        u = k * np.arange(-reach, reach + 1, dtype=np.float64)
         k1 = np.exp(-(u**2) / (2.0 * sg * sg))
         filt = np.stack(
             [cv2.sepFilter2D(p, -1, k1, k1, borderType=cv2.BORDER_CONSTANT) for p in planes]
