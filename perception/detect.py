@@ -48,6 +48,7 @@ def _detection(mask: np.ndarray, name: str, trim: float = 0.0) -> Detection | No
 
 class Detector(Protocol):
     name: str
+    needs_disparity: bool  # False: detect() ignores disparity and points (they may be None)
 
     def detect(
         self,
@@ -66,6 +67,7 @@ class ColorDetector:
     saturation ≥ ``min_sat`` and value ≥ ``min_val`` (0–255), closed morphologically."""
 
     name = "color"
+    needs_disparity = False
 
     def __init__(
         self,
@@ -79,19 +81,33 @@ class ColorDetector:
         self.min_area = min_area
         self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 
+    def _lut(self) -> np.ndarray:
+        """256×1×3 uint8 look-up table: 255 where an HSV channel value passes its test."""
+        key = (self.hue, self.hue_tol, self.min_sat, self.min_val)
+        if getattr(self, "_lut_key", None) != key:
+            v = np.arange(256)
+            dh = np.abs((v * 2 - round(self.hue) + 180) % 360 - 180)  # OpenCV hue is degrees / 2
+            tests = (dh <= self.hue_tol) & (v < 180), v >= self.min_sat, v >= self.min_val
+            self._lut_table = (np.stack(tests, axis=1) * 255).astype(np.uint8).reshape(256, 1, 3)
+            self._lut_key = key
+        return self._lut_table
+
     def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
+        # per-channel tests by table look-up: the same pixels as comparing the H, S, V arrays
         hsv = cv2.cvtColor(left_rgb, cv2.COLOR_RGB2HSV)
-        h = hsv[..., 0].astype(np.int16) * 2  # OpenCV hue is degrees / 2
-        dh = np.abs((h - round(self.hue) + 180) % 360 - 180)
-        mask = (dh <= self.hue_tol) & (hsv[..., 1] >= self.min_sat) & (hsv[..., 2] >= self.min_val)
-        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, self._kernel)
+        passed = cv2.LUT(hsv, self._lut())
+        mask = cv2.inRange(passed, (255, 255, 255), (255, 255, 255))
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n <= 1:
             return None
         best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
         if stats[best, cv2.CC_STAT_AREA] < self.min_area:
             return None
-        return _detection(labels == best, self.name)
+        x0, y0 = int(stats[best, cv2.CC_STAT_LEFT]), int(stats[best, cv2.CC_STAT_TOP])
+        x1 = x0 + int(stats[best, cv2.CC_STAT_WIDTH]) - 1
+        y1 = y0 + int(stats[best, cv2.CC_STAT_HEIGHT]) - 1
+        return Detection(labels == best, (x0, y0, x1, y1), self.name)
 
 
 class DepthDetector:
@@ -107,6 +123,7 @@ class DepthDetector:
     """
 
     name = "depth"
+    needs_disparity = True
 
     def __init__(
         self,
@@ -177,6 +194,7 @@ class OracleDetector:
     """The ground-truth mask of the human (simulation only): measures pure stereo error."""
 
     name = "oracle"
+    needs_disparity = False
 
     def detect(self, left_rgb, disparity, points, truth_mask=None) -> Detection | None:
         if truth_mask is None:
