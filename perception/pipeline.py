@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .detect import Detection, make_detector
@@ -51,7 +52,24 @@ class PipelineConfig:
         body_width: the target's width [m] (the proxy's 0.45 m; a person's shoulders).
         body_offset: metres from the seen surface to the estimated centre (see module doc).
         sigma_d: the disparity noise [px] of the stereo error model σ_Z = Z²σ_d/(f·B).
-        roi: match only a band around the previous detection (grown by ``roi_margin`` px).
+        roi: match only around the target. With a detector that needs no disparity (``color``,
+            ``oracle``) the detection comes first and only its box is matched (with the margins
+            the matcher needs). False, or the ``depth`` detector (which finds the target in the
+            disparity): the full frame, full range, every frame.
+        roi_margin: unused; kept so that older configurations still load (the ROI used to be
+            the previous frame's detection grown by this many pixels).
+        band: disparities searched around the predicted target disparity (a multiple of 16, at
+            the matching scale, see the module doc); 0 searches the configured full range at
+            full resolution (the reference search). Needs ``roi`` and a detector that needs no
+            disparity; ``depth`` always searches the full range.
+        match_disparity: the matching scale s (1, 2, 4 … ≤ ``max_scale``) is the largest power
+            of two that keeps the predicted target disparity ≥ this many pixels at 1/s
+            resolution.
+        max_scale: the coarsest matching scale (1 = always full resolution).
+        refine_window: refine the disparity on the target pixels within this many pixels of
+            the median disparity (0: all of them).
+        refine_max_pixels: refine the disparity on at most about this many target pixels (a
+            regular grid subsample, see :func:`.stereo.refine_disparity`); 0 = all.
     """
 
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
@@ -63,6 +81,23 @@ class PipelineConfig:
     sigma_d: float = 0.25
     roi: bool = True
     roi_margin: int = 24
+    band: int = 16
+    match_disparity: float = 16.0
+    max_scale: int = 4
+    refine_window: float = 1.0
+    refine_max_pixels: int = 4000
+
+    def __post_init__(self) -> None:
+        if self.band < 0 or self.band % 16:
+            raise ValueError(f"band: expected 0 or a positive multiple of 16, got {self.band!r}")
+        if self.max_scale < 1 or self.max_scale & (self.max_scale - 1):
+            raise ValueError(f"max_scale: expected a power of two >= 1, got {self.max_scale!r}")
+        if not self.match_disparity > 0:
+            raise ValueError(f"match_disparity: expected > 0 px, got {self.match_disparity!r}")
+        if not self.refine_window >= 0:
+            raise ValueError(f"refine_window: expected >= 0 px, got {self.refine_window!r}")
+        if self.refine_max_pixels < 0:
+            raise ValueError(f"refine_max_pixels: expected >= 0, got {self.refine_max_pixels!r}")
 
 
 @dataclass(frozen=True)
@@ -119,14 +154,14 @@ class StereoPipeline:
         self.detector = make_detector(self.cfg.detector)
         m = self.cfg.matcher
         self._d_min, self._d_max = m.min_disparity + 0.5, m.min_disparity + m.num_disparities - 1
-        self._roi: tuple[int, int, int, int] | None = None
+        self._d_pred: float | None = None  # the last valid estimate's disparity [px]
         self._grid: tuple[np.ndarray, np.ndarray] | None = None
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
 
     def reset(self) -> None:
-        """Forget the previous detection (the next frame is matched in full)."""
-        self._roi = None
+        """Forget the previous detection and disparity (the next frame is matched in full)."""
+        self._d_pred = None
 
     # ----------------------------------------------------------------- geometry
     def _rays(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -148,6 +183,96 @@ class StereoPipeline:
         p = self.T[:3, :3] @ np.array([X, Y, Z]) + self.T[:3, 3]
         return float(p[0]), float(p[1])
 
+    # ----------------------------------------------------------------- matching the target
+    def _scale_for(self, d_pred: float) -> int:
+        """The matching scale: the largest power of two ≤ ``max_scale`` with
+        ``d_pred / s ≥ match_disparity``."""
+        s = 1
+        while 2 * s <= self.cfg.max_scale and d_pred / (2 * s) >= self.cfg.match_disparity:
+            s *= 2
+        return s
+
+    def _match_scaled(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        box: tuple[int, int, int, int],
+        s: int,
+        disparities: tuple[int, int],
+    ) -> np.ndarray:
+        """Disparity [full-resolution px] of ``box``, matched at 1/``s`` resolution searching
+        ``disparities`` (``(min, count)`` in 1/s-resolution pixels), as a full-size map: each
+        low-resolution value (× s) fills its s×s block; NaN outside the box and in the last
+        ``H mod s`` rows / ``W mod s`` columns."""
+        if s == 1:
+            return self.matcher.compute(left, right, roi=box, disparities=disparities)
+        h, w = left.shape
+        hs, ws = h // s, w // s
+        small = [
+            cv2.resize(img[: hs * s, : ws * s], (ws, hs), interpolation=cv2.INTER_AREA)
+            for img in (left, right)
+        ]
+        x0, y0, x1, y1 = box
+        box_s = (x0 // s, y0 // s, min(x1 // s, ws - 1), min(y1 // s, hs - 1))
+        d_s = self.matcher.compute(*small, roi=box_s, disparities=disparities)
+        out = np.full((h, w), np.nan, np.float32)
+        up = cv2.resize(d_s, (ws * s, hs * s), interpolation=cv2.INTER_NEAREST)
+        np.multiply(up, s, out=out[: hs * s, : ws * s])
+        return out
+
+    def _full_range(self, s: int) -> tuple[int, int]:
+        """The configured disparity range at scale s, as ``(min, count)``."""
+        m = self.cfg.matcher
+        lo = math.floor(m.min_disparity / s)
+        hi = math.ceil(m.max_disparity / s)
+        return lo, 16 * math.ceil((hi - lo) / 16)
+
+    def _match_target(self, left: np.ndarray, right: np.ndarray, det: Detection) -> np.ndarray:
+        """The disparity map over the detected box (NaN elsewhere), by the band search.
+
+        1. Prediction: the previous valid estimate's disparity; without one (first frame, after
+           a loss) a coarse pass — the full range at the coarsest scale — over the box, whose
+           median over the target's pixels is the prediction.
+        2. The band: ``band`` disparities centred on the prediction, at the scale the
+           prediction calls for (:meth:`_scale_for`). Values within 1 px of the band's ends
+           (2 px at the top end, OpenCV's sub-pixel fit stops one short of it) may be the
+           clamped cost minimum of a pixel whose true disparity lies outside: they are NaN.
+        3. Check: the band is accepted if it leaves ≥ ``min_pixels`` target pixels with a
+           trusted disparity and at most a quarter of the target's matched pixels at its
+           ends. Otherwise (the target moved in depth faster than the band, a wrong
+           prediction) the frame is matched again over the full range at that scale.
+        """
+        cfg, m = self.cfg, self.cfg.matcher
+        if not cfg.roi:
+            return self.matcher.compute(left, right)
+        if cfg.band == 0:
+            return self.matcher.compute(left, right, roi=det.box)
+        d_pred = self._d_pred
+        if d_pred is None or not math.isfinite(d_pred):
+            s = cfg.max_scale
+            coarse = self._match_scaled(left, right, det.box, s, self._full_range(s))
+            values = coarse[det.mask & np.isfinite(coarse)]
+            if values.size == 0:
+                return coarse
+            d_pred = float(np.median(values))
+        s = self._scale_for(d_pred)
+        full_lo, _ = self._full_range(s)
+        lo = max(math.floor(d_pred / s) - cfg.band // 2, full_lo)
+        band = self._match_scaled(left, right, det.box, s, (lo, cfg.band))
+        in_target = band[det.mask]
+        matched = np.count_nonzero(np.isfinite(in_target))
+        with np.errstate(invalid="ignore"):
+            trusted_lo, trusted_hi = (lo + 1) * s, (lo + cfg.band - 2) * s
+            edge = (band < trusted_lo) | (band > trusted_hi)
+            # a band that starts at the configured minimum has a true lower end
+            if lo == full_lo and lo * s == m.min_disparity:
+                edge = band > trusted_hi
+        n_edge = int(np.count_nonzero(edge[det.mask]))
+        if matched - n_edge >= cfg.min_pixels and 4 * n_edge <= matched:
+            band[edge] = np.nan
+            return band
+        return self._match_scaled(left, right, det.box, s, self._full_range(s))
+
     # ----------------------------------------------------------------- the pipeline
     def process(
         self,
@@ -157,27 +282,36 @@ class StereoPipeline:
     ) -> Estimate:
         """One rectified pair (H×W×3 uint8 RGB) → an estimate. ``truth_mask`` feeds the
         oracle detector (ignored by the others)."""
-        cfg = self.cfg
         left, right = to_gray(left_rgb), to_gray(right_rgb)
-        h, w = left.shape
-        roi = self._roi if cfg.roi and self.detector.name != "depth" else None
-        disparity = self.matcher.compute(left, right, roi=roi)
-        self.last_disparity = disparity
-        points = self.points(disparity) if self.detector.name == "depth" else None
-        det = self.detector.detect(left_rgb, disparity, points, truth_mask)
-        self.last_detection = det
-        if det is None:
-            self._roi = None
-            return Estimate(False, "not detected")
-        x0, y0, x1, y1 = det.box
-        m = cfg.roi_margin
-        self._roi = (max(0, x0 - m), max(0, y0 - m), min(w - 1, x1 + m), min(h - 1, y1 + m))
-        if roi is not None and not (
-            roi[0] <= x0 and roi[1] <= y0 and x1 <= roi[2] and y1 <= roi[3]
-        ):
-            # the target grew out of the matched band: this frame again, in full
-            self._roi = None
-            return self.process(left_rgb, right_rgb, truth_mask)
+        if not self.detector.needs_disparity:
+            # detection first, then matching only the target's box
+            det = self.detector.detect(left_rgb, None, None, truth_mask)
+            self.last_detection = det
+            if det is None:
+                self.last_disparity = None
+                self._d_pred = None
+                return Estimate(False, "not detected")
+            disparity = self._match_target(left, right, det)
+            self.last_disparity = disparity
+        else:
+            # the depth detector finds the target in the disparity: the full frame, full range
+            disparity = self.matcher.compute(left, right)
+            self.last_disparity = disparity
+            det = self.detector.detect(left_rgb, disparity, self.points(disparity), truth_mask)
+            self.last_detection = det
+            if det is None:
+                return Estimate(False, "not detected")
+        est = self._estimate(left, right, det, disparity)
+        self._d_pred = est.disparity if est.valid else None
+        return est
+
+    def _estimate(
+        self, left: np.ndarray, right: np.ndarray, det: Detection, disparity: np.ndarray
+    ) -> Estimate:
+        """The estimate from a detection and the disparity map over it."""
+        cfg = self.cfg
+        w = left.shape[1]
+        x0, x1 = det.box[0], det.box[2]
         usable = det.mask & np.isfinite(disparity)
         n = int(np.count_nonzero(usable))
         common = {"n_pixels": n, "detector": det.detector, "box": det.box}
@@ -189,7 +323,13 @@ class StereoPipeline:
         d0 = float(np.median(disparity[usable]))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
-        d, _ = refine_disparity(left, right, usable, d0)
+        # sub-pixel refinement of one shift, on the pixels the single-shift model fits: those
+        # within refine_window of the median (a near person spans ±6 px of disparity, and a
+        # fit over all of it rarely converges)
+        near = usable
+        if cfg.refine_window > 0:
+            near = usable & (np.abs(disparity - d0) <= cfg.refine_window)
+        d, _ = refine_disparity(left, right, near, d0, max_pixels=cfg.refine_max_pixels or None)
         z = self.f * self.baseline / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
