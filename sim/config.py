@@ -271,7 +271,10 @@ class MatcherSection(_Section):
 
 class StereoConfig(_Section):
     """``--perception stereo``: the pipeline of perception.pipeline (its docstring explains the
-    point the controller uses); the disparity noise of its error model is ``noise.sigma_d``."""
+    point the controller uses); the disparity noise of its error model is ``noise.sigma_d``.
+    ``band``, ``match_disparity``, ``max_scale``, ``refine_window``, ``refine_max_pixels``: the
+    band search and refinement of perception.pipeline.PipelineConfig; ``band = 0`` with
+    ``refine_window = 0`` and ``refine_max_pixels = 0`` is the pre-band (full-range) pipeline."""
 
     detector: Literal["color", "depth", "oracle"] = "color"
     min_pixels: int = Field(150, ge=1)
@@ -280,6 +283,11 @@ class StereoConfig(_Section):
     body_offset: float = Field(0.09, ge=0, le=1.0)
     roi: bool = True
     roi_margin: int = Field(24, ge=0)
+    band: int = Field(16, ge=0, le=512, multiple_of=16)
+    match_disparity: float = Field(16.0, gt=0)
+    max_scale: Literal[1, 2, 4, 8] = 4
+    refine_window: float = Field(1.0, ge=0)
+    refine_max_pixels: int = Field(4000, ge=0)
     matcher: MatcherSection = MatcherSection()
 
     def pipeline(self, sigma_d: float):

@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -227,6 +228,9 @@ class PyBulletWorld:
         self.renderer = None
         self._renderer_flag = p.ER_TINY_RENDERER
         self._rig = None
+        # time spent rendering (perf_counter seconds, every render_stereo call) — for the bench
+        self.render_seconds = 0.0
+        self.render_calls = 0
         try:
             self._build(start)
         except Exception:
@@ -498,9 +502,9 @@ class PyBulletWorld:
         """Number of robot–human contacts so far (each new contact counts once)."""
         return self._collisions
 
-    def render_stereo(self):
-        """Render the stereo pair at the current state (see :mod:`.camera`)."""
-        from .camera import StereoRig, render_stereo, select_renderer
+    def _ensure_rig(self):
+        """Select the renderer and build the stereo rig (once)."""
+        from .camera import StereoRig, select_renderer
 
         if self._rig is None:
             cam = self.camera
@@ -510,19 +514,29 @@ class PyBulletWorld:
                 mount_forward=cam.mount_forward, mount_height=cam.mount_height,
                 pitch=cam.pitch, near=cam.near, far=cam.far, renderer=self.renderer,
             )  # fmt: skip
+        return self._rig
+
+    def render_stereo(self):
+        """Render the stereo pair at the current state (see :mod:`.camera`). The wall time it
+        takes is added to ``render_seconds`` (and ``render_calls`` counts the calls)."""
+        from .camera import render_stereo
+
+        t0 = time.perf_counter()
+        rig = self._ensure_rig()
         pos, quat = self.base_pose()
-        return render_stereo(
-            self.client, self._rig, pos, quat, self.robot.wheel_radius,
+        frame = render_stereo(
+            self.client, rig, pos, quat, self.robot.wheel_radius,
             t=self.time, mask_body=self.human, renderer=self._renderer_flag,
             right_error=self.right_error,
         )  # fmt: skip
+        self.render_seconds += time.perf_counter() - t0
+        self.render_calls += 1
+        return frame
 
     @property
     def rig(self):
-        """The stereo rig (built on first use)."""
-        if self._rig is None:
-            self.render_stereo()
-        return self._rig
+        """The stereo rig (built on first use, without rendering)."""
+        return self._ensure_rig()
 
     def close(self) -> None:
         """Disconnect the physics client and remove the generated assets."""
