@@ -85,7 +85,7 @@ class PipelineConfig:
     match_disparity: float = 16.0
     max_scale: int = 4
     refine_window: float = 1.0
-    refine_max_pixels: int = 4000
+    refine_max_pixels: int = 2000
 
     def __post_init__(self) -> None:
         if self.band < 0 or self.band % 16:
@@ -329,7 +329,11 @@ class StereoPipeline:
         near = usable
         if cfg.refine_window > 0:
             near = usable & (np.abs(disparity - d0) <= cfg.refine_window)
-        d, _ = refine_disparity(left, right, near, d0, max_pixels=cfg.refine_max_pixels or None)
+        # converged at steps < 1e-3 px (250× below sigma_d): with 1e-4 over half of the near
+        # fits crept for 10 steps and "failed" (measured on follow_circle frames)
+        d, _ = refine_disparity(
+            left, right, near, d0, max_pixels=cfg.refine_max_pixels or None, tolerance=1e-3
+        )
         z = self.f * self.baseline / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of

@@ -443,6 +443,8 @@ def refine_disparity(
     photometric: bool = True,
     robust: bool = True,
     max_pixels: int | None = None,
+    tolerance: float = 1e-4,
+    scale_iterations: int | None = None,
 ) -> tuple[float, float]:
     """One sub-pixel disparity [px] for a whole region, and its standard error [px].
 
@@ -476,6 +478,12 @@ def refine_disparity(
             region's corner): the cost drops by k² while ``sigma_d`` rises by less than k,
             since neighbours within the pre-smoothing are correlated anyway (the standard error
             is computed for the pixels actually used). None: all pixels.
+        tolerance: converged when a Gauss–Newton step in ``d`` is smaller than this [px].
+        scale_iterations: re-estimate the Huber scale σ̂ only in the first this many steps,
+            then keep it (None: every step). Re-estimating it every step changes the weights
+            every step, and on a near, slanted target the iteration then creeps instead of
+            converging (measured: with 10 steps ~55 % of close-range fits "fail" this way, and
+            converge with 30).
 
     Returns:
         ``(d, sigma_d)`` [px]. ``sigma_d`` is the Gauss–Newton (sandwich) standard error from
@@ -548,19 +556,25 @@ def refine_disparity(
             jac = (a * rg)[:, None]
         return res, jac
 
-    def huber(res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Huber ψ(r) and ψ'(r) (least squares when not robust)."""
+    kept_k: list[float] = []
+
+    def huber(res: np.ndarray, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Huber ψ(r) and ψ'(r) (least squares when not robust); ``keep``: the last scale."""
         if not robust:
             return res, np.ones(n)
-        scale = 1.4826 * float(np.median(np.abs(res - np.median(res))))
-        k = 1.345 * max(scale, 1e-3)
+        if keep and kept_k:
+            k = kept_k[-1]
+        else:
+            scale = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+            k = 1.345 * max(scale, 1e-3)
+            kept_k.append(k)
         return np.clip(res, -k, k), (np.abs(res) <= k).astype(np.float64)
 
     d, a, b = d0, 1.0, 0.0
     converged = False
-    for _ in range(iterations):
+    for it in range(iterations):
         res, jac = linearise(d, a, b)
-        psi, _ = huber(res)
+        psi, _ = huber(res, keep=scale_iterations is not None and it >= scale_iterations)
         wts = np.where(res != 0.0, psi / np.where(res != 0.0, res, 1.0), 1.0)  # IRLS weights
         try:
             step = -np.linalg.solve(jac.T @ (jac * wts[:, None]), jac.T @ (wts * res))
@@ -574,7 +588,7 @@ def refine_disparity(
             b += float(step[2])
         if abs(d - d0) > 1.0:
             return fail
-        if abs(step[0]) < 1e-4:
+        if abs(step[0]) < tolerance:
             converged = True
             break
     if not converged:

@@ -287,7 +287,7 @@ class StereoConfig(_Section):
     match_disparity: float = Field(16.0, gt=0)
     max_scale: Literal[1, 2, 4, 8] = 4
     refine_window: float = Field(1.0, ge=0)
-    refine_max_pixels: int = Field(4000, ge=0)
+    refine_max_pixels: int = Field(2000, ge=0)
     matcher: MatcherSection = MatcherSection()
 
     def pipeline(self, sigma_d: float):
