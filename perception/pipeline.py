@@ -159,6 +159,17 @@ class StereoPipeline:
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
 
+    @property
+    def predicted_disparity(self) -> float | None:
+        """The disparity [px] the next band search is centred on: the last valid estimate's,
+        or None (first frame, after a loss or :meth:`reset`), which makes the next frame start
+        with the coarse full-range pass. Settable, e.g. from a tracker's prediction."""
+        return self._d_pred
+
+    @predicted_disparity.setter
+    def predicted_disparity(self, value: float | None) -> None:
+        self._d_pred = None if value is None else float(value)
+
     def reset(self) -> None:
         """Forget the previous detection and disparity (the next frame is matched in full)."""
         self._d_pred = None
