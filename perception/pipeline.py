@@ -247,7 +247,9 @@ class StereoPipeline:
         2. The band: ``band`` disparities centred on the prediction, at the scale the
            prediction calls for (:meth:`_scale_for`). Values within 1 px of the band's ends
            (2 px at the top end, OpenCV's sub-pixel fit stops one short of it) may be the
-           clamped cost minimum of a pixel whose true disparity lies outside: they are NaN.
+           clamped cost minimum of a pixel whose true disparity lies outside: they are NaN —
+           except at an end of the configured range, which the band never crosses (a target
+           nearer than the range is measured by its part inside, as by the full search).
         3. Check: the band is accepted if it leaves ≥ ``min_pixels`` target pixels with a
            trusted disparity and at most a quarter of the target's matched pixels at its
            ends. Otherwise (the target moved in depth faster than the band, a wrong
@@ -268,16 +270,22 @@ class StereoPipeline:
             d_pred = float(np.median(values))
         s = self._scale_for(d_pred)
         full_lo, _ = self._full_range(s)
-        lo = max(math.floor(d_pred / s) - cfg.band // 2, full_lo)
+        full_hi = math.ceil(m.max_disparity / s)
+        # the band stays inside the configured range: a target beyond it is measured as the
+        # full search would (by what of it lies inside), not found out of range
+        lo = max(min(math.floor(d_pred / s) - cfg.band // 2, full_hi - cfg.band), full_lo)
         band = self._match_scaled(left, right, det.box, s, (lo, cfg.band))
         in_target = band[det.mask]
         matched = np.count_nonzero(np.isfinite(in_target))
         with np.errstate(invalid="ignore"):
-            trusted_lo, trusted_hi = (lo + 1) * s, (lo + cfg.band - 2) * s
-            edge = (band < trusted_lo) | (band > trusted_hi)
-            # a band that starts at the configured minimum has a true lower end
-            if lo == full_lo and lo * s == m.min_disparity:
-                edge = band > trusted_hi
+            # an end of the band that is an end of the configured range is a true end
+            low_end = lo == full_lo and lo * s == m.min_disparity
+            high_end = lo + cfg.band >= full_hi
+            edge = np.zeros(band.shape, bool)
+            if not low_end:
+                edge |= band < (lo + 1) * s
+            if not high_end:
+                edge |= band > (lo + cfg.band - 2) * s
         n_edge = int(np.count_nonzero(edge[det.mask]))
         if matched - n_edge >= cfg.min_pixels and 4 * n_edge <= matched:
             band[edge] = np.nan
