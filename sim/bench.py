@@ -35,9 +35,14 @@ The figures:
     whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
     would mean everything else — matching, detection, triangulation, controllers, physics,
     logging — is free. The real-time factor and the perception share are printed too.
+``perception_vs_naive``
+    Our pipeline against :mod:`stereotrack.perception.naive` (full-frame stock SGBM + median
+    over the detected blob) on the same 320×240 frames rendered here, decoded in memory, in
+    sequence: the speed-up, and the range bias and RMSE of each against the true centre.
 ``offline_pairs_per_s``
     ``stereotrack process`` on 640×480 pairs rendered here (PNG on disk, 128 disparities,
-    colour detector), in a child process pinned to one core with OpenCV single-threaded.
+    colour detector), in a child process pinned to one core with OpenCV single-threaded;
+    baseline: the naive pipeline over the same files. Target ≥ 60 pairs/s.
 ``sweep_scaling``
     The same small sweep (8 PyBullet runs of 40 s, ideal perception; ``--quick``: 4 of 15 s)
     on the local pool with 2 workers against 1: wall time from the pool's start (worker
@@ -70,12 +75,14 @@ import numpy as np
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 60.0,
-    "offline_pairs": 60, "sweep_runs": 8, "sweep_duration": 40.0, "long_duration": 600.0,
+    "perception_pairs": 90, "offline_pairs": 60, "sweep_runs": 8, "sweep_duration": 40.0,
+    "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
     "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
     "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": 256, "batch_duration": 10.0,
-    "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0, "long_duration": 120.0,
+    "perception_pairs": 20, "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0,
+    "long_duration": 120.0,
 }  # fmt: skip
 """Sizes of the measurements: the full bench takes ≤ 2 minutes here, ``--quick`` ≤ 30 s (with
 ``--quick`` the long run is 2 minutes and its growth is taken between minute 1 and 2)."""
@@ -277,42 +284,25 @@ class RssSampler:
         pass
 
 
-class _Timed:
-    """Wraps a callable and sums the wall time spent in it."""
-
-    def __init__(self, fn) -> None:
-        self.fn, self.seconds, self.calls = fn, 0.0, 0
-
-    def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return self.fn(*args, **kwargs)
-        finally:
-            self.seconds += time.perf_counter() - t0
-            self.calls += 1
-
-
 def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
-    """In a child: follow_circle with stereo perception for ``duration`` s, timing rendering
-    and the perception pipeline, sampling the RSS; returns the figures (JSON-able)."""
+    """In a child: follow_circle with stereo perception for ``duration`` s — the time inside
+    rendering and inside the perception pipeline from the world's and the stage's own
+    counters, and the RSS sampled along the way; returns the figures (JSON-able)."""
     from .config import load_scenario
     from .runner import build, run
 
     base = rss_bytes()
     cfg = load_scenario("follow_circle", [f"duration={duration}"])
     parts = build(cfg)
-    render = _Timed(parts.world.render_stereo)
-    parts.world.render_stereo = render  # the stereo stage calls world.render_stereo()
-    pipeline = parts.perception.pipeline
-    process = _Timed(pipeline.process)
-    pipeline.process = process
     sampler = RssSampler([min(10.0, duration / 2), duration - 1.0 / cfg.rates.perception])
     res = run(cfg, Path(out), parts=parts, observers=(sampler,))
     samples = list(sampler.samples.values())
+    world, stage = parts.world, parts.perception
     return {
-        "wall": res.summary["wall_time"], "render": render.seconds, "frames": render.calls,
-        "perception": process.seconds, "duration": duration, "base_rss": base,
-        "peak_rss": peak_rss_bytes(), "growth": samples[-1] - samples[0] if samples else 0,
+        "wall": res.summary["wall_time"], "render": world.render_seconds,
+        "frames": world.render_calls, "perception": stage.perception_seconds,
+        "duration": duration, "base_rss": base, "peak_rss": peak_rss_bytes(),
+        "growth": samples[-1] - samples[0] if samples else 0,
         "renderer": res.summary["renderer"],
         "range_rmse": (res.summary["perception"] or {}).get("range_rmse"),
     }  # fmt: skip
@@ -390,8 +380,9 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
 
 # ------------------------------------------------------------------------------ offline
 def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) -> Path:
-    """Render ``n_pairs`` stereo pairs of follow_circle at ``width``×``height`` into a dataset
-    folder (CONTRACT layout, what ``run --dump-images`` writes); returns that folder."""
+    """Render ``n_pairs`` stereo pairs of follow_circle (the person 1 m ahead and walking
+    away, then followed) at ``width``×``height`` into a dataset folder (CONTRACT layout, what
+    ``run --dump-images`` writes); returns that folder."""
     from .config import load_scenario
     from .recording import FrameRecorder
     from .runner import build, run
@@ -407,33 +398,107 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
     return root / "frames"
 
 
-def child_offline(frames: str) -> dict[str, Any]:
-    """In a (one-core) child: ``process`` over a dataset; pairs per second, best of two."""
-    from stereotrack.perception.dataset import Dataset, process_dataset
+def _pipelines(dataset, num_disparities: int):
+    """(rectifier, our pipeline, the naive one) for a dataset, on the same geometry."""
+    from stereotrack.perception.calib import Rectifier
+    from stereotrack.perception.dataset import pipeline_for
+    from stereotrack.perception.naive import NaivePipeline
     from stereotrack.perception.pipeline import PipelineConfig
 
     from .cli import _matcher_config
 
+    cfg = PipelineConfig(matcher=_matcher_config("sgbm", dataset.calib, num_disparities))
+    rectifier = Rectifier(dataset.calib)
+    ours = pipeline_for(rectifier, dataset.calib, cfg)
+    naive = NaivePipeline(ours.K, ours.baseline, ours.T, cfg, doffs=ours.doffs)
+    return rectifier, ours, naive, cfg
+
+
+def compare_pipelines(frames: Path, num_disparities: int, repeats: int = 2) -> dict[str, Any]:
+    """Our pipeline against the naive one on the same decoded, rectified frames, in sequence
+    (ours predicts each frame's disparity band from the previous estimate, as in the loop):
+    seconds per frame (best of ``repeats`` passes) and the range error of each against the
+    ground truth (the person's centre)."""
+    from stereotrack.perception.dataset import Dataset
+
+    dataset = Dataset(frames, None)
+    rectifier, ours, naive, _ = _pipelines(dataset, num_disparities)
+    pairs = [rectifier.rectify(*dataset.load(p)) for p in dataset.pairs]
+    truth = [dataset.ground_truth[dataset.frame_index(p)] for p in dataset.pairs]
+    out: dict[str, Any] = {"frames": len(pairs)}
+    for name, pipe in (("ours", ours), ("naive", naive)):
+        best, errors = math.inf, []
+        for _ in range(repeats):
+            if hasattr(pipe, "reset"):
+                pipe.reset()
+            t0 = time.perf_counter()
+            estimates = [pipe.process(left, right) for left, right in pairs]
+            best = min(best, time.perf_counter() - t0)
+        for est, gt in zip(estimates, truth, strict=True):
+            if est.valid:
+                errors.append(math.hypot(est.x, est.y) - math.hypot(gt[1], gt[2]))
+        e = np.array(errors)
+        out[name] = {
+            "s_per_frame": best / len(pairs), "valid": len(errors),
+            "range_bias": float(e.mean()) if e.size else math.nan,
+            "range_rmse": float(np.sqrt(np.mean(e**2))) if e.size else math.nan,
+        }  # fmt: skip
+    return out
+
+
+def bench_perception(n_pairs: int) -> Figure:
+    with tempfile.TemporaryDirectory() as tmp:
+        frames = make_dataset(Path(tmp), n_pairs, 320, 240)
+        got = compare_pipelines(frames, 64)
+    ours, naive = got["ours"], got["naive"]
+    return Figure(
+        "perception_vs_naive", 1e3 * ours["s_per_frame"], 1e3 * naive["s_per_frame"],
+        naive["s_per_frame"] / ours["s_per_frame"], math.inf, "ms/frame", "higher",
+        f"perception per frame vs full-frame stock SGBM + blob median, the same {got['frames']}"
+        " rendered 320x240 frames (speed-up; range errors against the true centre)",
+        {
+            "ours_range_bias_m": ours["range_bias"], "ours_range_rmse_m": ours["range_rmse"],
+            "naive_range_bias_m": naive["range_bias"], "naive_range_rmse_m": naive["range_rmse"],
+            "ours_valid": ours["valid"], "naive_valid": naive["valid"],
+        },
+    )  # fmt: skip
+
+
+def child_offline(frames: str, num_disparities: int) -> dict[str, Any]:
+    """In a (one-core) child: ``process`` over a dataset (what the CLI runs: PNG decode,
+    rectification, estimate, CSV row) and the naive pipeline over the same files; pairs per
+    second of each, best of two."""
+    from stereotrack.perception.dataset import Dataset, process_dataset
+
     dataset = Dataset(Path(frames), None)
-    cfg = PipelineConfig(matcher=_matcher_config("sgbm", dataset.calib, 128))
+    rectifier, _, naive, cfg = _pipelines(dataset, num_disparities)
     best, counts = math.inf, {}
     for _ in range(2):
         t0 = time.perf_counter()
         counts = process_dataset(dataset, cfg, Path(frames) / "estimates.csv")
         best = min(best, time.perf_counter() - t0)
-    return {"pairs": counts["frames"], "valid": counts["valid"], "seconds": best}
+    naive_best, naive_valid = math.inf, 0
+    for _ in range(2):
+        t0 = time.perf_counter()
+        naive_valid = sum(
+            naive.process(*rectifier.rectify(*dataset.load(p))).valid for p in dataset.pairs
+        )
+        naive_best = min(naive_best, time.perf_counter() - t0)
+    return {"pairs": counts["frames"], "valid": counts["valid"], "seconds": best,
+            "naive_seconds": naive_best, "naive_valid": naive_valid}  # fmt: skip
 
 
 def bench_offline(n_pairs: int) -> Figure:
     with tempfile.TemporaryDirectory() as tmp:
         frames = make_dataset(Path(tmp), n_pairs)
-        got = _call_child("child_offline", str(frames), one_core=True)
-    rate = got["pairs"] / got["seconds"]
+        got = _call_child("child_offline", str(frames), 128, one_core=True)
+    rate, naive_rate = got["pairs"] / got["seconds"], got["pairs"] / got["naive_seconds"]
     return Figure(
-        "offline_pairs_per_s", rate, 60.0, rate / 60.0, 1.0, "pairs/s", "higher",
-        "stereotrack process, 640x480 PNG pairs, 128 disparities, one core (baseline: the "
-        "60 pairs/s target)",
-        {"pairs": got["pairs"], "valid": got["valid"]},
+        "offline_pairs_per_s", rate, naive_rate, rate / naive_rate, 60.0, "pairs/s", "higher",
+        "stereotrack process, 640x480 PNG pairs, 128 disparities, one core, vs the naive "
+        "pipeline (full-frame stock SGBM + blob median) over the same files",
+        {"pairs": got["pairs"], "valid": got["valid"], "naive_valid": got["naive_valid"]},
+        target_on="value",
     )  # fmt: skip
 
 
@@ -477,6 +542,7 @@ def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> 
         "loop_overhead": lambda: bench_loop_and_memory(
             sizes["loop_duration"], sizes["long_duration"]
         ),
+        "perception_vs_naive": lambda: [bench_perception(sizes["perception_pairs"])],
         "offline_pairs_per_s": lambda: [bench_offline(sizes["offline_pairs"])],
         "sweep_scaling": lambda: [
             bench_sweep_scaling(sizes["sweep_runs"], sizes["sweep_duration"])

@@ -50,14 +50,19 @@ def test_bench_quick_json(tmp_path, capsys):
     assert doc["fuzzy_call"]["ratio"] == pytest.approx(
         doc["fuzzy_call"]["baseline"] / doc["fuzzy_call"]["value"]
     )
-    for name in ("loop_overhead", "sweep_scaling"):
+    for name in ("loop_overhead", "sweep_scaling", "perception_vs_naive", "offline_pairs_per_s"):
         v, b = doc[name]["value"], doc[name]["baseline"]
-        expect = v / b if name == "loop_overhead" else b / v
+        expect = v / b if name in ("loop_overhead", "offline_pairs_per_s") else b / v
         assert doc[name]["ratio"] == pytest.approx(expect)
     assert doc["loop_overhead"]["ratio"] > 1.0  # the loop does more than render
     # not timings: the fast fuzzy path is scikit-fuzzy's answer (to 1e-3 of the output span)
     assert doc["fuzzy_call"]["distance_max_diff_of_span"] < 1e-3
     assert doc["fuzzy_call"]["angle_max_diff_of_span"] < 1e-3
     assert doc["offline_pairs_per_s"]["valid"] == doc["offline_pairs_per_s"]["pairs"] > 0
+    assert doc["offline_pairs_per_s"]["naive_valid"] == doc["offline_pairs_per_s"]["pairs"]
+    # the faster pipeline is not the less accurate one: range RMSE within 2 cm of the naive
+    p = doc["perception_vs_naive"]
+    assert p["ours_valid"] == p["naive_valid"] > 0
+    assert p["ours_range_rmse_m"] <= p["naive_range_rmse_m"] + 0.02
     assert doc["memory_peak"]["value"] >= doc["memory_peak"]["baseline"] > 0
     assert math.isfinite(doc["memory_growth"]["value"])
