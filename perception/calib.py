@@ -322,13 +322,14 @@ class StereoCalibration:
         image_size: tuple[int, int],
         *,
         T_robot_cam: ArrayLike | None = None,
+        ndisp: int | None = None,
     ) -> StereoCalibration:
         """A distortion-free rectified pair: ``M1 = M2 = K``, ``R = I``, ``T = [-B, 0, 0]`` [m].
 
-        ``baseline`` B in metres; ``T_robot_cam`` see the class docstring. The rectification is
-        written out exactly (R1 = R2 = I, P1 = [K|0], P2 = [K|(−f·B, 0, 0)], Q to match) rather
-        than by ``cv2.stereoRectify``, whose P1 differs from K by ~1e-5 px: a dataset processed
-        offline must reproduce the live estimates to 1e-9 m.
+        ``baseline`` B in metres; ``T_robot_cam`` and ``ndisp`` see the class docstring. The
+        rectification is written out exactly (R1 = R2 = I, P1 = [K|0], P2 = [K|(−f·B, 0, 0)],
+        Q to match) rather than by ``cv2.stereoRectify``, whose P1 differs from K by ~1e-5 px:
+        a dataset processed offline must reproduce the live estimates to 1e-9 m.
         """
         K = np.asarray(K, dtype=np.float64)
         return cls._already_rectified(
@@ -337,6 +338,7 @@ class StereoCalibration:
             np.array([-float(baseline), 0.0, 0.0]),
             tuple(image_size),
             T_robot_cam=None if T_robot_cam is None else np.asarray(T_robot_cam),
+            ndisp=ndisp,
         )
 
     @classmethod

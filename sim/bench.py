@@ -393,13 +393,15 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
          f"camera.width={width}", f"camera.height={height}"],
     )  # fmt: skip
     parts = build(cfg)
-    recorder = FrameRecorder(root, parts.world, 30.0, dump=True, video=False)
+    ndisp = 128 if width >= 640 else 64  # the person at 1 m: ~70 px at 640x480, ~35 at 320x240
+    recorder = FrameRecorder(root, parts.world, 30.0, dump=True, video=False, ndisp=ndisp)
     run(cfg, root / "run", parts=parts, observers=(recorder,))
     return root / "frames"
 
 
-def _pipelines(dataset, num_disparities: int):
-    """(rectifier, our pipeline, the naive one) for a dataset, on the same geometry."""
+def _pipelines(dataset, num_disparities: int | None):
+    """(rectifier, our pipeline, the naive one, their config) for a dataset, on the same
+    geometry; ``num_disparities`` None: the calibration's ndisp, as ``process`` does."""
     from stereotrack.perception.calib import Rectifier
     from stereotrack.perception.dataset import pipeline_for
     from stereotrack.perception.naive import NaivePipeline
@@ -414,7 +416,9 @@ def _pipelines(dataset, num_disparities: int):
     return rectifier, ours, naive, cfg
 
 
-def compare_pipelines(frames: Path, num_disparities: int, repeats: int = 2) -> dict[str, Any]:
+def compare_pipelines(
+    frames: Path, num_disparities: int | None, repeats: int = 2
+) -> dict[str, Any]:
     """Our pipeline against the naive one on the same decoded, rectified frames, in sequence
     (ours predicts each frame's disparity band from the previous estimate, as in the loop):
     seconds per frame (best of ``repeats`` passes) and the range error of each against the
@@ -449,7 +453,7 @@ def compare_pipelines(frames: Path, num_disparities: int, repeats: int = 2) -> d
 def bench_perception(n_pairs: int) -> Figure:
     with tempfile.TemporaryDirectory() as tmp:
         frames = make_dataset(Path(tmp), n_pairs, 320, 240)
-        got = compare_pipelines(frames, 64)
+        got = compare_pipelines(frames, None)
     ours, naive = got["ours"], got["naive"]
     return Figure(
         "perception_vs_naive", 1e3 * ours["s_per_frame"], 1e3 * naive["s_per_frame"],
@@ -464,7 +468,7 @@ def bench_perception(n_pairs: int) -> Figure:
     )  # fmt: skip
 
 
-def child_offline(frames: str, num_disparities: int) -> dict[str, Any]:
+def child_offline(frames: str, num_disparities: int | None) -> dict[str, Any]:
     """In a (one-core) child: ``process`` over a dataset (what the CLI runs: PNG decode,
     rectification, estimate, CSV row) and the naive pipeline over the same files; pairs per
     second of each, best of two."""
@@ -491,7 +495,7 @@ def child_offline(frames: str, num_disparities: int) -> dict[str, Any]:
 def bench_offline(n_pairs: int) -> Figure:
     with tempfile.TemporaryDirectory() as tmp:
         frames = make_dataset(Path(tmp), n_pairs)
-        got = _call_child("child_offline", str(frames), 128, one_core=True)
+        got = _call_child("child_offline", str(frames), None, one_core=True)
     rate, naive_rate = got["pairs"] / got["seconds"], got["pairs"] / got["naive_seconds"]
     return Figure(
         "offline_pairs_per_s", rate, naive_rate, rate / naive_rate, 60.0, "pairs/s", "higher",

@@ -179,6 +179,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             dump=args.dump_images,
             video=args.video,
             perception=parts.perception,
+            ndisp=cfg.stereo.matcher.num_disparities,
         )
         observers = (recorder,)
     result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)

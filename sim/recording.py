@@ -24,10 +24,21 @@ class FrameRecorder:
         perception: the run's stereo perception stage, if any: its frames are reused (no second
             rendering) and its disparity and detection are drawn; otherwise the frame is
             rendered here and disparity/ holds the true disparity f·B/Z.
+        ndisp: the disparity search range written into calib.yaml (what ``process`` searches
+            by default): the run's ``stereo.matcher.num_disparities``, so offline processing
+            searches what the live pipeline searched.
     """
 
     def __init__(
-        self, out_dir: Path, world, fps: float, *, dump: bool, video: bool, perception=None
+        self,
+        out_dir: Path,
+        world,
+        fps: float,
+        *,
+        dump: bool,
+        video: bool,
+        perception=None,
+        ndisp: int | None = None,
     ) -> None:
         self.world = world
         self.perception = perception if hasattr(perception, "last_frame") else None
@@ -40,8 +51,9 @@ class FrameRecorder:
         self.video = None
         if dump:
             calib = StereoCalibration.ideal(
-                rig.K, rig.baseline, (rig.width, rig.height), T_robot_cam=rig.mount_pose_robot(0.0)
-            )
+                rig.K, rig.baseline, (rig.width, rig.height),
+                T_robot_cam=rig.mount_pose_robot(0.0), ndisp=ndisp,
+            )  # fmt: skip
             self.dumper = FrameDumper(out_dir / "frames", calib)
         if video:
             self.video = VideoWriter(out_dir / "video.mp4", fps, (rig.width, rig.height))

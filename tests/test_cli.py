@@ -251,6 +251,7 @@ def test_dump_images_and_video(tmp_path):
     assert left.shape == (120, 160, 3)
     calib = StereoCalibration.read_opencv_yaml(frames / "calib.yaml")
     assert calib.image_size == (160, 120) and calib.baseline == pytest.approx(0.12)
+    assert calib.ndisp == 64  # what the live matcher searched (stereo.matcher.num_disparities)
     header, gt = read_csv(frames / "ground_truth.csv")
     assert header == ["frame", "t", "target_x", "target_y"] and len(gt) == n
     theader, traj = read_csv(out / "trajectory.csv")
