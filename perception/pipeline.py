@@ -56,8 +56,6 @@ class PipelineConfig:
             ``oracle``) the detection comes first and only its box is matched (with the margins
             the matcher needs). False, or the ``depth`` detector (which finds the target in the
             disparity): the full frame, full range, every frame.
-        roi_margin: unused; kept so that older configurations still load (the ROI used to be
-            the previous frame's detection grown by this many pixels).
         band: disparities searched around the predicted target disparity (a multiple of 16, at
             the matching scale, see the module doc); 0 searches the configured full range at
             full resolution (the reference search). Needs ``roi`` and a detector that needs no
@@ -80,7 +78,6 @@ class PipelineConfig:
     body_offset: float = 0.09
     sigma_d: float = 0.25
     roi: bool = True
-    roi_margin: int = 24
     band: int = 16
     match_disparity: float = 16.0
     max_scale: int = 4

@@ -295,7 +295,6 @@ class StereoConfig(_Section):
     body_width: float = Field(0.45, gt=0, le=2.0)
     body_offset: float = Field(0.09, ge=0, le=1.0)
     roi: bool = True
-    roi_margin: int = Field(24, ge=0)
     band: int = Field(16, ge=0, le=512, multiple_of=16)
     match_disparity: float = Field(16.0, gt=0)
     max_scale: Literal[1, 2, 4, 8] = 4
