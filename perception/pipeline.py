@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from .denoise import denoise_pair
 from .detect import Detection, make_detector
 from .model import StereoErrorModel
 from .stereo import DisparityMatcher, MatcherConfig, refine_disparity, to_gray
@@ -68,6 +69,9 @@ class PipelineConfig:
             the median disparity (0: all of them).
         refine_max_pixels: refine the disparity on at most about this many target pixels (a
             regular grid subsample, see :func:`.stereo.refine_disparity`); 0 = all.
+        denoise: estimate the image noise of each frame and, when there is some, smooth the
+            pair before detection and matching (:mod:`.denoise`: heavy noise biases the range,
+            smoothing removes most of it); clean images pass untouched.
     """
 
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
@@ -83,6 +87,7 @@ class PipelineConfig:
     max_scale: int = 4
     refine_window: float = 1.0
     refine_max_pixels: int = 2000
+    denoise: bool = True
 
     def __post_init__(self) -> None:
         if self.band < 0 or self.band % 16:
@@ -155,6 +160,7 @@ class StereoPipeline:
         self._grid: tuple[np.ndarray, np.ndarray] | None = None
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
+        self.last_blur = 0.0  # [px] the pre-smoothing the last frame got (0 = none)
 
     @property
     def predicted_disparity(self) -> float | None:
@@ -298,7 +304,13 @@ class StereoPipeline:
     ) -> Estimate:
         """One rectified pair (H×W×3 uint8 RGB) → an estimate. ``truth_mask`` feeds the
         oracle detector (ignored by the others)."""
-        left, right = to_gray(left_rgb), to_gray(right_rgb)
+        left = to_gray(left_rgb)
+        self.last_blur = 0.0
+        if self.cfg.denoise:
+            left_rgb, right_rgb, self.last_blur = denoise_pair(left_rgb, right_rgb, left)
+            if self.last_blur:
+                left = to_gray(left_rgb)
+        right = to_gray(right_rgb)
         if not self.detector.needs_disparity:
             # detection first, then matching only the target's box
             det = self.detector.detect(left_rgb, None, None, truth_mask)

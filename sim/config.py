@@ -287,7 +287,8 @@ class StereoConfig(_Section):
     point the controller uses); the disparity noise of its error model is ``noise.sigma_d``.
     ``band``, ``match_disparity``, ``max_scale``, ``refine_window``, ``refine_max_pixels``: the
     band search and refinement of perception.pipeline.PipelineConfig; ``band = 0`` with
-    ``refine_window = 0`` and ``refine_max_pixels = 0`` is the pre-band (full-range) pipeline."""
+    ``refine_window = 0`` and ``refine_max_pixels = 0`` is the pre-band (full-range) pipeline.
+    ``denoise``: noise-adaptive pre-smoothing (perception.denoise; clean images untouched)."""
 
     detector: Literal["color", "depth", "oracle"] = "color"
     min_pixels: int = Field(150, ge=1)
@@ -300,6 +301,7 @@ class StereoConfig(_Section):
     max_scale: Literal[1, 2, 4, 8] = 4
     refine_window: float = Field(1.0, ge=0)
     refine_max_pixels: int = Field(2000, ge=0)
+    denoise: bool = True
     matcher: MatcherSection = MatcherSection()
 
     def pipeline(self, sigma_d: float):
