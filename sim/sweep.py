@@ -568,12 +568,26 @@ def _fmt(x: Any) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-def _groups(rows: list[dict], key: str) -> dict[tuple[str, Any], list[dict]]:
-    """ok rows grouped by (scenario, value of the swept key), in first-seen order."""
+SPLIT_LIMIT = 6
+"""Up to this many combinations of the other swept keys, the report shows each combination
+separately (a table row and a plot line each, the interval over seeds only); beyond it, pooled."""
+
+
+def _groups(rows: list[dict], key: str, spec: SweepSpec) -> dict[tuple[str, Any], list[dict]]:
+    """ok rows grouped by (series, value of the swept key), in first-seen order. A series is
+    the scenario, plus the other swept keys' values when they have at most SPLIT_LIMIT
+    combinations (so an interval is over seeds, not over the other keys too)."""
+    others = [k for k in spec.grid if k != key]
+    combos = math.prod(len(spec.grid[k]) for k in others)
+    split = bool(others) and combos <= SPLIT_LIMIT
     groups: dict[tuple[str, Any], list[dict]] = {}
     for r in rows:
-        if r["status"] == "ok":
-            groups.setdefault((r["scenario"], _toml_value(r[key])), []).append(r)
+        if r["status"] != "ok":
+            continue
+        label = _slug(r["scenario"])
+        if split:
+            label += ", " + ", ".join(f"{k}={_toml_value(r[k])}" for k in others)
+        groups.setdefault((label, _toml_value(r[key])), []).append(r)
     return groups
 
 
@@ -593,15 +607,16 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
         f"{', '.join(map(str, spec.seeds))}.",
         "",
         "Each cell is the mean over the runs with that value and its 95 % confidence interval "
-        "(Student t, n − 1 degrees of freedom), pooled over seeds and over the other swept "
-        "keys' values; runs with no value (e.g. never captured) are left out and n counts the "
-        "runs used.",
+        "(Student t, n − 1 degrees of freedom) over seeds. Where the other swept keys have at "
+        f"most {SPLIT_LIMIT} combinations, each combination is a row of its own (and a line in "
+        "the plot); beyond that the cells pool over them too. Runs with no value (e.g. never "
+        "captured) are left out and n counts the runs used.",
         "",
     ]
     for key in spec.grid:
-        groups = _groups(rows, key)
+        groups = _groups(rows, key, spec)
         lines += [f"## `{key}`", "", f"![{key}](plots/{_slug(key)}.png)", ""]
-        lines.append("| scenario | " + key + " | " + " | ".join(REPORT_METRICS) + " |")
+        lines.append("| runs | " + key + " | " + " | ".join(REPORT_METRICS) + " |")
         lines.append("|---" * (2 + len(REPORT_METRICS)) + "|")
         stats_by_metric: dict[str, dict] = {m: {} for m in REPORT_METRICS}
         for (scen, value), members in groups.items():
@@ -614,7 +629,7 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
                 mean, lo, hi = t_interval(vals)
                 stats_by_metric[m][(scen, value)] = (mean, lo, hi)
                 cells.append(f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}] (n={len(vals)})")
-            lines.append(f"| {_slug(scen)} | {value} | " + " | ".join(cells) + " |")
+            lines.append(f"| {scen} | {value} | " + " | ".join(cells) + " |")
         lines.append("")
         _plot_key(plot_dir / f"{_slug(key)}.png", key, groups, stats_by_metric)
 
@@ -671,7 +686,7 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
             if not pts:
                 continue
             x, mean, lo, hi = (np.array(c, dtype=float) for c in zip(*sorted(pts), strict=True))
-            ax.plot(x, mean, "o-", lw=1.2, label=_slug(scen))
+            ax.plot(x, mean, "o-", lw=1.2, label=scen)
             ax.fill_between(x, lo, hi, alpha=0.2)
         ax.set_title(m, fontsize=9)
         ax.set_xlabel(key, fontsize=8)
@@ -679,7 +694,7 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
             ax.set_xticks(list(xs.values()), [str(v)[-16:] for v in values], fontsize=7)
         ax.grid(True, alpha=0.3)
     if len(scenarios) > 1:
-        axes[0].legend(fontsize=7)
+        axes[0].legend(fontsize=6)
     fig.suptitle(f"{key}: mean and 95 % t interval", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -273,3 +273,28 @@ def test_batched_and_unbatched_sweeps_agree(local_sweep, tmp_path):
         for name in ("config.toml", "trajectory.csv"):
             single = tmp_path / "single" / p.folder.name / name
             assert single.read_bytes() == (out / p.folder.name / name).read_bytes()
+
+
+def test_report_splits_by_the_other_keys(tmp_path):
+    """With few combinations of the other swept keys, each is a row (and a plot line) of its
+    own and the interval is over seeds only: the cell is the mean of exactly those runs."""
+    text = SPEC.replace("[grid]\n", '[grid]\n"noise.drop_p" = [0.0, 0.2]\n')
+    spec = load_spec(write_spec(tmp_path, text))
+    out = tmp_path / "out"
+    run_sweep(spec, out, workers=1)
+    report = (out / "report.md").read_text()
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    section = report.split("## `noise.sigma_d`")[1].split("## ")[0]
+    for drop in ("0.0", "0.2"):
+        for sigma in ("0.25", "1.0"):
+            runs = [r for r in rows if r["noise.drop_p"] == drop and r["noise.sigma_d"] == sigma]
+            assert len(runs) == 2  # the two seeds
+            mean = np.mean([float(r["valid_fraction"]) for r in runs])
+            line = next(
+                ln for ln in section.splitlines()
+                if f"noise.drop_p={drop} | {sigma} |" in ln
+            )  # fmt: skip
+            cells = line.split(" | ")
+            valid_cell = cells[2 + 4]  # runs, key, then REPORT_METRICS; valid_fraction is 5th
+            assert valid_cell.startswith(f"{mean:.4g}") and "(n=2)" in valid_cell
