@@ -22,11 +22,14 @@ import numpy as np
 @dataclass(frozen=True)
 class Detection:
     """Pixels of the target in the left image: ``mask`` (H×W bool), ``box`` = (x0, y0, x1, y1)
-    inclusive pixel indices, ``detector`` the name of who found it."""
+    inclusive pixel indices, ``detector`` the name of who found it. ``extent``: the inclusive
+    bounding box of ``mask`` when the detector knows it (it can be wider than ``box``, which a
+    detector may trim); None: not known. With it, per-pixel work stays inside that box."""
 
     mask: np.ndarray
     box: tuple[int, int, int, int]
     detector: str
+    extent: tuple[int, int, int, int] | None = None
 
     @property
     def n_pixels(self) -> int:
@@ -39,11 +42,12 @@ def _detection(mask: np.ndarray, name: str, trim: float = 0.0) -> Detection | No
     ys, xs = np.nonzero(mask)
     if xs.size == 0:
         return None
+    y0, y1 = int(ys.min()), int(ys.max())
+    extent = (int(xs.min()), y0, int(xs.max()), y1)
     if trim:
         x0, x1 = np.percentile(xs, [trim, 100.0 - trim])
-    else:
-        x0, x1 = xs.min(), xs.max()
-    return Detection(mask, (int(x0), int(ys.min()), int(x1), int(ys.max())), name)
+        return Detection(mask, (int(x0), y0, int(x1), y1), name, extent)
+    return Detection(mask, extent, name, extent)
 
 
 class Detector(Protocol):
@@ -107,7 +111,8 @@ class ColorDetector:
         x0, y0 = int(stats[best, cv2.CC_STAT_LEFT]), int(stats[best, cv2.CC_STAT_TOP])
         x1 = x0 + int(stats[best, cv2.CC_STAT_WIDTH]) - 1
         y1 = y0 + int(stats[best, cv2.CC_STAT_HEIGHT]) - 1
-        return Detection(labels == best, (x0, y0, x1, y1), self.name)
+        box = (x0, y0, x1, y1)
+        return Detection(labels == best, box, self.name, box)
 
 
 class DepthDetector:

@@ -30,7 +30,7 @@ import numpy as np
 
 from .detect import Detection, make_detector
 from .model import StereoErrorModel
-from .stereo import DisparityMatcher, MatcherConfig, refine_disparity, to_gray
+from .stereo import DisparityMatcher, MatcherConfig, _ndimage, refine_disparity, to_gray
 
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
@@ -97,6 +97,15 @@ class PipelineConfig:
             raise ValueError(f"refine_max_pixels: expected >= 0, got {self.refine_max_pixels!r}")
 
 
+def _extent_slices(det: Detection, shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """(rows, columns) slices of the box that holds all of ``det.mask`` (the whole image when
+    the detector does not say): per-pixel work on the target stays inside it."""
+    if det.extent is None:
+        return slice(0, shape[0]), slice(0, shape[1])
+    x0, y0, x1, y1 = det.extent
+    return slice(y0, y1 + 1), slice(x0, x1 + 1)
+
+
 @dataclass(frozen=True)
 class Estimate:
     """One frame's result. Positions [m] in the robot frame (REP-103), bearings [rad] positive
@@ -149,6 +158,7 @@ class StereoPipeline:
         self.error_model = StereoErrorModel(self.f, self.baseline, self.cfg.sigma_d)
         self.matcher = DisparityMatcher(self.cfg.matcher)
         self.detector = make_detector(self.cfg.detector)
+        _ndimage()  # imported now rather than stalling the first frame's refinement (~0.3 s)
         m = self.cfg.matcher
         self._d_min, self._d_max = m.min_disparity + 0.5, m.min_disparity + m.num_disparities - 1
         self._d_pred: float | None = None  # the last valid estimate's disparity [px]
@@ -257,11 +267,13 @@ class StereoPipeline:
             return self.matcher.compute(left, right)
         if cfg.band == 0:
             return self.matcher.compute(left, right, roi=det.box)
+        inner = _extent_slices(det, left.shape)
+        target = det.mask[inner]
         d_pred = self._d_pred
         if d_pred is None or not math.isfinite(d_pred):
             s = cfg.max_scale
             coarse = self._match_scaled(left, right, det.box, s, self._full_range(s))
-            values = coarse[det.mask & np.isfinite(coarse)]
+            values = coarse[inner][target & np.isfinite(coarse[inner])]
             if values.size == 0:
                 return coarse
             d_pred = float(np.median(values))
@@ -272,7 +284,7 @@ class StereoPipeline:
         # full search would (by what of it lies inside), not found out of range
         lo = max(min(math.floor(d_pred / s) - cfg.band // 2, full_hi - cfg.band), full_lo)
         band = self._match_scaled(left, right, det.box, s, (lo, cfg.band))
-        in_target = band[det.mask]
+        in_target = band[inner][target]
         matched = np.count_nonzero(np.isfinite(in_target))
         with np.errstate(invalid="ignore"):
             # an end of the band that is an end of the configured range is a true end
@@ -283,7 +295,7 @@ class StereoPipeline:
                 edge |= band < (lo + 1) * s
             if not high_end:
                 edge |= band > (lo + cfg.band - 2) * s
-        n_edge = int(np.count_nonzero(edge[det.mask]))
+        n_edge = int(np.count_nonzero(edge[inner][target]))
         if matched - n_edge >= cfg.min_pixels and 4 * n_edge <= matched:
             band[edge] = np.nan
             return band
@@ -326,9 +338,14 @@ class StereoPipeline:
     ) -> Estimate:
         """The estimate from a detection and the disparity map over it."""
         cfg = self.cfg
-        w = left.shape[1]
+        h, w = left.shape
         x0, x1 = det.box[0], det.box[2]
-        usable = det.mask & np.isfinite(disparity)
+        # per-pixel work only inside the mask's extent (the same pixels, in the same order)
+        inner = _extent_slices(det, left.shape)
+        ey0, ex0 = inner[0].start, inner[1].start
+        ey1, ex1 = inner[0].stop - 1, inner[1].stop - 1
+        disp = disparity[inner]
+        usable = det.mask[inner] & np.isfinite(disp)
         n = int(np.count_nonzero(usable))
         common = {"n_pixels": n, "detector": det.detector, "box": det.box}
         cut_left, cut_right = x0 < cfg.border_margin, x1 > w - 1 - cfg.border_margin
@@ -336,20 +353,23 @@ class StereoPipeline:
             return Estimate(False, "at image border", **common)
         if n < cfg.min_pixels:
             return Estimate(False, "too few pixels", **common)
-        d0 = float(np.median(disparity[usable]))
+        d0 = float(np.median(disp[usable]))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
         # sub-pixel refinement of one shift, on the pixels the single-shift model fits: those
         # within refine_window of the median (a near person spans ±6 px of disparity, and a
         # fit over all of it rarely converges)
-        near = usable
+        near = np.zeros((h, w), bool)
+        near[inner] = usable
         if cfg.refine_window > 0:
-            near = usable & (np.abs(disparity - d0) <= cfg.refine_window)
+            near[inner] &= np.abs(disp - d0) <= cfg.refine_window
         # converged at steps < 1e-3 px (250× below sigma_d): with 1e-4 over half of the near
-        # fits crept for 10 steps and "failed" (measured on follow_circle frames)
+        # fits crept for 10 steps and "failed" (measured on follow_circle frames); the range's
+        # σ comes from the error model, so the fit's own standard error is not computed
         d, _ = refine_disparity(
-            left, right, near, d0, max_pixels=cfg.refine_max_pixels or None, tolerance=1e-3
-        )
+            left, right, near, d0, max_pixels=cfg.refine_max_pixels or None, tolerance=1e-3,
+            bounds=(ex0, ey0, ex1, ey1), standard_error=False,
+        )  # fmt: skip
         z = self.f * self.baseline / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
@@ -364,7 +384,7 @@ class StereoPipeline:
         else:
             direction = 0.5 * (edge_left + edge_right)
         X = math.tan(direction) * z
-        Y = (float(np.median(np.nonzero(usable)[0])) - self.cy) / self.f * z
+        Y = (float(np.median(np.nonzero(usable)[0] + ey0)) - self.cy) / self.f * z
         sx, sy = self.to_robot(X, Y, z)
         cx_, cy_ = self.to_robot(0.0, 0.0, 0.0)  # the camera's own footprint position
         dx, dy = sx - cx_, sy - cy_

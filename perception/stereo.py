@@ -385,35 +385,51 @@ def _smooth(img: np.ndarray, sigma: float) -> np.ndarray:
     return a
 
 
-def _xgrad(a: np.ndarray) -> np.ndarray:
-    """Central-difference ∂a/∂x [grey levels / px] (one-sided at the edges)."""
-    g = np.empty_like(a)
-    g[:, 1:-1] = 0.5 * (a[:, 2:] - a[:, :-2])
-    g[:, 0] = a[:, 1] - a[:, 0]
-    g[:, -1] = a[:, -1] - a[:, -2]
-    return g
+def _ndimage():
+    """scipy.ndimage, imported on first use: it costs ~0.3 s, which a CLI command that never
+    refines should not pay. :class:`.pipeline.StereoPipeline` imports it when it is built, so
+    that a control loop's first frame does not stall on it."""
+    from scipy import ndimage  # scipy is a dependency
+
+    return ndimage
 
 
 def _bspline_coeffs(a: np.ndarray) -> np.ndarray:
     """Cubic B-spline coefficients of each row of ``a`` (interpolating prefilter along x)."""
-    from scipy import ndimage  # scipy is a dependency; imported lazily (import time)
+    return _ndimage().spline_filter1d(a.astype(np.float64), 3, axis=1, mode="mirror")
 
-    return ndimage.spline_filter1d(a.astype(np.float64), 3, axis=1, mode="mirror")
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D float64 array, bit for bit (NaN if it holds one), without its
+    generic-axis overhead (~20 µs, which the Gauss–Newton loop below pays twice a step)."""
+    n = a.size
+    half = n // 2
+    kth = [half - 1, half, n - 1] if n % 2 == 0 else [half, n - 1]
+    part = np.partition(a, kth)
+    if math.isnan(part[-1]):
+        return math.nan
+    if n % 2:
+        return float(part[half])
+    return float((part[half - 1] + part[half]) / 2.0)
 
 
 def _sample_x(
-    img: np.ndarray, rows: np.ndarray, cols: np.ndarray, spline: bool
+    flat: np.ndarray, row_start: np.ndarray, cols: np.ndarray, spline: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Value and x-derivative of ``img`` at integer ``rows`` and real ``cols``.
+    """Value and x-derivative of an image at integer rows and real ``cols``.
 
-    ``spline``: ``img`` holds cubic B-spline coefficients (:func:`_bspline_coeffs`) and the
-    interpolant is the cubic spline; otherwise linear interpolation, whose derivative is the
-    (piecewise constant) slope between the two neighbours.
+    ``flat`` is the image raveled (C order) and ``row_start`` the flat index of each sample's
+    row start (row × image width): one flat gather per neighbour is cheaper than 2-D fancy
+    indexing. ``spline``: the image holds cubic B-spline coefficients
+    (:func:`_bspline_coeffs`) and the interpolant is the cubic spline; otherwise linear
+    interpolation, whose derivative is the (piecewise constant) slope between the two
+    neighbours.
     """
     i0 = np.floor(cols).astype(np.intp)
     t = cols - i0
+    idx = row_start + i0
     if not spline:
-        p1, p2 = img[rows, i0], img[rows, i0 + 1]
+        p1, p2 = flat.take(idx), flat.take(idx + 1)
         return p1 + t * (p2 - p1), p2 - p1
     t2 = t * t
     t3 = t2 * t
@@ -424,7 +440,7 @@ def _sample_x(
     g0, g3 = -0.5 * u * u, 0.5 * t2
     g1 = 1.5 * t2 - 2.0 * t
     g2 = -g0 - g1 - g3
-    p0, p1, p2, p3 = img[rows, i0 - 1], img[rows, i0], img[rows, i0 + 1], img[rows, i0 + 2]
+    p0, p1, p2, p3 = flat.take(idx - 1), flat.take(idx), flat.take(idx + 1), flat.take(idx + 2)
     value = w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3
     slope = g0 * p0 + g1 * p1 + g2 * p2 + g3 * p3
     return value, slope
@@ -445,6 +461,8 @@ def refine_disparity(
     max_pixels: int | None = None,
     tolerance: float = 1e-4,
     scale_iterations: int | None = None,
+    bounds: tuple[int, int, int, int] | None = None,
+    standard_error: bool = True,
 ) -> tuple[float, float]:
     """One sub-pixel disparity [px] for a whole region, and its standard error [px].
 
@@ -484,6 +502,11 @@ def refine_disparity(
             every step, and on a near, slanted target the iteration then creeps instead of
             converging (measured: with 10 steps ~55 % of close-range fits "fail" this way, and
             converge with 30).
+        bounds: ``(x0, y0, x1, y1)``, an inclusive pixel box that holds every pixel of
+            ``mask`` (e.g. the detection's box): only that part of the mask is searched. A
+            speed hint; pixels of ``mask`` outside it are ignored.
+        standard_error: False skips the sandwich covariance (~0.2 ms) and returns NaN as
+            ``sigma_d`` for a converged fit — for callers that use ``d`` alone.
 
     Returns:
         ``(d, sigma_d)`` [px]. ``sigma_d`` is the Gauss–Newton (sandwich) standard error from
@@ -515,7 +538,12 @@ def refine_disparity(
         return fail
     w = L.shape[1]
     spline = interpolation == "spline"
-    ys, xs = np.nonzero(M)
+    if bounds is None:
+        ys, xs = np.nonzero(M)
+    else:  # the same pixels in the same (row-major) order, from the box alone
+        bx0, by0 = max(int(bounds[0]), 0), max(int(bounds[1]), 0)
+        ys, xs = np.nonzero(M[by0 : int(bounds[3]) + 1, bx0 : int(bounds[2]) + 1])
+        ys, xs = ys + by0, xs + bx0
     # a fixed pixel set: the interpolation support stays inside the right image for |d-d0| <= 1
     lo, hi = (2.0, w - 3.0) if spline else (0.0, w - 2.0)
     inside = (xs - d0 - 1.0 >= lo) & (xs - d0 + 1.0 <= hi)
@@ -537,7 +565,10 @@ def refine_disparity(
         k = math.ceil(math.sqrt(ys.size / max(int(max_pixels), 1)))
         on_grid = (rows % k == 0) & (lcols % k == 0)
         rows, lcols, xs = rows[on_grid], lcols[on_grid], xs[on_grid]
-    keep = np.abs(_xgrad(left_s)[rows, lcols]) >= min_gradient
+    # |∂I_L/∂x| by central differences, at the candidate pixels only (they lie ``pad`` px
+    # inside the band, so never on its edge)
+    grad = 0.5 * (left_s[rows, lcols + 1] - left_s[rows, lcols - 1])
+    keep = np.abs(grad) >= min_gradient
     rows, lcols = rows[keep], lcols[keep]
     rcols = (xs[keep] - rx_lo).astype(np.float64)
     lv = left_s[rows, lcols].astype(np.float64)
@@ -545,37 +576,44 @@ def refine_disparity(
     npar = 3 if photometric else 1
     if n < max(_MIN_PIXELS, 4 * npar):
         return fail
+    flat_c = right_c.ravel()
+    row_start = rows * right_c.shape[1]
+    jac = np.empty((n, npar))  # filled column by column: the layout np.stack would give
+    if photometric:
+        jac[:, 2] = -1.0
 
     def linearise(d: float, a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals [grey levels] and their Jacobian w.r.t. (d, a, b)."""
-        rv, rg = _sample_x(right_c, rows, rcols - d, spline)
+        """Residuals [grey levels] and their Jacobian w.r.t. (d, a, b) (``jac``, overwritten)."""
+        rv, rg = _sample_x(flat_c, row_start, rcols - d, spline)
         res = lv - (a * rv + b)
+        np.multiply(a, rg, out=jac[:, 0])
         if photometric:
-            jac = np.stack([a * rg, -rv, -np.ones(n)], axis=1)
-        else:
-            jac = (a * rg)[:, None]
+            np.negative(rv, out=jac[:, 1])
         return res, jac
 
     kept_k: list[float] = []
 
-    def huber(res: np.ndarray, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Huber ψ(r) and ψ'(r) (least squares when not robust); ``keep``: the last scale."""
-        if not robust:
-            return res, np.ones(n)
+    def huber_scale(res: np.ndarray, keep: bool = False) -> float:
+        """The Huber threshold k = 1.345·σ̂ [grey levels]; ``keep``: the last one."""
         if keep and kept_k:
-            k = kept_k[-1]
-        else:
-            scale = 1.4826 * float(np.median(np.abs(res - np.median(res))))
-            k = 1.345 * max(scale, 1e-3)
-            kept_k.append(k)
-        return np.clip(res, -k, k), (np.abs(res) <= k).astype(np.float64)
+            return kept_k[-1]
+        scale = 1.4826 * _median(np.abs(res - _median(res)))
+        k = 1.345 * max(scale, 1e-3)
+        kept_k.append(k)
+        return k
 
     d, a, b = d0, 1.0, 0.0
     converged = False
     for it in range(iterations):
         res, jac = linearise(d, a, b)
-        psi, _ = huber(res, keep=scale_iterations is not None and it >= scale_iterations)
-        wts = np.where(res != 0.0, psi / np.where(res != 0.0, res, 1.0), 1.0)  # IRLS weights
+        if robust:
+            # IRLS weights ψ(r)/r of the Huber loss: 1 inside ±k, k/|r| outside (and 1 at r = 0;
+            # equal, bit for bit, to clip(r, −k, k)/r)
+            hk = huber_scale(res, keep=scale_iterations is not None and it >= scale_iterations)
+            with np.errstate(divide="ignore"):
+                wts = np.minimum(hk / np.abs(res), 1.0)
+        else:
+            wts = np.where(res != 0.0, res / np.where(res != 0.0, res, 1.0), 1.0)
         try:
             step = -np.linalg.solve(jac.T @ (jac * wts[:, None]), jac.T @ (wts * res))
         except np.linalg.LinAlgError:
@@ -593,10 +631,16 @@ def refine_disparity(
             break
     if not converged:
         return fail
+    if not standard_error:
+        return d, math.nan
     # sandwich covariance A⁻¹·B·A⁻¹ with A = Σ ψ'·J·Jᵀ and B = s²·Σ_ij J_i·J_jᵀ·ρ(Δ_ij), where
     # ρ(Δ) = exp(−|Δ|²/(4σ²)) is the correlation of white noise after Gaussian smoothing σ
     res, jac = linearise(d, a, b)
-    psi, dpsi = huber(res)
+    if robust:
+        hk = huber_scale(res)
+        psi, dpsi = np.clip(res, -hk, hk), (np.abs(res) <= hk).astype(np.float64)
+    else:
+        psi, dpsi = res, np.ones(n)
     A = jac.T @ (jac * dpsi[:, None])
     s2 = float(psi @ psi) / (n - npar)
     # the residuals' correlation, on the grid of the pixels used (stride k)
