@@ -43,12 +43,16 @@ MAX_BLUR = 2.5
 _N = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 
 
-def estimate_noise(gray: np.ndarray, stride: int = 2) -> float:
+def estimate_noise(gray: np.ndarray, stride: int | None = None) -> float:
     """Robust estimate of the white-noise σ [grey levels] of a grey image (module doc):
-    1.4826·median|N ∗ I| / 6 over the interior, on every ``stride``-th row and column."""
+    1.4826·median|N ∗ I| / 6 over the interior, on every ``stride``-th row and column (None:
+    the stride that leaves about 20 000 samples, at least 2 — 0.15 ms at 320×240, 0.25 ms at
+    640×480)."""
     g = np.asarray(gray, dtype=np.float32)
     if g.ndim != 2 or min(g.shape) < 3:
         raise ValueError(f"estimate_noise: expected a 2-D image of at least 3×3, got {g.shape}")
+    if stride is None:
+        stride = max(2, math.ceil(math.sqrt(g.size / 20_000)))
     response = cv2.filter2D(g, cv2.CV_32F, _N)[1:-1:stride, 1:-1:stride]
     return float(1.4826 * np.median(np.abs(response)) / 6.0)
 
