@@ -601,16 +601,21 @@ class FuzzyController:
                 f"{self.name}: input {self.input_name} is NaN; a NaN error signal "
                 f"has no defined control output"
             )
-        kx, ky = self._kx, self._ky
-        slopes = self._kslope
-        j = np.searchsorted(kx, x, side="right") - 1
-        np.clip(j, 0, len(kx) - 1, out=j)
-        xj, yj = kx[j], ky[j]
-        with np.errstate(invalid="ignore"):  # ±inf: replaced by the end values below
-            out = slopes[j] * (x - xj) + yj
-        out = np.where(x == xj, yj, out)
-        out = np.where(x <= kx[0], ky[0], out)
-        return np.where(x >= kx[-1], ky[-1], out)
+        return self._lanes_unchecked(x)
+
+    def _lanes_unchecked(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`lanes` for a float64 array known to hold no NaN. Inputs are first clamped to
+        the knot range: a clamped input lands on the first or last knot, where the
+        ``x == x_j`` branch returns that knot's value — the scalar path's end values."""
+        kx = self._kx
+        xc = np.maximum(x, kx[0])
+        np.minimum(xc, kx[-1], out=xc)
+        j = np.searchsorted(kx, xc, side="right")
+        j -= 1
+        xj, yj = kx[j], self._ky[j]
+        out = self._kslope[j] * (xc - xj)
+        out += yj
+        return np.where(xc == xj, yj, out)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

@@ -102,7 +102,9 @@ def exact_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     coordinates (Modules/mathmodule.c: power-of-two scaling, exact squares, compensated sum,
     differentially corrected square root) in numpy operations. Zero, subnormal and non-finite
     inputs (where CPython takes other branches) go through ``math.hypot`` itself."""
-    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    if not (type(x) is type(y) is np.ndarray and x.dtype == y.dtype == float
+            and x.shape == y.shape):  # fmt: skip
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     ax, ay = np.abs(x), np.abs(y)
     mx = np.maximum(ax, ay)
     good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
@@ -345,7 +347,7 @@ def _simulate(
                 drop_p[i], drop_stay[i], drop_enter[i] = stage.p, stage.p_stay, stage._p_enter
             elif isinstance(stage, Latency):
                 latency[i] = stage.n
-    any_noisy, drops = bool(noisy.any()), drop_p > 0
+    any_noisy, all_noisy, drops = bool(noisy.any()), bool(noisy.all()), drop_p > 0
     any_drops = bool(drops.any())
     noisy_idx, drop_idx = np.flatnonzero(noisy), np.flatnonzero(drops)
     normals = np.zeros((n, 2 * frames_per_block + 2))
@@ -404,7 +406,8 @@ def _simulate(
             if k:  # Odometry.update(phi_r, phi_l, dt)
                 ov = r * (phi_r + phi_l) / 2.0
                 dth = wm * dt
-                c_new, s_new = np.cos(oth + dth), np.sin(oth + dth)
+                oth_new = oth + dth
+                c_new, s_new = np.cos(oth_new), np.sin(oth_new)
                 radius = ov / wm
                 nx = ox + radius * (s_new - so)
                 ny = oy - radius * (c_new - co)
@@ -413,7 +416,7 @@ def _simulate(
                     half = oth + 0.5 * dth
                     nx = np.where(straight, ox + ov * dt * np.cos(half), nx)
                     ny = np.where(straight, oy + ov * dt * np.sin(half), ny)
-                ox, oy, oth = nx, ny, oth + dth
+                ox, oy, oth = nx, ny, oth_new
                 co, so = c_new, s_new
             tx, ty = tx_blk[:, j], ty_blk[:, j]
             c, s = np.cos(th), np.sin(th)
@@ -431,9 +434,14 @@ def _simulate(
                     z = fb / disparity
                     u_col = negf * yr / xr + sig_u * n_u
                     ey_noisy = -u_col * z / focal
-                    est_x = np.where(noisy, np.where(seen, z, math.nan), xr)
-                    est_y = np.where(noisy, np.where(seen, ey_noisy, math.nan), yr)
-                    valid = np.where(noisy, seen, True)
+                    if all_noisy:
+                        est_x = np.where(seen, z, math.nan)
+                        est_y = np.where(seen, ey_noisy, math.nan)
+                        valid = seen
+                    else:
+                        est_x = np.where(noisy, np.where(seen, z, math.nan), xr)
+                        est_y = np.where(noisy, np.where(seen, ey_noisy, math.nan), yr)
+                        valid = np.where(noisy, seen, True)
                 else:
                     est_x, est_y, valid = xr, yr, np.ones(n, dtype=bool)
                 # timing faults: drops, then latency
@@ -475,30 +483,35 @@ def _simulate(
                 sd = np.where(steer & ~nan_in, sd, 0.0)
                 sphi = np.where(steer & ~nan_in, sphi, 0.0)
                 last_e_phi = np.where(steer, sphi, last_e_phi)
-                v_ref = np.where(steer, distance.lanes(sd), 0.0)
-                omega_ref = np.where(steer, angle.lanes(sphi), turn * search_rate)
+                v_ref = np.where(steer, distance._lanes_unchecked(sd), 0.0)  # sd, sphi: no NaN
+                omega_ref = np.where(steer, angle._lanes_unchecked(sphi), turn * search_rate)
                 e_d = np.where(steer, sd, math.nan)
                 e_phi = np.where(steer, sphi, math.nan)
                 mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
-                if fin.any():  # TargetFollower._remember
-                    idx = np.flatnonzero(fin)
-                    put = tail[idx] % cap
-                    hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[idx], hy[idx]
-                    tail[idx] += 1
+                if fin.all():  # TargetFollower._remember (every lane: 1-D slices, no gathers)
+                    idx, sub = lanes, slice(None)
+                elif fin.any():
+                    idx = sub = np.flatnonzero(fin)
+                else:
+                    idx = sub = None
+                if idx is not None:
+                    put = tail[sub] % cap
+                    hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[sub], hy[sub]
+                    tail[sub] += 1
                     old = t - 1.0
                     while True:
-                        stale = hist_t[idx, head[idx] % cap] < old
+                        stale = hist_t[idx, head[sub] % cap] < old
                         if not stale.any():
                             break
                         head[idx[stale]] += 1
-                    first = head[idx] % cap
+                    first = head[sub] % cap
                     x0, y0 = hist_x[idx, first], hist_y[idx, first]
-                    hxi, hyi = hx[idx], hy[idx]
-                    rx, ry = hxi - ox[idx], hyi - oy[idx]
+                    hxi, hyi = hx[sub], hy[sub]
+                    rx, ry = hxi - ox[sub], hyi - oy[sub]
                     cross = rx * (hyi - y0) - ry * (hxi - x0)
                     moved = _beyond(hxi - x0, hyi - y0, 0.1)
-                    side = np.where(last_e_phi[idx] >= 0, -1.0, 1.0)
-                    turn[idx] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
+                    side = np.where(last_e_phi[sub] >= 0, -1.0, 1.0)
+                    turn[sub] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
             # PD speed loop (SpeedController.__call__)
             failed |= ~(np.isfinite(v_ref) & np.isfinite(omega_ref) & np.isfinite(vm)
                         & np.isfinite(wm))  # fmt: skip
@@ -533,8 +546,10 @@ def _simulate(
             # ModelWorld.apply_torques, then step(substeps): RK4 of eq. 4 and eq. 13
             f_m = (tau_r + tau_l) / r * inv_m
             moment_i = rc * (tau_r - tau_l) / r * inv_i
-            for _ in range(substeps):
-                c1, s1 = np.cos(th), np.sin(th)
+            c1, s1 = c, s  # cos θ, sin θ of this step's pose, as computed above
+            for sub in range(substeps):
+                if sub:
+                    c1, s1 = np.cos(th), np.sin(th)
                 a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
                 v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
                 c2, s2 = np.cos(th2), np.sin(th2)
