@@ -77,6 +77,7 @@ _NCOL = len(COLUMNS)
 _BLOCK = 1024  # control steps per block of pre-drawn random numbers and target positions
 _MEMORY = 1.0e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
 _MAX_LANES = 1024
+_STAGE = 32  # control steps staged step-major before they go to the lane-major trajectory
 
 
 # ---------------------------------------------------------------- exact elementwise math
@@ -242,7 +243,7 @@ def batch_key(cfg: ScenarioConfig) -> tuple:
 
 @dataclass
 class _Outcome:
-    data: np.ndarray  # (steps run, columns, lanes)
+    data: np.ndarray  # (lanes, steps run, columns): each lane's rows contiguous
     failed: np.ndarray  # bool per lane: went non-finite (re-run singly)
     interrupted: bool
     wall_time: float
@@ -253,10 +254,14 @@ def _lane_array(cfgs: Sequence[ScenarioConfig], get) -> np.ndarray:
 
 
 def _simulate(
-    cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: FuzzyController
+    cfgs: Sequence[ScenarioConfig],
+    distance: FuzzyController,
+    angle: FuzzyController,
+    out: np.ndarray | None = None,
 ) -> _Outcome:
     """Run the lanes (configs sharing :func:`batch_key`) to the end; the trajectory of every
-    lane in COLUMNS order, exactly as runner.run records it."""
+    lane in COLUMNS order, exactly as runner.run records it, in ``out`` (lanes, steps, columns)
+    if given (a buffer reused from pass to pass costs no new page faults)."""
     n = len(cfgs)
     c0 = cfgs[0]
     rates = c0.rates
@@ -372,8 +377,22 @@ def _simulate(
     mode = np.full(n, 2.0)
     failed = np.zeros(n, dtype=bool)
 
-    data = np.empty((n_steps, _NCOL, n))
-    data[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    data = np.empty((n, n_steps, _NCOL)) if out is None else out
+    # Each step's row goes to a small step-major stage (one contiguous write per column, in
+    # cache); every _STAGE steps the stage gets its true errors and is transposed into data.
+    stage = np.empty((_STAGE, _NCOL, n))
+    stage[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    ed_true, ephi_true = _C["e_d_true"], _C["e_phi_true"]
+    done = 0  # steps moved from stage to data
+
+    def flush(end: int) -> None:
+        part = stage[: end - done]
+        # the true errors (eq. 15–16 from ground truth)
+        part[:, ed_true], part[:, ephi_true] = tracking_errors(
+            part[:, _C["true_x"]], part[:, _C["true_y"]], d_d, phi_d
+        )
+        data[:, done:end, :] = part.transpose(2, 0, 1)
+
     frame = 0
     tx_blk = ty_blk = np.empty((n, 0))
     wall0 = time.perf_counter()
@@ -397,8 +416,11 @@ def _simulate(
                 used[:] = 0
                 for i in drop_idx:
                     uniforms[i] = drop_rngs[i].random(frames_per_block)
+            if k - done == _STAGE:
+                flush(k)
+                done = k
             t = k / control_rate
-            row = data[k]
+            row = stage[k - done]
             row[_C["t"]] = t
             row[_C["robot_x"]], row[_C["robot_y"]], row[_C["robot_theta"]] = x, y, th
             phi_r, phi_l = (v + rc * w) / r, (v - rc * w) / r
@@ -569,15 +591,9 @@ def _simulate(
             k = n_steps
         interrupted = bool(stop)
     wall = time.perf_counter() - wall0
-    data = data[:k]
-    # the true errors (eq. 15–16 from ground truth), for all steps at once
-    rows = max(1, 65536 // n)  # in slices: big temporaries cost more in page faults than math
-    for s0 in range(0, len(data), rows):
-        part = data[s0 : s0 + rows]
-        part[:, _C["e_d_true"]], part[:, _C["e_phi_true"]] = tracking_errors(
-            part[:, _C["true_x"]], part[:, _C["true_y"]], d_d, phi_d
-        )
-    return _Outcome(data, failed, interrupted, wall)
+    if k > done:
+        flush(k)
+    return _Outcome(data[:, :k], failed, interrupted, wall)
 
 
 # ---------------------------------------------------------------- public API
@@ -676,18 +692,21 @@ def run_batch(
             for i in members:
                 results[i] = _single(cfgs[i], dirs[i], True)
             continue
+        passes = -(-len(members) // per_pass)
+        per_pass = -(-len(members) // passes)  # balanced passes
+        buf = np.empty((per_pass, n_steps, _NCOL))  # reused: lanes are copied out of it
         for s in range(0, len(members), per_pass):
             part = members[s : s + per_pass]
-            outcome = _simulate([cfgs[i] for i in part], distance, angle)
+            outcome = _simulate([cfgs[i] for i in part], distance, angle, buf[: len(part)])
             share = outcome.wall_time / len(part)
             every = cfgs[part[0]].rates.perception_every
             for lane, i in enumerate(part):
                 if outcome.failed[lane]:
                     results[i] = _single(cfgs[i], dirs[i], True)
                     continue
-                data = outcome.data[:, :, lane]  # a view; copied only if kept
+                data = outcome.data[lane]  # a contiguous view; copied only if kept
                 if keep_data:
-                    data = np.ascontiguousarray(data)
+                    data = data.copy()
                 summary = runner.summarize(
                     cfgs[i],
                     data,
@@ -704,6 +723,7 @@ def run_batch(
                     result.data = np.empty((0, _NCOL))
                 results[i] = result
             del outcome
+        del buf
     for r in results:
         if isinstance(r, BaseException) and first_error is None:
             first_error = r
