@@ -183,9 +183,16 @@ def numerics_match() -> bool:
     a = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e3, 1e3, 2000), [0.0, -0.0]])
     b = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e-3, 1e-3, 2000), [0.0, 3.0]])
     la, lb = a.tolist(), b.tolist()
+    # also into a row of a 2-D buffer at an odd offset (the engine's cos/sin write into rows of
+    # stacked arrays): the result must not depend on alignment or on the output array
+    rows = np.empty((2, a.size + 1))
+    np.cos(a[::-1].copy(), out=rows[0, 1:])
+    np.sin(a[::-1].copy(), out=rows[1, 1:])
     checks = (
         (np.cos(a), [math.cos(v) for v in la]),
         (np.sin(a), [math.sin(v) for v in la]),
+        (rows[0, 1:], [math.cos(v) for v in la[::-1]]),
+        (rows[1, 1:], [math.sin(v) for v in la[::-1]]),
         (np.remainder(a, 2.0 * math.pi), [v % (2.0 * math.pi) for v in la]),
         (exact_hypot(a, b), [math.hypot(u, v) for u, v in zip(la, lb, strict=True)]),
         (exact_atan2(a, b), [math.atan2(u, v) for u, v in zip(la, lb, strict=True)]),
@@ -281,11 +288,25 @@ def _simulate(
     inv_m, inv_i = 1.0 / mass, 1.0 / inertia
     md = mass * L(lambda c: c.robot.com_offset)
     cv, cw = md * inv_m, md * inv_i
-    x, y, th = L(lambda c: c.start.x), L(lambda c: c.start.y), L(lambda c: c.start.theta)
-    v = np.zeros(n)
-    w = np.zeros(n)
-    f_m = np.zeros(n)
-    moment_i = np.zeros(n)
+    # The RK4 state in stacked rows, so that the same formula for x and y (or for v, ω and θ)
+    # is one numpy call: the same operations, element by element, in the same order.
+    # b = moment_i − cw·ω·v is computed as moment_i + (−cw)·ω·v: negation is exact, and
+    # IEEE a − b is a + (−b).
+    pos = np.array([L(lambda c: c.start.x), L(lambda c: c.start.y)])  # x, y
+    state = np.array([np.zeros(n), np.zeros(n), L(lambda c: c.start.theta)])  # v, ω, θ
+    force = np.zeros((2, n))  # f_m, moment_i: the applied torques, held over the substeps
+    coef = np.array([cv, -cw])
+    trig = [np.empty((2, n)) for _ in range(4)]  # cos, sin of θ at the four RK4 stages
+    slope = [np.empty((3, n)) for _ in range(4)]  # (v̇, ω̇, θ̇) at the four stages
+    mid = [np.empty((3, n)) for _ in range(3)]  # the states of stages 2–4
+    acc2, acc3 = np.empty((2, n)), np.empty((3, n))
+
+    def derivative(st: np.ndarray, out: np.ndarray) -> None:
+        """(f_m + cv·ω·ω, moment_i − cw·ω·v, ω) of a (v, ω, θ) state, into out."""
+        np.multiply(coef, st[1], out=out[:2])
+        np.multiply(out[:2], st[1::-1], out=out[:2])
+        np.add(force, out[:2], out=out[:2])
+        np.copyto(out[2], st[1])
 
     # PD speed loop: the constants of each lane's own SpeedController
     pds = [
@@ -422,6 +443,8 @@ def _simulate(
             t = k / control_rate
             row = stage[k - done]
             row[_C["t"]] = t
+            x, y = pos
+            v, w, th = state
             row[_C["robot_x"]], row[_C["robot_y"]], row[_C["robot_theta"]] = x, y, th
             phi_r, phi_l = (v + rc * w) / r, (v - rc * w) / r
             vm, wm = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
@@ -441,7 +464,9 @@ def _simulate(
                 ox, oy, oth = nx, ny, oth_new
                 co, so = c_new, s_new
             tx, ty = tx_blk[:, j], ty_blk[:, j]
-            c, s = np.cos(th), np.sin(th)
+            c, s = trig[0]
+            np.cos(th, out=c)
+            np.sin(th, out=s)
             dx, dy = tx - x, ty - y
             xr, yr = c * dx + s * dy, -s * dx + c * dy
             if k % every == 0:
@@ -566,27 +591,46 @@ def _simulate(
             row[_C["e_d"]], row[_C["e_phi"]] = e_d, e_phi
             row[_C["true_x"]], row[_C["true_y"]], row[_C["mode"]] = xr, yr, mode
             # ModelWorld.apply_torques, then step(substeps): RK4 of eq. 4 and eq. 13
-            f_m = (tau_r + tau_l) / r * inv_m
-            moment_i = rc * (tau_r - tau_l) / r * inv_i
-            c1, s1 = c, s  # cos θ, sin θ of this step's pose, as computed above
+            force[0] = (tau_r + tau_l) / r * inv_m
+            force[1] = rc * (tau_r - tau_l) / r * inv_i
+            t1, t2, t3, t4 = trig
+            d1, d2, d3, d4 = slope
+            s2, s3, s4 = mid
             for sub in range(substeps):
-                if sub:
-                    c1, s1 = np.cos(th), np.sin(th)
-                a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-                v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
-                c2, s2 = np.cos(th2), np.sin(th2)
-                a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-                v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
-                c3, s3 = np.cos(th3), np.sin(th3)
-                a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-                v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
-                c4, s4 = np.cos(th4), np.sin(th4)
-                a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
-                x = x + h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
-                y = y + h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-                th = th + h6 * (w + 2.0 * (w2 + w3) + w4)
-                v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-                w = w + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                if sub:  # (the first substep's cos θ, sin θ are the step's, computed above)
+                    np.cos(state[2], out=t1[0])
+                    np.sin(state[2], out=t1[1])
+                derivative(state, d1)
+                np.multiply(h2, d1, out=s2)
+                np.add(state, s2, out=s2)  # v + h2·a1, ω + h2·b1, θ + h2·ω
+                np.cos(s2[2], out=t2[0])
+                np.sin(s2[2], out=t2[1])
+                derivative(s2, d2)
+                np.multiply(h2, d2, out=s3)
+                np.add(state, s3, out=s3)
+                np.cos(s3[2], out=t3[0])
+                np.sin(s3[2], out=t3[1])
+                derivative(s3, d3)
+                np.multiply(h, d3, out=s4)
+                np.add(state, s4, out=s4)
+                np.cos(s4[2], out=t4[0])
+                np.sin(s4[2], out=t4[1])
+                derivative(s4, d4)
+                # x, y += h6·(v·c1 + 2·(v2·c2 + v3·c3) + v4·c4)  (and sin for y)
+                np.multiply(t2, s2[0], out=acc2)
+                acc2 += t3 * s3[0]
+                acc2 *= 2.0
+                np.add(t1 * state[0], acc2, out=acc2)
+                acc2 += t4 * s4[0]
+                acc2 *= h6
+                pos += acc2
+                # v, ω, θ += h6·(d1 + 2·(d2 + d3) + d4)
+                np.add(d2, d3, out=acc3)
+                acc3 *= 2.0
+                np.add(d1, acc3, out=acc3)
+                acc3 += d4
+                acc3 *= h6
+                state += acc3
         else:
             k = n_steps
         interrupted = bool(stop)
