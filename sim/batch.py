@@ -339,6 +339,8 @@ def _simulate(
     hist_y = np.zeros((n, cap))
     head = np.zeros(n, dtype=np.int64)
     tail = np.zeros(n, dtype=np.int64)
+    synced, head_s, tail_s = True, 0, 0  # see TargetFollower._remember below
+    zeros = np.zeros(n)  # mode 0 (track) in every lane; never written to
 
     # odometry (control.robot.Odometry), and the cos/sin of its heading, carried along
     ox, oy, oth = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -514,51 +516,81 @@ def _simulate(
                 frame += 1
                 # the follower (TargetFollower.update)
                 fin = valid & np.isfinite(est_x) & np.isfinite(est_y)
-                hold = ~fin & (t - last_seen <= hold_time)
-                steer = fin | hold
-                last_seen = np.where(fin, t, last_seen)
-                hx = np.where(fin, ox + co * est_x - so * est_y, hx)
-                hy = np.where(fin, oy + so * est_x + co * est_y, hy)
-                hdx, hdy = hx - ox, hy - oy
-                sx = np.where(fin, est_x, co * hdx + so * hdy)
-                sy = np.where(fin, est_y, -so * hdx + co * hdy)
-                sd, sphi = tracking_errors(
-                    np.where(steer, sx, 1.0), np.where(steer, sy, 0.0), d_d, phi_d
-                )
-                nan_in = steer & (np.isnan(sd) | np.isnan(sphi))  # a state gone non-finite
-                failed |= nan_in
-                sd = np.where(steer & ~nan_in, sd, 0.0)
-                sphi = np.where(steer & ~nan_in, sphi, 0.0)
-                last_e_phi = np.where(steer, sphi, last_e_phi)
-                v_ref = np.where(steer, distance._lanes_unchecked(sd), 0.0)  # sd, sphi: no NaN
-                omega_ref = np.where(steer, angle._lanes_unchecked(sphi), turn * search_rate)
-                e_d = np.where(steer, sd, math.nan)
-                e_phi = np.where(steer, sphi, math.nan)
-                mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
-                if fin.all():  # TargetFollower._remember (every lane: 1-D slices, no gathers)
-                    idx, sub = lanes, slice(None)
-                elif fin.any():
-                    idx = sub = np.flatnonzero(fin)
+                all_fin = bool(fin.all())
+                if all_fin:  # the general branch below with fin (so steer) true in every lane
+                    last_seen.fill(t)
+                    hx = ox + co * est_x - so * est_y
+                    hy = oy + so * est_x + co * est_y
+                    sd, sphi = tracking_errors(est_x, est_y, d_d, phi_d)
+                    nan_in = np.isnan(sd) | np.isnan(sphi)  # a state gone non-finite
+                    if nan_in.any():
+                        failed |= nan_in
+                        sd = np.where(nan_in, 0.0, sd)
+                        sphi = np.where(nan_in, 0.0, sphi)
+                    last_e_phi = sphi
+                    v_ref = distance._lanes_unchecked(sd)  # sd, sphi: no NaN
+                    omega_ref = angle._lanes_unchecked(sphi)
+                    e_d, e_phi, mode = sd, sphi, zeros
                 else:
-                    idx = sub = None
-                if idx is not None:
-                    put = tail[sub] % cap
-                    hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[sub], hy[sub]
-                    tail[sub] += 1
+                    hold = ~fin & (t - last_seen <= hold_time)
+                    steer = fin | hold
+                    last_seen = np.where(fin, t, last_seen)
+                    hx = np.where(fin, ox + co * est_x - so * est_y, hx)
+                    hy = np.where(fin, oy + so * est_x + co * est_y, hy)
+                    hdx, hdy = hx - ox, hy - oy
+                    sx = np.where(fin, est_x, co * hdx + so * hdy)
+                    sy = np.where(fin, est_y, -so * hdx + co * hdy)
+                    sd, sphi = tracking_errors(
+                        np.where(steer, sx, 1.0), np.where(steer, sy, 0.0), d_d, phi_d
+                    )
+                    nan_in = steer & (np.isnan(sd) | np.isnan(sphi))  # a state gone non-finite
+                    failed |= nan_in
+                    sd = np.where(steer & ~nan_in, sd, 0.0)
+                    sphi = np.where(steer & ~nan_in, sphi, 0.0)
+                    last_e_phi = np.where(steer, sphi, last_e_phi)
+                    v_ref = np.where(steer, distance._lanes_unchecked(sd), 0.0)
+                    omega_ref = np.where(steer, angle._lanes_unchecked(sphi), turn * search_rate)
+                    e_d = np.where(steer, sd, math.nan)
+                    e_phi = np.where(steer, sphi, math.nan)
+                    mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
+                # TargetFollower._remember, for the lanes that saw the target. While every lane
+                # has seen it at every frame, all lanes' sighting rings hold the same times:
+                # one scalar head and tail serve them all.
+                if synced and not all_fin:
+                    head[:], tail[:], synced = head_s, tail_s, False
+                if synced:
+                    put = tail_s % cap
+                    hist_t[:, put], hist_x[:, put], hist_y[:, put] = t, hx, hy
+                    tail_s += 1
+                    old = t - 1.0
+                    while hist_t[0, head_s % cap] < old:
+                        head_s += 1
+                    first = head_s % cap
+                    x0, y0 = hist_x[:, first], hist_y[:, first]
+                    rx, ry = hx - ox, hy - oy
+                    cross = rx * (hy - y0) - ry * (hx - x0)
+                    moved = _beyond(hx - x0, hy - y0, 0.1)
+                    side = np.where(last_e_phi >= 0, -1.0, 1.0)
+                    turn = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
+                elif fin.any():
+                    idx = np.flatnonzero(fin)
+                    put = tail[idx] % cap
+                    hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[idx], hy[idx]
+                    tail[idx] += 1
                     old = t - 1.0
                     while True:
-                        stale = hist_t[idx, head[sub] % cap] < old
+                        stale = hist_t[idx, head[idx] % cap] < old
                         if not stale.any():
                             break
                         head[idx[stale]] += 1
-                    first = head[sub] % cap
+                    first = head[idx] % cap
                     x0, y0 = hist_x[idx, first], hist_y[idx, first]
-                    hxi, hyi = hx[sub], hy[sub]
-                    rx, ry = hxi - ox[sub], hyi - oy[sub]
+                    hxi, hyi = hx[idx], hy[idx]
+                    rx, ry = hxi - ox[idx], hyi - oy[idx]
                     cross = rx * (hyi - y0) - ry * (hxi - x0)
                     moved = _beyond(hxi - x0, hyi - y0, 0.1)
-                    side = np.where(last_e_phi[sub] >= 0, -1.0, 1.0)
-                    turn[sub] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
+                    side = np.where(last_e_phi[idx] >= 0, -1.0, 1.0)
+                    turn[idx] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
             # PD speed loop (SpeedController.__call__)
             failed |= ~(np.isfinite(v_ref) & np.isfinite(omega_ref) & np.isfinite(vm)
                         & np.isfinite(wm))  # fmt: skip
