@@ -88,13 +88,21 @@ def _square_error(a: np.ndarray, p: np.ndarray) -> np.ndarray:
     """a² − p exactly, for p = fl(a²): Dekker's TwoProduct with Veltkamp's split (the unique
     exact error, so the same number CPython's ``fma(a, a, −p)`` gives)."""
     t = a * _SPLIT
-    ah = t - (t - a)
+    ah = t - a
+    np.subtract(t, ah, out=ah)  # ah = t − (t − a)
     al = a - ah
     m = ah * al
-    return al * al - (((p - ah * ah) - m) - m)
+    np.multiply(ah, ah, out=t)
+    np.subtract(p, t, out=t)  # p − ah·ah
+    t -= m
+    t -= m
+    np.multiply(al, al, out=al)
+    np.subtract(al, t, out=al)  # al·al − (((p − ah·ah) − m) − m)
+    return al
 
 
 _MIN_NORMAL = 2.2250738585072014e-308
+_MAP_BELOW = 320  # up to this many elements, a Python map over math.hypot is faster
 _MAX_FLOAT = 1.7976931348623157e308
 
 
@@ -102,32 +110,58 @@ def exact_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Elementwise ``math.hypot(x, y)``, bit for bit: CPython's ``vector_norm`` for two
     coordinates (Modules/mathmodule.c: power-of-two scaling, exact squares, compensated sum,
     differentially corrected square root) in numpy operations. Zero, subnormal and non-finite
-    inputs (where CPython takes other branches) go through ``math.hypot`` itself."""
+    inputs (where CPython takes other branches) go through ``math.hypot`` itself.
+
+    The two coordinates' scaling, squares and square errors are computed stacked (one numpy
+    call for both); CPython's additions of negated products are written as subtractions
+    (IEEE ``a + (−b)`` is ``a − b``); the rest in place. The same operations, in CPython's
+    order."""
     if not (type(x) is type(y) is np.ndarray and x.dtype == y.dtype == float
             and x.shape == y.shape):  # fmt: skip
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    ax, ay = np.abs(x), np.abs(y)
-    mx = np.maximum(ax, ay)
-    good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
-    all_good = bool(good.all())
+    if x.ndim == 0:
+        return exact_hypot(x.reshape(1), y.reshape(1))[0]
+    if x.size <= _MAP_BELOW:  # math.hypot itself: fewer calls than the ~50 numpy ones below
+        it = map(math.hypot, x.ravel().tolist(), y.ravel().tolist())
+        return np.fromiter(it, float, x.size).reshape(x.shape)
+    a = np.stack((x, y))
+    np.abs(a, out=a)
+    mx = np.maximum(a[0], a[1])
+    all_good = bool(mx.min() >= _MIN_NORMAL) and bool(mx.max() <= _MAX_FLOAT)  # NaN: False
     if not all_good:
-        mx, ax, ay = np.where(good, mx, 1.0), np.where(good, ax, 0.5), np.where(good, ay, 0.5)
+        good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
+        mx, a = np.where(good, mx, 1.0), np.where(good, a, 0.5)
     scale = np.ldexp(1.0, -np.frexp(mx)[1])
-    sx, sy = ax * scale, ay * scale
-    hx, hy = sx * sx, sy * sy
-    c1 = 1.0 + hx
-    f2 = (1.0 - c1) + hx
-    f1 = 0.0 + _square_error(sx, hx)
+    sc = a * scale  # sx, sy
+    sq = sc * sc  # hx, hy
+    err = _square_error(sc, sq)  # the exact errors of hx, hy
+    hx, hy = sq
+    c1 = hx + 1.0
+    f2 = 1.0 - c1
+    f2 += hx  # (1 − c1) + hx
+    f1 = err[0] + 0.0
     c2 = c1 + hy
-    f2 = f2 + ((c1 - c2) + hy)
-    f1 = f1 + _square_error(sy, hy)
-    h = np.sqrt(c2 - 1.0 + (f1 + f2))
+    np.subtract(c1, c2, out=c1)
+    c1 += hy
+    f2 += c1  # f2 + ((c1 − c2) + hy)
+    f1 += err[1]
+    h = c2 - 1.0
+    h += f1 + f2
+    np.sqrt(h, out=h)
     hh = h * h
-    ph, pl = -hh, -_square_error(h, hh)  # dl_mul(−h, h): the negated exact square
-    c3 = c2 + ph
-    f2 = f2 + ((c2 - c3) + ph)
-    f1 = f1 + pl
-    out = (h + (c3 - 1.0 + (f1 + f2)) / (2.0 * h)) / scale
+    c3 = c2 - hh  # c2 + (−h·h)
+    np.subtract(c2, c3, out=c2)
+    c2 -= hh
+    f2 += c2  # f2 + ((c2 − c3) + (−h·h))
+    f1 -= _square_error(h, hh)  # f1 + (−(h·h − fl(h·h)))
+    c3 -= 1.0
+    f1 += f2
+    c3 += f1  # c3 − 1 + (f1 + f2)
+    hh = 2.0 * h
+    c3 /= hh
+    c3 += h  # h + (…)/(2h)
+    c3 /= scale
+    out = c3
     if not all_good:
         bad = np.flatnonzero(~good.ravel())
         flat = out.reshape(-1)
@@ -150,10 +184,13 @@ def _atan2_mapped(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def exact_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Elementwise ``math.atan2(y, x)``, bit for bit (see the module docstring)."""
+    fn = _atan2_reversed if _atan2_reversed_ok() else _atan2_mapped
+    if type(x) is type(y) is np.ndarray and x.dtype == y.dtype == float and x.ndim == y.ndim == 1:
+        if x.shape == y.shape:
+            return fn(y, x)
     y, x = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(x, dtype=float))
     shape = y.shape
     y, x = y.reshape(-1), x.reshape(-1)
-    fn = _atan2_reversed if _atan2_reversed_ok() else _atan2_mapped
     return fn(y, x).reshape(shape)
 
 
@@ -169,8 +206,13 @@ def _atan2_reversed_ok() -> bool:
 def tracking_errors(x, y, d_d, phi_d) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 15–16 elementwise, bit for bit :func:`stereotrack.control.errors.tracking_errors`:
     (e_d [m], e_φ [rad, positive = target to the right]) of robot-frame points (x, y)."""
-    e_d = exact_hypot(x, y) - d_d
-    e_phi = np.remainder(-exact_atan2(y, x) - phi_d + math.pi, 2.0 * math.pi) - math.pi
+    e_d = exact_hypot(x, y)
+    e_d -= d_d
+    e_phi = -exact_atan2(y, x)  # a new contiguous array; then − φ_d + π, wrapped, − π in place
+    e_phi -= phi_d
+    e_phi += math.pi
+    np.remainder(e_phi, 2.0 * math.pi, out=e_phi)
+    e_phi -= math.pi
     return e_d, e_phi
 
 
