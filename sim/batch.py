@@ -73,6 +73,10 @@ __all__ = [
 ]
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
+# the engine writes these pairs as one (2, lanes) block of a row
+assert all(_C[b] == _C[a] + 1 for a, b in (("v", "omega"), ("omega", "v_ref"),
+           ("v_ref", "omega_ref"), ("tau_r", "tau_l"), ("target_x", "target_y"),
+           ("true_x", "true_y")))  # fmt: skip
 _NCOL = len(COLUMNS)
 _BLOCK = 1024  # control steps per block of pre-drawn random numbers and target positions
 _MEMORY = 1.0e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
@@ -336,6 +340,7 @@ def _simulate(
     # IEEE a − b is a + (−b).
     pos = np.array([L(lambda c: c.start.x), L(lambda c: c.start.y)])  # x, y
     state = np.array([np.zeros(n), np.zeros(n), L(lambda c: c.start.theta)])  # v, ω, θ
+    rot = np.empty((3, n))  # cos θ, sin θ, −sin θ
     force = np.zeros((2, n))  # f_m, moment_i: the applied torques, held over the substeps
     coef = np.array([cv, -cw])
     trig = [np.empty((2, n)) for _ in range(4)]  # cos, sin of θ at the four RK4 stages
@@ -362,8 +367,17 @@ def _simulate(
     pm, pinertia, pmd, half_r, inv_rc = P("_m"), P("_inertia"), P("_md"), P("_half_r"), P("_inv_rc")
     limit = np.array([math.inf if p.torque_limit is None else p.torque_limit for p in pds])
     limited = bool(np.isfinite(limit).any())
-    prev_v_ref = np.zeros(n)
-    prev_w_ref = np.zeros(n)
+    # stacked like the RK4 state (see above): rows (v, ω) of the PD law's pairs of formulas;
+    # ω's "− pcw·ω·v" and g1's "− pmd·ω·ω" as additions of the negated coefficient
+    pd_kappa, pd_c, pd_decay = (
+        np.array([kappa_v, kappa_w]),
+        np.array([pcv, -pcw]),
+        np.array([decay_v, decay_w]),
+    )
+    pd_mass, pd_md = np.array([pm, pinertia]), np.array([-pmd, pmd])
+    prev_ref = np.zeros((2, n))  # the previous (v_ref, ω_ref)
+    force_k = np.array([np.ones(n), rc])  # 1·(τr + τl) is exact
+    force_inv = np.array([inv_m, inv_i])
 
     # follower
     ctl = [c.controller for c in cfgs]
@@ -459,7 +473,7 @@ def _simulate(
         data[:, done:end, :] = part.transpose(2, 0, 1)
 
     frame = 0
-    tx_blk = ty_blk = np.empty((n, 0))
+    t_blk = np.empty((0, 2, n))
     wall0 = time.perf_counter()
     with runner._sigint_flag() as stop, np.errstate(all="ignore"):
         k = 0
@@ -470,9 +484,9 @@ def _simulate(
             if j == 0:  # next block: target positions, refilled random-number buffers
                 steps = np.arange(k, min(k + block, n_steps), dtype=np.int64) * substeps
                 tw = steps * h  # ModelWorld.time = step count × physics_dt
-                tx_blk, ty_blk = np.empty((n, len(tw))), np.empty((n, len(tw)))
+                t_blk = np.empty((len(tw), 2, n))  # per step: (target x, target y)
                 for i, path in enumerate(paths):
-                    tx_blk[i], ty_blk[i] = path.positions(tw)
+                    t_blk[:, 0, i], t_blk[:, 1, i] = path.positions(tw)
                 for i in noisy_idx:
                     u = int(used[i])
                     if u:
@@ -491,9 +505,14 @@ def _simulate(
             v, w, th = state
             row[_C["robot_x"]], row[_C["robot_y"]], row[_C["robot_theta"]] = x, y, th
             phi_r, phi_l = (v + rc * w) / r, (v - rc * w) / r
-            vm, wm = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            vwm = row[_C["v"] : _C["omega"] + 1]  # (v, ω) measured, written straight into the row
+            vm, wm = vwm
+            np.multiply(r, phi_r + phi_l, out=vm)
+            vm *= 0.5
+            np.subtract(phi_r, phi_l, out=wm)
+            wm *= k_omega
             if k:  # Odometry.update(phi_r, phi_l, dt)
-                ov = r * (phi_r + phi_l) / 2.0
+                ov = vm  # r·(φr + φl)/2, the same number as r·(φr + φl)·0.5
                 dth = wm * dt
                 oth_new = oth + dth
                 c_new, s_new = np.cos(oth_new), np.sin(oth_new)
@@ -507,12 +526,17 @@ def _simulate(
                     ny = np.where(straight, oy + ov * dt * np.sin(half), ny)
                 ox, oy, oth = nx, ny, oth_new
                 co, so = c_new, s_new
-            tx, ty = tx_blk[:, j], ty_blk[:, j]
+            target = t_blk[j]
+            row[_C["target_x"] : _C["target_y"] + 1] = target
             c, s = trig[0]
             np.cos(th, out=c)
             np.sin(th, out=s)
-            dx, dy = tx - x, ty - y
-            xr, yr = c * dx + s * dy, -s * dx + c * dy
+            dx, dy = target - pos
+            rot[0], rot[1] = c, s
+            np.negative(s, out=rot[2])
+            rel = rot[::2] * dx  # (c, −s)·dx
+            rel += rot[1::-1] * dy  # + (s, c)·dy: (c·dx + s·dy, −s·dx + c·dy)
+            xr, yr = rel
             if k % every == 0:
                 fj = frame % frames_per_block
                 # perception
@@ -634,19 +658,33 @@ def _simulate(
                     side = np.where(last_e_phi[idx] >= 0, -1.0, 1.0)
                     turn[idx] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
             # PD speed loop (SpeedController.__call__)
-            failed |= ~(np.isfinite(v_ref) & np.isfinite(omega_ref) & np.isfinite(vm)
-                        & np.isfinite(wm))  # fmt: skip
-            v_plus = vm + kappa_v * (v_ref - prev_v_ref)
-            w_plus = wm + kappa_w * (omega_ref - prev_w_ref)
-            prev_v_ref, prev_w_ref = v_ref, omega_ref
-            v_inf = v_ref + pcv * wm * wm
-            w_inf = omega_ref - pcw * wm * vm
-            v_dot = (v_inf - (v_inf - v_plus) * decay_v - vm) * inv_h
-            omega_dot = (w_inf - (w_inf - w_plus) * decay_w - wm) * inv_h
-            g1 = pm * v_dot - pmd * wm * wm
-            g2 = pinertia * omega_dot + pmd * wm * vm
-            tau_r = half_r * (g1 + g2 * inv_rc)
-            tau_l = half_r * (g1 - g2 * inv_rc)
+            ref = row[_C["v_ref"] : _C["omega_ref"] + 1]
+            ref[0], ref[1] = v_ref, omega_ref
+            failed |= ~np.isfinite(row[_C["v"] : _C["omega_ref"] + 1]).all(axis=0)
+            plus = ref - prev_ref  # (v_plus, ω_plus) = measured + κ·(ref − previous ref)
+            plus *= pd_kappa
+            plus += vwm
+            prev_ref[:] = ref
+            wv = row[_C["omega"] : _C["v"] - 1 : -1]  # (ω, v)
+            inf = pd_c * wm
+            inf *= wv
+            inf += ref  # (v_ref + pcv·ω·ω, ω_ref − pcw·ω·v)
+            dot = inf - plus
+            dot *= pd_decay
+            np.subtract(inf, dot, out=dot)
+            dot -= vwm
+            dot *= inv_h  # (v̇, ω̇)
+            g = pd_md * wm
+            g *= wv
+            dot *= pd_mass
+            g += dot  # (pm·v̇ − pmd·ω·ω, inertia·ω̇ + pmd·ω·v)
+            g1, g2 = g
+            g2 *= inv_rc
+            taus = row[_C["tau_r"] : _C["tau_l"] + 1]
+            tau_r, tau_l = taus
+            np.add(g1, g2, out=tau_r)
+            np.subtract(g1, g2, out=tau_l)
+            taus *= half_r
             if limited:
                 over = np.maximum(np.abs(tau_r), np.abs(tau_l)) > limit
                 if over.any():
@@ -654,19 +692,20 @@ def _simulate(
                     diff = np.maximum(-limit, np.minimum(limit, diff))
                     room = limit - np.abs(diff)
                     common = np.maximum(-room, np.minimum(room, common))
-                    tau_r = np.where(over, common + diff, tau_r)
-                    tau_l = np.where(over, common - diff, tau_l)
-            failed |= ~(np.isfinite(tau_r) & np.isfinite(tau_l))
-            row[_C["v"]], row[_C["omega"]] = vm, wm
-            row[_C["v_ref"]], row[_C["omega_ref"]] = v_ref, omega_ref
-            row[_C["tau_r"]], row[_C["tau_l"]] = tau_r, tau_l
-            row[_C["target_x"]], row[_C["target_y"]] = tx, ty
+                    new_r = np.where(over, common + diff, tau_r)
+                    new_l = np.where(over, common - diff, tau_l)
+                    tau_r[:], tau_l[:] = new_r, new_l
+            failed |= ~np.isfinite(taus).all(axis=0)
             row[_C["est_x"]], row[_C["est_y"]], row[_C["est_valid"]] = est_x, est_y, valid
             row[_C["e_d"]], row[_C["e_phi"]] = e_d, e_phi
-            row[_C["true_x"]], row[_C["true_y"]], row[_C["mode"]] = xr, yr, mode
+            row[_C["true_x"] : _C["true_y"] + 1] = rel
+            row[_C["mode"]] = mode
             # ModelWorld.apply_torques, then step(substeps): RK4 of eq. 4 and eq. 13
-            force[0] = (tau_r + tau_l) / r * inv_m
-            force[1] = rc * (tau_r - tau_l) / r * inv_i
+            np.add(tau_r, tau_l, out=force[0])
+            np.subtract(tau_r, tau_l, out=force[1])
+            force *= force_k
+            force /= r
+            force *= force_inv  # ((τr + τl)/r·inv_m, rc·(τr − τl)/r·inv_i)
             t1, t2, t3, t4 = trig
             d1, d2, d3, d4 = slope
             s2, s3, s4 = mid
