@@ -79,7 +79,9 @@ assert all(_C[b] == _C[a] + 1 for a, b in (("v", "omega"), ("omega", "v_ref"),
            ("true_x", "true_y")))  # fmt: skip
 _NCOL = len(COLUMNS)
 _BLOCK = 1024  # control steps per block of pre-drawn random numbers and target positions
-_MEMORY = 1.0e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
+_MEMORY = 1.5e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
+# (1000 lanes of 60 s at 120 Hz fit one pass: one pass of n lanes costs about as many numpy calls
+# as a pass of n/2, so splitting a batch nearly doubles the loop's fixed costs)
 _MAX_LANES = 1024
 _STAGE = 32  # control steps staged step-major before they go to the lane-major trajectory
 
@@ -820,7 +822,7 @@ def run_batch(
             instead of raising it (other runs still finish either way before it is raised).
         keep_data: False drops each result's trajectory array once its files and summary are
             written (``data`` is then an empty (0, columns) array), to bound memory.
-        max_lanes: lanes integrated at once (default: as many as fit ~1 GB of trajectory,
+        max_lanes: lanes integrated at once (default: as many as fit ~1.5 GB of trajectory,
             at most 1024).
 
     Returns the list of :class:`RunResult` (or exceptions), in the order of ``cfgs``.
@@ -867,7 +869,7 @@ def run_batch(
                 summary = runner.summarize(
                     cfgs[i],
                     data,
-                    np.arange(0, len(data), every),
+                    slice(0, None, every),  # the rows of np.arange(0, len(data), every), uncopied
                     wall_time=share,
                     interrupted=outcome.interrupted,
                     collisions=None,

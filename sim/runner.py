@@ -245,7 +245,7 @@ class RunResult:
 def summarize(
     cfg: ScenarioConfig,
     data: np.ndarray,
-    perception_rows: np.ndarray,
+    perception_rows: np.ndarray | slice,
     *,
     wall_time: float,
     interrupted: bool,
