@@ -73,10 +73,17 @@ __all__ = [
 ]
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
+# the engine writes these pairs as one (2, lanes) block of a row
+assert all(_C[b] == _C[a] + 1 for a, b in (("v", "omega"), ("omega", "v_ref"),
+           ("v_ref", "omega_ref"), ("tau_r", "tau_l"), ("target_x", "target_y"),
+           ("true_x", "true_y")))  # fmt: skip
 _NCOL = len(COLUMNS)
 _BLOCK = 1024  # control steps per block of pre-drawn random numbers and target positions
-_MEMORY = 1.0e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
+_MEMORY = 1.5e9  # bytes of trajectory a batch holds at once; more lanes run in several passes
+# (1000 lanes of 60 s at 120 Hz fit one pass: one pass of n lanes costs about as many numpy calls
+# as a pass of n/2, so splitting a batch nearly doubles the loop's fixed costs)
 _MAX_LANES = 1024
+_STAGE = 32  # control steps staged step-major before they go to the lane-major trajectory
 
 
 # ---------------------------------------------------------------- exact elementwise math
@@ -87,13 +94,21 @@ def _square_error(a: np.ndarray, p: np.ndarray) -> np.ndarray:
     """a² − p exactly, for p = fl(a²): Dekker's TwoProduct with Veltkamp's split (the unique
     exact error, so the same number CPython's ``fma(a, a, −p)`` gives)."""
     t = a * _SPLIT
-    ah = t - (t - a)
+    ah = t - a
+    np.subtract(t, ah, out=ah)  # ah = t − (t − a)
     al = a - ah
     m = ah * al
-    return al * al - (((p - ah * ah) - m) - m)
+    np.multiply(ah, ah, out=t)
+    np.subtract(p, t, out=t)  # p − ah·ah
+    t -= m
+    t -= m
+    np.multiply(al, al, out=al)
+    np.subtract(al, t, out=al)  # al·al − (((p − ah·ah) − m) − m)
+    return al
 
 
 _MIN_NORMAL = 2.2250738585072014e-308
+_MAP_BELOW = 320  # up to this many elements, a Python map over math.hypot is faster
 _MAX_FLOAT = 1.7976931348623157e308
 
 
@@ -101,30 +116,58 @@ def exact_hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Elementwise ``math.hypot(x, y)``, bit for bit: CPython's ``vector_norm`` for two
     coordinates (Modules/mathmodule.c: power-of-two scaling, exact squares, compensated sum,
     differentially corrected square root) in numpy operations. Zero, subnormal and non-finite
-    inputs (where CPython takes other branches) go through ``math.hypot`` itself."""
-    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    ax, ay = np.abs(x), np.abs(y)
-    mx = np.maximum(ax, ay)
-    good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
-    all_good = bool(good.all())
+    inputs (where CPython takes other branches) go through ``math.hypot`` itself.
+
+    The two coordinates' scaling, squares and square errors are computed stacked (one numpy
+    call for both); CPython's additions of negated products are written as subtractions
+    (IEEE ``a + (−b)`` is ``a − b``); the rest in place. The same operations, in CPython's
+    order."""
+    if not (type(x) is type(y) is np.ndarray and x.dtype == y.dtype == float
+            and x.shape == y.shape):  # fmt: skip
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    if x.ndim == 0:
+        return exact_hypot(x.reshape(1), y.reshape(1))[0]
+    if x.size <= _MAP_BELOW:  # math.hypot itself: fewer calls than the ~50 numpy ones below
+        it = map(math.hypot, x.ravel().tolist(), y.ravel().tolist())
+        return np.fromiter(it, float, x.size).reshape(x.shape)
+    a = np.stack((x, y))
+    np.abs(a, out=a)
+    mx = np.maximum(a[0], a[1])
+    all_good = bool(mx.min() >= _MIN_NORMAL) and bool(mx.max() <= _MAX_FLOAT)  # NaN: False
     if not all_good:
-        mx, ax, ay = np.where(good, mx, 1.0), np.where(good, ax, 0.5), np.where(good, ay, 0.5)
+        good = (mx >= _MIN_NORMAL) & (mx <= _MAX_FLOAT)
+        mx, a = np.where(good, mx, 1.0), np.where(good, a, 0.5)
     scale = np.ldexp(1.0, -np.frexp(mx)[1])
-    sx, sy = ax * scale, ay * scale
-    hx, hy = sx * sx, sy * sy
-    c1 = 1.0 + hx
-    f2 = (1.0 - c1) + hx
-    f1 = 0.0 + _square_error(sx, hx)
+    sc = a * scale  # sx, sy
+    sq = sc * sc  # hx, hy
+    err = _square_error(sc, sq)  # the exact errors of hx, hy
+    hx, hy = sq
+    c1 = hx + 1.0
+    f2 = 1.0 - c1
+    f2 += hx  # (1 − c1) + hx
+    f1 = err[0] + 0.0
     c2 = c1 + hy
-    f2 = f2 + ((c1 - c2) + hy)
-    f1 = f1 + _square_error(sy, hy)
-    h = np.sqrt(c2 - 1.0 + (f1 + f2))
+    np.subtract(c1, c2, out=c1)
+    c1 += hy
+    f2 += c1  # f2 + ((c1 − c2) + hy)
+    f1 += err[1]
+    h = c2 - 1.0
+    h += f1 + f2
+    np.sqrt(h, out=h)
     hh = h * h
-    ph, pl = -hh, -_square_error(h, hh)  # dl_mul(−h, h): the negated exact square
-    c3 = c2 + ph
-    f2 = f2 + ((c2 - c3) + ph)
-    f1 = f1 + pl
-    out = (h + (c3 - 1.0 + (f1 + f2)) / (2.0 * h)) / scale
+    c3 = c2 - hh  # c2 + (−h·h)
+    np.subtract(c2, c3, out=c2)
+    c2 -= hh
+    f2 += c2  # f2 + ((c2 − c3) + (−h·h))
+    f1 -= _square_error(h, hh)  # f1 + (−(h·h − fl(h·h)))
+    c3 -= 1.0
+    f1 += f2
+    c3 += f1  # c3 − 1 + (f1 + f2)
+    hh = 2.0 * h
+    c3 /= hh
+    c3 += h  # h + (…)/(2h)
+    c3 /= scale
+    out = c3
     if not all_good:
         bad = np.flatnonzero(~good.ravel())
         flat = out.reshape(-1)
@@ -147,10 +190,13 @@ def _atan2_mapped(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def exact_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Elementwise ``math.atan2(y, x)``, bit for bit (see the module docstring)."""
+    fn = _atan2_reversed if _atan2_reversed_ok() else _atan2_mapped
+    if type(x) is type(y) is np.ndarray and x.dtype == y.dtype == float and x.ndim == y.ndim == 1:
+        if x.shape == y.shape:
+            return fn(y, x)
     y, x = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(x, dtype=float))
     shape = y.shape
     y, x = y.reshape(-1), x.reshape(-1)
-    fn = _atan2_reversed if _atan2_reversed_ok() else _atan2_mapped
     return fn(y, x).reshape(shape)
 
 
@@ -166,8 +212,13 @@ def _atan2_reversed_ok() -> bool:
 def tracking_errors(x, y, d_d, phi_d) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 15–16 elementwise, bit for bit :func:`stereotrack.control.errors.tracking_errors`:
     (e_d [m], e_φ [rad, positive = target to the right]) of robot-frame points (x, y)."""
-    e_d = exact_hypot(x, y) - d_d
-    e_phi = np.remainder(-exact_atan2(y, x) - phi_d + math.pi, 2.0 * math.pi) - math.pi
+    e_d = exact_hypot(x, y)
+    e_d -= d_d
+    e_phi = -exact_atan2(y, x)  # a new contiguous array; then − φ_d + π, wrapped, − π in place
+    e_phi -= phi_d
+    e_phi += math.pi
+    np.remainder(e_phi, 2.0 * math.pi, out=e_phi)
+    e_phi -= math.pi
     return e_d, e_phi
 
 
@@ -180,9 +231,16 @@ def numerics_match() -> bool:
     a = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e3, 1e3, 2000), [0.0, -0.0]])
     b = np.concatenate([rng.uniform(-8, 8, 2000), rng.uniform(-1e-3, 1e-3, 2000), [0.0, 3.0]])
     la, lb = a.tolist(), b.tolist()
+    # also into a row of a 2-D buffer at an odd offset (the engine's cos/sin write into rows of
+    # stacked arrays): the result must not depend on alignment or on the output array
+    rows = np.empty((2, a.size + 1))
+    np.cos(a[::-1].copy(), out=rows[0, 1:])
+    np.sin(a[::-1].copy(), out=rows[1, 1:])
     checks = (
         (np.cos(a), [math.cos(v) for v in la]),
         (np.sin(a), [math.sin(v) for v in la]),
+        (rows[0, 1:], [math.cos(v) for v in la[::-1]]),
+        (rows[1, 1:], [math.sin(v) for v in la[::-1]]),
         (np.remainder(a, 2.0 * math.pi), [v % (2.0 * math.pi) for v in la]),
         (exact_hypot(a, b), [math.hypot(u, v) for u, v in zip(la, lb, strict=True)]),
         (exact_atan2(a, b), [math.atan2(u, v) for u, v in zip(la, lb, strict=True)]),
@@ -240,7 +298,7 @@ def batch_key(cfg: ScenarioConfig) -> tuple:
 
 @dataclass
 class _Outcome:
-    data: np.ndarray  # (steps run, columns, lanes)
+    data: np.ndarray  # (lanes, steps run, columns): each lane's rows contiguous
     failed: np.ndarray  # bool per lane: went non-finite (re-run singly)
     interrupted: bool
     wall_time: float
@@ -251,10 +309,14 @@ def _lane_array(cfgs: Sequence[ScenarioConfig], get) -> np.ndarray:
 
 
 def _simulate(
-    cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: FuzzyController
+    cfgs: Sequence[ScenarioConfig],
+    distance: FuzzyController,
+    angle: FuzzyController,
+    out: np.ndarray | None = None,
 ) -> _Outcome:
     """Run the lanes (configs sharing :func:`batch_key`) to the end; the trajectory of every
-    lane in COLUMNS order, exactly as runner.run records it."""
+    lane in COLUMNS order, exactly as runner.run records it, in ``out`` (lanes, steps, columns)
+    if given (a buffer reused from pass to pass costs no new page faults)."""
     n = len(cfgs)
     c0 = cfgs[0]
     rates = c0.rates
@@ -274,11 +336,26 @@ def _simulate(
     inv_m, inv_i = 1.0 / mass, 1.0 / inertia
     md = mass * L(lambda c: c.robot.com_offset)
     cv, cw = md * inv_m, md * inv_i
-    x, y, th = L(lambda c: c.start.x), L(lambda c: c.start.y), L(lambda c: c.start.theta)
-    v = np.zeros(n)
-    w = np.zeros(n)
-    f_m = np.zeros(n)
-    moment_i = np.zeros(n)
+    # The RK4 state in stacked rows, so that the same formula for x and y (or for v, ω and θ)
+    # is one numpy call: the same operations, element by element, in the same order.
+    # b = moment_i − cw·ω·v is computed as moment_i + (−cw)·ω·v: negation is exact, and
+    # IEEE a − b is a + (−b).
+    pos = np.array([L(lambda c: c.start.x), L(lambda c: c.start.y)])  # x, y
+    state = np.array([np.zeros(n), np.zeros(n), L(lambda c: c.start.theta)])  # v, ω, θ
+    rot = np.empty((3, n))  # cos θ, sin θ, −sin θ
+    force = np.zeros((2, n))  # f_m, moment_i: the applied torques, held over the substeps
+    coef = np.array([cv, -cw])
+    trig = [np.empty((2, n)) for _ in range(4)]  # cos, sin of θ at the four RK4 stages
+    slope = [np.empty((3, n)) for _ in range(4)]  # (v̇, ω̇, θ̇) at the four stages
+    mid = [np.empty((3, n)) for _ in range(3)]  # the states of stages 2–4
+    acc2, acc3 = np.empty((2, n)), np.empty((3, n))
+
+    def derivative(st: np.ndarray, out: np.ndarray) -> None:
+        """(f_m + cv·ω·ω, moment_i − cw·ω·v, ω) of a (v, ω, θ) state, into out."""
+        np.multiply(coef, st[1], out=out[:2])
+        np.multiply(out[:2], st[1::-1], out=out[:2])
+        np.add(force, out[:2], out=out[:2])
+        np.copyto(out[2], st[1])
 
     # PD speed loop: the constants of each lane's own SpeedController
     pds = [
@@ -292,8 +369,17 @@ def _simulate(
     pm, pinertia, pmd, half_r, inv_rc = P("_m"), P("_inertia"), P("_md"), P("_half_r"), P("_inv_rc")
     limit = np.array([math.inf if p.torque_limit is None else p.torque_limit for p in pds])
     limited = bool(np.isfinite(limit).any())
-    prev_v_ref = np.zeros(n)
-    prev_w_ref = np.zeros(n)
+    # stacked like the RK4 state (see above): rows (v, ω) of the PD law's pairs of formulas;
+    # ω's "− pcw·ω·v" and g1's "− pmd·ω·ω" as additions of the negated coefficient
+    pd_kappa, pd_c, pd_decay = (
+        np.array([kappa_v, kappa_w]),
+        np.array([pcv, -pcw]),
+        np.array([decay_v, decay_w]),
+    )
+    pd_mass, pd_md = np.array([pm, pinertia]), np.array([-pmd, pmd])
+    prev_ref = np.zeros((2, n))  # the previous (v_ref, ω_ref)
+    force_k = np.array([np.ones(n), rc])  # 1·(τr + τl) is exact
+    force_inv = np.array([inv_m, inv_i])
 
     # follower
     ctl = [c.controller for c in cfgs]
@@ -311,6 +397,8 @@ def _simulate(
     hist_y = np.zeros((n, cap))
     head = np.zeros(n, dtype=np.int64)
     tail = np.zeros(n, dtype=np.int64)
+    synced, head_s, tail_s = True, 0, 0  # see TargetFollower._remember below
+    zeros = np.zeros(n)  # mode 0 (track) in every lane; never written to
 
     # odometry (control.robot.Odometry), and the cos/sin of its heading, carried along
     ox, oy, oth = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -345,7 +433,7 @@ def _simulate(
                 drop_p[i], drop_stay[i], drop_enter[i] = stage.p, stage.p_stay, stage._p_enter
             elif isinstance(stage, Latency):
                 latency[i] = stage.n
-    any_noisy, drops = bool(noisy.any()), drop_p > 0
+    any_noisy, all_noisy, drops = bool(noisy.any()), bool(noisy.all()), drop_p > 0
     any_drops = bool(drops.any())
     noisy_idx, drop_idx = np.flatnonzero(noisy), np.flatnonzero(drops)
     normals = np.zeros((n, 2 * frames_per_block + 2))
@@ -370,10 +458,24 @@ def _simulate(
     mode = np.full(n, 2.0)
     failed = np.zeros(n, dtype=bool)
 
-    data = np.empty((n_steps, _NCOL, n))
-    data[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    data = np.empty((n, n_steps, _NCOL)) if out is None else out
+    # Each step's row goes to a small step-major stage (one contiguous write per column, in
+    # cache); every _STAGE steps the stage gets its true errors and is transposed into data.
+    stage = np.empty((_STAGE, _NCOL, n))
+    stage[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    ed_true, ephi_true = _C["e_d_true"], _C["e_phi_true"]
+    done = 0  # steps moved from stage to data
+
+    def flush(end: int) -> None:
+        part = stage[: end - done]
+        # the true errors (eq. 15–16 from ground truth)
+        part[:, ed_true], part[:, ephi_true] = tracking_errors(
+            part[:, _C["true_x"]], part[:, _C["true_y"]], d_d, phi_d
+        )
+        data[:, done:end, :] = part.transpose(2, 0, 1)
+
     frame = 0
-    tx_blk = ty_blk = np.empty((n, 0))
+    t_blk = np.empty((0, 2, n))
     wall0 = time.perf_counter()
     with runner._sigint_flag() as stop, np.errstate(all="ignore"):
         k = 0
@@ -384,9 +486,9 @@ def _simulate(
             if j == 0:  # next block: target positions, refilled random-number buffers
                 steps = np.arange(k, min(k + block, n_steps), dtype=np.int64) * substeps
                 tw = steps * h  # ModelWorld.time = step count × physics_dt
-                tx_blk, ty_blk = np.empty((n, len(tw))), np.empty((n, len(tw)))
+                t_blk = np.empty((len(tw), 2, n))  # per step: (target x, target y)
                 for i, path in enumerate(paths):
-                    tx_blk[i], ty_blk[i] = path.positions(tw)
+                    t_blk[:, 0, i], t_blk[:, 1, i] = path.positions(tw)
                 for i in noisy_idx:
                     u = int(used[i])
                     if u:
@@ -395,16 +497,27 @@ def _simulate(
                 used[:] = 0
                 for i in drop_idx:
                     uniforms[i] = drop_rngs[i].random(frames_per_block)
+            if k - done == _STAGE:
+                flush(k)
+                done = k
             t = k / control_rate
-            row = data[k]
+            row = stage[k - done]
             row[_C["t"]] = t
+            x, y = pos
+            v, w, th = state
             row[_C["robot_x"]], row[_C["robot_y"]], row[_C["robot_theta"]] = x, y, th
             phi_r, phi_l = (v + rc * w) / r, (v - rc * w) / r
-            vm, wm = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+            vwm = row[_C["v"] : _C["omega"] + 1]  # (v, ω) measured, written straight into the row
+            vm, wm = vwm
+            np.multiply(r, phi_r + phi_l, out=vm)
+            vm *= 0.5
+            np.subtract(phi_r, phi_l, out=wm)
+            wm *= k_omega
             if k:  # Odometry.update(phi_r, phi_l, dt)
-                ov = r * (phi_r + phi_l) / 2.0
+                ov = vm  # r·(φr + φl)/2, the same number as r·(φr + φl)·0.5
                 dth = wm * dt
-                c_new, s_new = np.cos(oth + dth), np.sin(oth + dth)
+                oth_new = oth + dth
+                c_new, s_new = np.cos(oth_new), np.sin(oth_new)
                 radius = ov / wm
                 nx = ox + radius * (s_new - so)
                 ny = oy - radius * (c_new - co)
@@ -413,12 +526,19 @@ def _simulate(
                     half = oth + 0.5 * dth
                     nx = np.where(straight, ox + ov * dt * np.cos(half), nx)
                     ny = np.where(straight, oy + ov * dt * np.sin(half), ny)
-                ox, oy, oth = nx, ny, oth + dth
+                ox, oy, oth = nx, ny, oth_new
                 co, so = c_new, s_new
-            tx, ty = tx_blk[:, j], ty_blk[:, j]
-            c, s = np.cos(th), np.sin(th)
-            dx, dy = tx - x, ty - y
-            xr, yr = c * dx + s * dy, -s * dx + c * dy
+            target = t_blk[j]
+            row[_C["target_x"] : _C["target_y"] + 1] = target
+            c, s = trig[0]
+            np.cos(th, out=c)
+            np.sin(th, out=s)
+            dx, dy = target - pos
+            rot[0], rot[1] = c, s
+            np.negative(s, out=rot[2])
+            rel = rot[::2] * dx  # (c, −s)·dx
+            rel += rot[1::-1] * dy  # + (s, c)·dy: (c·dx + s·dy, −s·dx + c·dy)
+            xr, yr = rel
             if k % every == 0:
                 fj = frame % frames_per_block
                 # perception
@@ -431,9 +551,14 @@ def _simulate(
                     z = fb / disparity
                     u_col = negf * yr / xr + sig_u * n_u
                     ey_noisy = -u_col * z / focal
-                    est_x = np.where(noisy, np.where(seen, z, math.nan), xr)
-                    est_y = np.where(noisy, np.where(seen, ey_noisy, math.nan), yr)
-                    valid = np.where(noisy, seen, True)
+                    if all_noisy:
+                        est_x = np.where(seen, z, math.nan)
+                        est_y = np.where(seen, ey_noisy, math.nan)
+                        valid = seen
+                    else:
+                        est_x = np.where(noisy, np.where(seen, z, math.nan), xr)
+                        est_y = np.where(noisy, np.where(seen, ey_noisy, math.nan), yr)
+                        valid = np.where(noisy, seen, True)
                 else:
                     est_x, est_y, valid = xr, yr, np.ones(n, dtype=bool)
                 # timing faults: drops, then latency
@@ -459,28 +584,63 @@ def _simulate(
                 frame += 1
                 # the follower (TargetFollower.update)
                 fin = valid & np.isfinite(est_x) & np.isfinite(est_y)
-                hold = ~fin & (t - last_seen <= hold_time)
-                steer = fin | hold
-                last_seen = np.where(fin, t, last_seen)
-                hx = np.where(fin, ox + co * est_x - so * est_y, hx)
-                hy = np.where(fin, oy + so * est_x + co * est_y, hy)
-                hdx, hdy = hx - ox, hy - oy
-                sx = np.where(fin, est_x, co * hdx + so * hdy)
-                sy = np.where(fin, est_y, -so * hdx + co * hdy)
-                sd, sphi = tracking_errors(
-                    np.where(steer, sx, 1.0), np.where(steer, sy, 0.0), d_d, phi_d
-                )
-                nan_in = steer & (np.isnan(sd) | np.isnan(sphi))  # a state gone non-finite
-                failed |= nan_in
-                sd = np.where(steer & ~nan_in, sd, 0.0)
-                sphi = np.where(steer & ~nan_in, sphi, 0.0)
-                last_e_phi = np.where(steer, sphi, last_e_phi)
-                v_ref = np.where(steer, distance.lanes(sd), 0.0)
-                omega_ref = np.where(steer, angle.lanes(sphi), turn * search_rate)
-                e_d = np.where(steer, sd, math.nan)
-                e_phi = np.where(steer, sphi, math.nan)
-                mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
-                if fin.any():  # TargetFollower._remember
+                all_fin = bool(fin.all())
+                if all_fin:  # the general branch below with fin (so steer) true in every lane
+                    last_seen.fill(t)
+                    hx = ox + co * est_x - so * est_y
+                    hy = oy + so * est_x + co * est_y
+                    sd, sphi = tracking_errors(est_x, est_y, d_d, phi_d)
+                    nan_in = np.isnan(sd) | np.isnan(sphi)  # a state gone non-finite
+                    if nan_in.any():
+                        failed |= nan_in
+                        sd = np.where(nan_in, 0.0, sd)
+                        sphi = np.where(nan_in, 0.0, sphi)
+                    last_e_phi = sphi
+                    v_ref = distance._lanes_unchecked(sd)  # sd, sphi: no NaN
+                    omega_ref = angle._lanes_unchecked(sphi)
+                    e_d, e_phi, mode = sd, sphi, zeros
+                else:
+                    hold = ~fin & (t - last_seen <= hold_time)
+                    steer = fin | hold
+                    last_seen = np.where(fin, t, last_seen)
+                    hx = np.where(fin, ox + co * est_x - so * est_y, hx)
+                    hy = np.where(fin, oy + so * est_x + co * est_y, hy)
+                    hdx, hdy = hx - ox, hy - oy
+                    sx = np.where(fin, est_x, co * hdx + so * hdy)
+                    sy = np.where(fin, est_y, -so * hdx + co * hdy)
+                    sd, sphi = tracking_errors(
+                        np.where(steer, sx, 1.0), np.where(steer, sy, 0.0), d_d, phi_d
+                    )
+                    nan_in = steer & (np.isnan(sd) | np.isnan(sphi))  # a state gone non-finite
+                    failed |= nan_in
+                    sd = np.where(steer & ~nan_in, sd, 0.0)
+                    sphi = np.where(steer & ~nan_in, sphi, 0.0)
+                    last_e_phi = np.where(steer, sphi, last_e_phi)
+                    v_ref = np.where(steer, distance._lanes_unchecked(sd), 0.0)
+                    omega_ref = np.where(steer, angle._lanes_unchecked(sphi), turn * search_rate)
+                    e_d = np.where(steer, sd, math.nan)
+                    e_phi = np.where(steer, sphi, math.nan)
+                    mode = np.where(fin, 0.0, np.where(hold, 1.0, 2.0))
+                # TargetFollower._remember, for the lanes that saw the target. While every lane
+                # has seen it at every frame, all lanes' sighting rings hold the same times:
+                # one scalar head and tail serve them all.
+                if synced and not all_fin:
+                    head[:], tail[:], synced = head_s, tail_s, False
+                if synced:
+                    put = tail_s % cap
+                    hist_t[:, put], hist_x[:, put], hist_y[:, put] = t, hx, hy
+                    tail_s += 1
+                    old = t - 1.0
+                    while hist_t[0, head_s % cap] < old:
+                        head_s += 1
+                    first = head_s % cap
+                    x0, y0 = hist_x[:, first], hist_y[:, first]
+                    rx, ry = hx - ox, hy - oy
+                    cross = rx * (hy - y0) - ry * (hx - x0)
+                    moved = _beyond(hx - x0, hy - y0, 0.1)
+                    side = np.where(last_e_phi >= 0, -1.0, 1.0)
+                    turn = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
+                elif fin.any():
                     idx = np.flatnonzero(fin)
                     put = tail[idx] % cap
                     hist_t[idx, put], hist_x[idx, put], hist_y[idx, put] = t, hx[idx], hy[idx]
@@ -500,19 +660,33 @@ def _simulate(
                     side = np.where(last_e_phi[idx] >= 0, -1.0, 1.0)
                     turn[idx] = np.where(moved, np.where(cross > 0, 1.0, -1.0), side)
             # PD speed loop (SpeedController.__call__)
-            failed |= ~(np.isfinite(v_ref) & np.isfinite(omega_ref) & np.isfinite(vm)
-                        & np.isfinite(wm))  # fmt: skip
-            v_plus = vm + kappa_v * (v_ref - prev_v_ref)
-            w_plus = wm + kappa_w * (omega_ref - prev_w_ref)
-            prev_v_ref, prev_w_ref = v_ref, omega_ref
-            v_inf = v_ref + pcv * wm * wm
-            w_inf = omega_ref - pcw * wm * vm
-            v_dot = (v_inf - (v_inf - v_plus) * decay_v - vm) * inv_h
-            omega_dot = (w_inf - (w_inf - w_plus) * decay_w - wm) * inv_h
-            g1 = pm * v_dot - pmd * wm * wm
-            g2 = pinertia * omega_dot + pmd * wm * vm
-            tau_r = half_r * (g1 + g2 * inv_rc)
-            tau_l = half_r * (g1 - g2 * inv_rc)
+            ref = row[_C["v_ref"] : _C["omega_ref"] + 1]
+            ref[0], ref[1] = v_ref, omega_ref
+            failed |= ~np.isfinite(row[_C["v"] : _C["omega_ref"] + 1]).all(axis=0)
+            plus = ref - prev_ref  # (v_plus, ω_plus) = measured + κ·(ref − previous ref)
+            plus *= pd_kappa
+            plus += vwm
+            prev_ref[:] = ref
+            wv = row[_C["omega"] : _C["v"] - 1 : -1]  # (ω, v)
+            inf = pd_c * wm
+            inf *= wv
+            inf += ref  # (v_ref + pcv·ω·ω, ω_ref − pcw·ω·v)
+            dot = inf - plus
+            dot *= pd_decay
+            np.subtract(inf, dot, out=dot)
+            dot -= vwm
+            dot *= inv_h  # (v̇, ω̇)
+            g = pd_md * wm
+            g *= wv
+            dot *= pd_mass
+            g += dot  # (pm·v̇ − pmd·ω·ω, inertia·ω̇ + pmd·ω·v)
+            g1, g2 = g
+            g2 *= inv_rc
+            taus = row[_C["tau_r"] : _C["tau_l"] + 1]
+            tau_r, tau_l = taus
+            np.add(g1, g2, out=tau_r)
+            np.subtract(g1, g2, out=tau_l)
+            taus *= half_r
             if limited:
                 over = np.maximum(np.abs(tau_r), np.abs(tau_l)) > limit
                 if over.any():
@@ -520,49 +694,65 @@ def _simulate(
                     diff = np.maximum(-limit, np.minimum(limit, diff))
                     room = limit - np.abs(diff)
                     common = np.maximum(-room, np.minimum(room, common))
-                    tau_r = np.where(over, common + diff, tau_r)
-                    tau_l = np.where(over, common - diff, tau_l)
-            failed |= ~(np.isfinite(tau_r) & np.isfinite(tau_l))
-            row[_C["v"]], row[_C["omega"]] = vm, wm
-            row[_C["v_ref"]], row[_C["omega_ref"]] = v_ref, omega_ref
-            row[_C["tau_r"]], row[_C["tau_l"]] = tau_r, tau_l
-            row[_C["target_x"]], row[_C["target_y"]] = tx, ty
+                    new_r = np.where(over, common + diff, tau_r)
+                    new_l = np.where(over, common - diff, tau_l)
+                    tau_r[:], tau_l[:] = new_r, new_l
+            failed |= ~np.isfinite(taus).all(axis=0)
             row[_C["est_x"]], row[_C["est_y"]], row[_C["est_valid"]] = est_x, est_y, valid
             row[_C["e_d"]], row[_C["e_phi"]] = e_d, e_phi
-            row[_C["true_x"]], row[_C["true_y"]], row[_C["mode"]] = xr, yr, mode
+            row[_C["true_x"] : _C["true_y"] + 1] = rel
+            row[_C["mode"]] = mode
             # ModelWorld.apply_torques, then step(substeps): RK4 of eq. 4 and eq. 13
-            f_m = (tau_r + tau_l) / r * inv_m
-            moment_i = rc * (tau_r - tau_l) / r * inv_i
-            for _ in range(substeps):
-                c1, s1 = np.cos(th), np.sin(th)
-                a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-                v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
-                c2, s2 = np.cos(th2), np.sin(th2)
-                a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-                v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
-                c3, s3 = np.cos(th3), np.sin(th3)
-                a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-                v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
-                c4, s4 = np.cos(th4), np.sin(th4)
-                a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
-                x = x + h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
-                y = y + h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-                th = th + h6 * (w + 2.0 * (w2 + w3) + w4)
-                v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-                w = w + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            np.add(tau_r, tau_l, out=force[0])
+            np.subtract(tau_r, tau_l, out=force[1])
+            force *= force_k
+            force /= r
+            force *= force_inv  # ((τr + τl)/r·inv_m, rc·(τr − τl)/r·inv_i)
+            t1, t2, t3, t4 = trig
+            d1, d2, d3, d4 = slope
+            s2, s3, s4 = mid
+            for sub in range(substeps):
+                if sub:  # (the first substep's cos θ, sin θ are the step's, computed above)
+                    np.cos(state[2], out=t1[0])
+                    np.sin(state[2], out=t1[1])
+                derivative(state, d1)
+                np.multiply(h2, d1, out=s2)
+                np.add(state, s2, out=s2)  # v + h2·a1, ω + h2·b1, θ + h2·ω
+                np.cos(s2[2], out=t2[0])
+                np.sin(s2[2], out=t2[1])
+                derivative(s2, d2)
+                np.multiply(h2, d2, out=s3)
+                np.add(state, s3, out=s3)
+                np.cos(s3[2], out=t3[0])
+                np.sin(s3[2], out=t3[1])
+                derivative(s3, d3)
+                np.multiply(h, d3, out=s4)
+                np.add(state, s4, out=s4)
+                np.cos(s4[2], out=t4[0])
+                np.sin(s4[2], out=t4[1])
+                derivative(s4, d4)
+                # x, y += h6·(v·c1 + 2·(v2·c2 + v3·c3) + v4·c4)  (and sin for y)
+                np.multiply(t2, s2[0], out=acc2)
+                acc2 += t3 * s3[0]
+                acc2 *= 2.0
+                np.add(t1 * state[0], acc2, out=acc2)
+                acc2 += t4 * s4[0]
+                acc2 *= h6
+                pos += acc2
+                # v, ω, θ += h6·(d1 + 2·(d2 + d3) + d4)
+                np.add(d2, d3, out=acc3)
+                acc3 *= 2.0
+                np.add(d1, acc3, out=acc3)
+                acc3 += d4
+                acc3 *= h6
+                state += acc3
         else:
             k = n_steps
         interrupted = bool(stop)
     wall = time.perf_counter() - wall0
-    data = data[:k]
-    # the true errors (eq. 15–16 from ground truth), for all steps at once
-    rows = max(1, 65536 // n)  # in slices: big temporaries cost more in page faults than math
-    for s0 in range(0, len(data), rows):
-        part = data[s0 : s0 + rows]
-        part[:, _C["e_d_true"]], part[:, _C["e_phi_true"]] = tracking_errors(
-            part[:, _C["true_x"]], part[:, _C["true_y"]], d_d, phi_d
-        )
-    return _Outcome(data, failed, interrupted, wall)
+    if k > done:
+        flush(k)
+    return _Outcome(data[:, :k], failed, interrupted, wall)
 
 
 # ---------------------------------------------------------------- public API
@@ -632,7 +822,7 @@ def run_batch(
             instead of raising it (other runs still finish either way before it is raised).
         keep_data: False drops each result's trajectory array once its files and summary are
             written (``data`` is then an empty (0, columns) array), to bound memory.
-        max_lanes: lanes integrated at once (default: as many as fit ~1 GB of trajectory,
+        max_lanes: lanes integrated at once (default: as many as fit ~1.5 GB of trajectory,
             at most 1024).
 
     Returns the list of :class:`RunResult` (or exceptions), in the order of ``cfgs``.
@@ -661,22 +851,25 @@ def run_batch(
             for i in members:
                 results[i] = _single(cfgs[i], dirs[i], True)
             continue
+        passes = -(-len(members) // per_pass)
+        per_pass = -(-len(members) // passes)  # balanced passes
+        buf = np.empty((per_pass, n_steps, _NCOL))  # reused: lanes are copied out of it
         for s in range(0, len(members), per_pass):
             part = members[s : s + per_pass]
-            outcome = _simulate([cfgs[i] for i in part], distance, angle)
+            outcome = _simulate([cfgs[i] for i in part], distance, angle, buf[: len(part)])
             share = outcome.wall_time / len(part)
             every = cfgs[part[0]].rates.perception_every
             for lane, i in enumerate(part):
                 if outcome.failed[lane]:
                     results[i] = _single(cfgs[i], dirs[i], True)
                     continue
-                data = outcome.data[:, :, lane]  # a view; copied only if kept
+                data = outcome.data[lane]  # a contiguous view; copied only if kept
                 if keep_data:
-                    data = np.ascontiguousarray(data)
+                    data = data.copy()
                 summary = runner.summarize(
                     cfgs[i],
                     data,
-                    np.arange(0, len(data), every),
+                    slice(0, None, every),  # the rows of np.arange(0, len(data), every), uncopied
                     wall_time=share,
                     interrupted=outcome.interrupted,
                     collisions=None,
@@ -689,6 +882,7 @@ def run_batch(
                     result.data = np.empty((0, _NCOL))
                 results[i] = result
             del outcome
+        del buf
     for r in results:
         if isinstance(r, BaseException) and first_error is None:
             first_error = r
