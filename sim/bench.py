@@ -27,7 +27,7 @@ The figures:
     ``paper_circle``, model world, ideal perception: simulated seconds per wall second of the
     whole loop (no output files). Baseline: real time (1 s/s).
 ``batch_model_world``
-    512 noisy ``paper_circle`` runs of 60 s integrated together by :mod:`.batch` (results
+    512 noisy ``paper_circle`` runs of 30 s integrated together by :mod:`.batch` (results
     bit-identical to single runs): simulated robot-seconds per wall second, against single
     runs of the same configuration one after the other. Target ≥ 10⁴ robot-s/s.
 ``loop_overhead``
@@ -44,7 +44,7 @@ The figures:
     colour detector), in a child process pinned to one core with OpenCV single-threaded;
     baseline: the naive pipeline over the same files. Target ≥ 60 pairs/s.
 ``sweep_scaling``
-    The same small sweep (8 PyBullet runs of 40 s, ideal perception; ``--quick``: 4 of 15 s)
+    The same small sweep (6 PyBullet runs of 30 s, ideal perception; ``--quick``: 4 of 15 s)
     on the local pool with 2 workers against 1: wall time from the pool's start (worker
     start-up included) to the last result; the report, a fixed serial cost, is left out.
 ``memory_peak`` / ``memory_growth``
@@ -74,8 +74,8 @@ import numpy as np
 
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
-    "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 60.0,
-    "perception_pairs": 90, "offline_pairs": 60, "sweep_runs": 8, "sweep_duration": 40.0,
+    "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 30.0,
+    "perception_pairs": 90, "offline_pairs": 45, "sweep_runs": 6, "sweep_duration": 30.0,
     "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
@@ -216,9 +216,7 @@ def bench_batch(n_lanes: int, duration: float) -> Figure:
     from .config import load_scenario
     from .runner import run
 
-    robot_s, wall = min(
-        (batch_throughput(n_lanes, duration) for _ in range(2)), key=lambda rw: rw[1]
-    )
+    robot_s, wall = batch_throughput(n_lanes, duration)
     cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
     single_wall = min(run(cfg).summary["wall_time"] for _ in range(2))
     rate, single_rate = robot_s / wall, duration / single_wall
