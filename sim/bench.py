@@ -44,7 +44,7 @@ The figures:
     colour detector), in a child process pinned to one core with OpenCV single-threaded;
     baseline: the naive pipeline over the same files. Target ≥ 60 pairs/s.
 ``sweep_scaling``
-    The same small sweep (6 PyBullet runs of 30 s, ideal perception; ``--quick``: 4 of 15 s)
+    The same small sweep (8 PyBullet runs of 30 s, ideal perception; ``--quick``: 4 of 15 s)
     on the local pool with 2 workers against 1: wall time from the pool's start (worker
     start-up included) to the last result; the report, a fixed serial cost, is left out.
 ``memory_peak`` / ``memory_growth``
@@ -75,7 +75,7 @@ import numpy as np
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 30.0,
-    "perception_pairs": 90, "offline_pairs": 45, "sweep_runs": 6, "sweep_duration": 30.0,
+    "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 30.0,
     "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
