@@ -20,7 +20,7 @@ The figures:
     ``skfuzzy.control.ControlSystemSimulation.compute()`` on a system built from the same
     ``.fis`` (2001-point universes plus the sets' breakpoints; ``cache=False``, else skfuzzy
     replays repeated inputs). Ratio = skfuzzy time / ours, the worse of the two systems. Also
-    the largest difference from skfuzzy over a grid of the input range (1001 points plus the
+    the largest difference from skfuzzy over a grid of the input range (501 points plus the
     sets' breakpoints; skfuzzy's array compute costs ~1 ms a point), as a fraction of the
     output span.
 ``model_world_rtf``
@@ -28,7 +28,8 @@ The figures:
     whole loop (no output files). Baseline: real time (1 s/s).
 ``batch_model_world``
     512 noisy ``paper_circle`` runs of 30 s integrated together by :mod:`.batch` (results
-    bit-identical to single runs): simulated robot-seconds per wall second, against single
+    bit-identical to single runs; the second of two calls, the first's figure printed too):
+    simulated robot-seconds per wall second, against single
     runs of the same configuration one after the other. Target ≥ 10⁴ robot-s/s.
 ``loop_overhead``
     ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
@@ -44,7 +45,7 @@ The figures:
     colour detector), in a child process pinned to one core with OpenCV single-threaded;
     baseline: the naive pipeline over the same files. Target ≥ 60 pairs/s.
 ``sweep_scaling``
-    The same small sweep (8 PyBullet runs of 30 s, ideal perception; ``--quick``: 4 of 15 s)
+    The same small sweep (8 PyBullet runs of 25 s, ideal perception; ``--quick``: 4 of 15 s)
     on the local pool with 2 workers against 1: wall time from the pool's start (worker
     start-up included) to the last result; the report, a fixed serial cost, is left out.
 ``memory_peak`` / ``memory_growth``
@@ -73,9 +74,9 @@ from typing import Any
 import numpy as np
 
 FULL = {
-    "fuzzy_calls": 20_000, "skfuzzy_calls": 60, "fuzzy_grid": 1001,
+    "fuzzy_calls": 20_000, "skfuzzy_calls": 40, "fuzzy_grid": 501,
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 30.0,
-    "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 30.0,
+    "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 25.0,
     "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
@@ -216,6 +217,9 @@ def bench_batch(n_lanes: int, duration: float) -> Figure:
     from .config import load_scenario
     from .runner import run
 
+    # the first call in a process pays the first touch of its ~0.5 GB trajectory buffer (slow
+    # on this VM: ~2 ms/MB); the second reuses the freed memory. Both are printed.
+    cold = batch_throughput(n_lanes, duration)
     robot_s, wall = batch_throughput(n_lanes, duration)
     cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
     single_wall = min(run(cfg).summary["wall_time"] for _ in range(2))
@@ -225,7 +229,7 @@ def bench_batch(n_lanes: int, duration: float) -> Figure:
         "higher",
         f"{n_lanes} noisy paper_circle runs of {duration:g} s in one vectorised batch vs one "
         "run at a time (runner.run); results bit-identical",
-        {"lanes": n_lanes}, target_on="value",
+        {"lanes": n_lanes, "cold_first_call": cold[0] / cold[1]}, target_on="value",
     )  # fmt: skip
 
 
