@@ -29,8 +29,8 @@ The figures:
 ``batch_model_world``
     512 noisy ``paper_circle`` runs of 30 s integrated together by :mod:`.batch` (results
     bit-identical to single runs; the second of two calls, the first's figure printed too):
-    simulated robot-seconds per wall second, against single
-    runs of the same configuration one after the other. Target ≥ 10⁴ robot-s/s.
+    simulated robot-seconds per wall second, against single runs of the same configuration
+    one after the other. Target ≥ 10⁴ robot-s/s.
 ``loop_overhead``
     ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
     whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
