@@ -8,8 +8,6 @@ speed, and the box's placement from the camera and human positions.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from pathlib import Path
 
@@ -18,6 +16,7 @@ import pybullet as p
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from runs import run
 
 from stereotrack.control.robot import RobotParams
 from stereotrack.perception.detect import ColorDetector
@@ -37,16 +36,6 @@ from stereotrack.sim.sweep import load_spec, plan
 from stereotrack.sim.targets import CirclePath, PolylinePath, Sidestep
 
 P = RobotParams()
-
-
-def run(name, out, *args):
-    assert main(["run", name, "--out", str(out), "--no-plots", *map(str, args)]) == 0
-    with open(out / "trajectory.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    data = np.array(rows[1:], dtype=float)
-    return json.loads((out / "summary.json").read_text()), {
-        name: data[:, i] for i, name in enumerate(rows[0])
-    }
 
 
 def sets(**keys):

@@ -1,25 +1,11 @@
 """Closed loop on what the stereo pair sees (PyBullet world, stereo perception): the follow
 scenarios, and the search-and-reacquire behaviour when the person walks out of view."""
 
-import csv
-import json
-
 import numpy as np
 import pytest
-
-from stereotrack.sim.cli import main
+from runs import run
 
 pytestmark = pytest.mark.slow
-
-
-def run(name, out, *args):
-    assert main(["run", name, "--out", str(out), "--no-plots", *map(str, args)]) == 0
-    with open(out / "trajectory.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    data = np.array(rows[1:], dtype=float)
-    return json.loads((out / "summary.json").read_text()), {
-        name: data[:, i] for i, name in enumerate(rows[0])
-    }
 
 
 @pytest.mark.parametrize("name", ["follow_circle", "follow_rectangle"])
