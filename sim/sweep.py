@@ -528,14 +528,21 @@ def main_sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"sweep-{_slug(spec.path.stem)}"
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: must be >= 1, got {args.workers}")
-    outcome = run_sweep(
-        spec,
-        out,
-        executor=args.executor,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        progress=sys.stderr.isatty(),
-    )
+    # Ctrl-C stops the sweep after the runs in flight, also when this process was started with
+    # SIGINT ignored (a parent that ignores it, e.g. a test runner or a script's background
+    # job: Python then installs no KeyboardInterrupt handler), as `stereotrack run` does
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        outcome = run_sweep(
+            spec,
+            out,
+            executor=args.executor,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=sys.stderr.isatty(),
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
     failed = sum(r["status"] == "failed" for r in outcome.rows)
     print(
         f"{len(outcome.rows)} runs in {out}: {outcome.ran} ran, {outcome.skipped} already "

@@ -233,7 +233,12 @@ def test_ctrl_c_keeps_finished_runs_and_resume_finishes(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--workers", "1",
            "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # started with SIGINT ignored, as under some test runners and for a script's background
+    # jobs: the sweep must still stop on it (Python installs no KeyboardInterrupt handler then)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )  # fmt: skip
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
         if len(list(out.glob("*/summary.json"))) >= 2:
