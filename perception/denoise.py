@@ -33,6 +33,8 @@ import math
 import cv2
 import numpy as np
 
+from .stereo import to_gray
+
 MIN_NOISE = 3.0
 """[grey levels] estimated noise below which the pair is left as it is."""
 SIGMA_PER_BLUR = 22.0
@@ -70,8 +72,6 @@ def denoise_pair(
     """(left, right, σ_b): the pair smoothed by the σ_b its left image's noise calls for, or
     the inputs themselves (σ_b = 0). ``left_gray``: the left image in grey, if already at hand
     (the estimate is made on it)."""
-    from .stereo import to_gray
-
     gray = to_gray(left) if left_gray is None else left_gray
     sigma = blur_sigma(estimate_noise(gray))
     if sigma == 0.0:

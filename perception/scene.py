@@ -24,12 +24,6 @@ CROSSING_MARGIN = 1.0
 """[m] how far beyond its half width from the line of sight a crossing box enters and leaves."""
 
 
-def horizontal_fov(width: int, height: int, vfov: float) -> float:
-    """Horizontal field of view [rad] of a pinhole camera with square pixels:
-    f = (height/2)/tan(vfov/2), hfov = 2·atan((width/2)/f)."""
-    return 2.0 * math.atan(width / height * math.tan(0.5 * vfov))
-
-
 class FieldOfView:
     """The target is seen only within the camera's horizontal field of view.
 

@@ -73,6 +73,8 @@ from typing import Any
 
 import numpy as np
 
+from .metrics import finite_or_none
+
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 40, "fuzzy_grid": 501,
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 30.0,
@@ -113,17 +115,11 @@ class Figure:
         return x >= self.target if self.better == "higher" else x <= self.target
 
     def record(self) -> dict[str, Any]:
-        d = {k: _finite(getattr(self, k)) for k in ("value", "baseline", "ratio", "target")}
+        d = {k: getattr(self, k) for k in ("value", "baseline", "ratio", "target")}
         d.update(unit=self.unit, better=self.better, target_on=self.target_on, meets=self.meets,
                  what=self.what)  # fmt: skip
-        d.update({k: _finite(v) for k, v in self.extra.items()})
-        return d
-
-
-def _finite(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
+        d.update(self.extra)
+        return finite_or_none(d)  # JSON has no inf/NaN
 
 
 def _best(fn, repeats: int) -> float:

@@ -374,6 +374,7 @@ class PyBulletWorld:
         self.clutter = [self._build_clutter(b) for b in self._clutter_spec]
         crossing = self.scene.crossing
         self.crossing, self._schedule = None, None
+        self._crossing_parked = True  # created at PARKED
         if crossing.enabled:
             self._schedule = crossing.schedule()
             half = [0.5 * CROSSING_THICKNESS, 0.5 * crossing.width, 0.5 * crossing.height]
@@ -496,10 +497,13 @@ class PyBulletWorld:
         c = self.client
         s = self._schedule.offset(t)
         if s is None:
-            p.resetBasePositionAndOrientation(
-                self.crossing, PARKED, [0, 0, 0, 1], physicsClientId=c
-            )
+            if not self._crossing_parked:  # off stage: park it once, not every physics step
+                p.resetBasePositionAndOrientation(
+                    self.crossing, PARKED, [0, 0, 0, 1], physicsClientId=c
+                )
+                self._crossing_parked = True
             return
+        self._crossing_parked = False
         x, y, th = self.robot_pose()
         cx = x + self.camera.mount_forward * math.cos(th)
         cy = y + self.camera.mount_forward * math.sin(th)

@@ -19,9 +19,8 @@ class StereoPerception:
     pair is what ``last_frame`` holds (and what --dump-images records).
 
     Timing (for ``stereotrack bench``): ``perception_seconds`` accumulates the wall time of
-    the pipeline alone (``time.perf_counter``), ``noise_seconds`` that of the image noise, and
-    ``frames`` counts the calls; the world's ``render_seconds`` / ``render_calls`` hold the
-    rendering side. :meth:`timing` sums them up per frame.
+    the pipeline alone (``time.perf_counter``); the world's ``render_seconds`` /
+    ``render_calls`` hold the rendering side.
     """
 
     name = "stereo"
@@ -34,13 +33,10 @@ class StereoPerception:
         self.last_frame = None
         self.last_estimate: Estimate | None = None
         self.perception_seconds = 0.0
-        self.noise_seconds = 0.0
-        self.frames = 0
 
     def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
         """(x, y): the true target, unused — stereo sees for itself."""
         frame = self.world.render_stereo()
-        t0 = time.perf_counter()
         if self.image_noise is not None:  # recorders see what perception saw
             frame = replace(
                 frame,
@@ -48,22 +44,8 @@ class StereoPerception:
                     zip(("left", "right"), self.image_noise(frame.left, frame.right), strict=True)
                 ),
             )
-        t1 = time.perf_counter()
+        t0 = time.perf_counter()
         est = self.pipeline.process(frame.left, frame.right, frame.mask)
-        self.perception_seconds += time.perf_counter() - t1
-        self.noise_seconds += t1 - t0
-        self.frames += 1
+        self.perception_seconds += time.perf_counter() - t0
         self.last_frame, self.last_estimate = frame, est
         return est.x, est.y, est.valid
-
-    def timing(self) -> dict[str, float]:
-        """Per-frame means so far [ms]: ``perception_ms`` (the pipeline), ``noise_ms`` (image
-        noise), ``render_ms`` (the world's render_stereo, over all its calls), and ``frames``."""
-        n = max(self.frames, 1)
-        renders = max(getattr(self.world, "render_calls", 0), 1)
-        return {
-            "frames": self.frames,
-            "perception_ms": 1e3 * self.perception_seconds / n,
-            "noise_ms": 1e3 * self.noise_seconds / n,
-            "render_ms": 1e3 * getattr(self.world, "render_seconds", 0.0) / renders,
-        }

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import csv
+import functools
 import hashlib
 import io
 import itertools
@@ -224,13 +225,16 @@ def run_one(p: RunPlan) -> dict:
     return _finished(p, result.summary)
 
 
-def run_chunk(plans: list[RunPlan]) -> list[dict]:
-    """Run model-world plans together through :func:`.batch.run_batch` (one vectorised pass;
-    each run's folder gets exactly what run_one would write). Never raises: a lane that fails
-    is a ``failed`` row (error.txt in its folder), the others finish; if the batch engine
-    itself breaks, the plans run one by one."""
+def run_chunk(plans: list[RunPlan], batched: bool = True) -> list[dict]:
+    """Run plans together through :func:`.batch.run_batch` (one vectorised pass for those it
+    supports, :func:`runner.run` for the others; each run's folder gets exactly what run_one
+    would write), or one by one with ``batched=False``. Never raises: a run that fails is a
+    ``failed`` row (error.txt in its folder), the others finish; if the batch engine itself
+    breaks, the plans run one by one."""
     from . import batch
 
+    if not batched:
+        return [run_one(p) for p in plans]
     for p in plans:
         if p.folder.exists():
             shutil.rmtree(p.folder)  # partial files of an unfinished run
@@ -399,13 +403,6 @@ MAX_CHUNK = 256
 """Most runs in one batched task (a batch interrupted loses at most its runs in flight)."""
 
 
-def batch_ok(p: RunPlan) -> bool:
-    """Whether a plan can run in a batch (model world, see :func:`.batch.unsupported_reason`)."""
-    from . import batch
-
-    return batch.unsupported_reason(p.config) is None
-
-
 def tasks(todo: list[RunPlan], workers: int, *, batched: bool = True) -> list[list[RunPlan]]:
     """The units of work: plans that can share a batch (:func:`.batch.batch_key`) in chunks of
     at most :data:`MAX_CHUNK`, about one chunk per worker and group so that the workers stay
@@ -417,7 +414,7 @@ def tasks(todo: list[RunPlan], workers: int, *, batched: bool = True) -> list[li
     singles: list[list[RunPlan]] = []
     groups: dict[tuple, list[RunPlan]] = {}
     for p in todo:
-        if batch_ok(p):
+        if batch.unsupported_reason(p.config) is None:
             groups.setdefault(batch.batch_key(p.config), []).append(p)
         else:
             singles.append([p])
@@ -478,17 +475,14 @@ def run_sweep(
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
         pool = make_executor(executor, n, scheduler)
         try:
+            run = functools.partial(run_chunk, batched=batch)
             futures = {}
             for task in tasks(todo, n, batched=batch):
-                if not batch or (len(task) == 1 and not batch_ok(task[0])):
-                    fut = pool.submit(run_one, task[0], f"run-{task[0].folder.name}")
-                else:
-                    fut = pool.submit(run_chunk, task, f"batch-{task[0].folder.name}-{len(task)}")
-                futures[fut] = task
+                key = f"runs-{task[0].folder.name}-{len(task)}"
+                futures[pool.submit(run, task, key)] = task
             for fut in pool.as_completed(list(futures)):
                 try:
-                    got = fut.result()
-                    done = got if isinstance(got, list) else [got]
+                    done = fut.result()
                 except Exception as exc:  # the worker died (a crash in native code, OOM …)
                     message = " ".join(f"{type(exc).__name__}: {exc}".split())
                     done = [_row(p, "failed", message, None) for p in futures[fut]]
@@ -510,10 +504,10 @@ def run_sweep(
             if all(p.index in rows for p in task) or not fut.done() or fut.cancelled():
                 continue
             try:
-                got = fut.result()
+                done = fut.result()
             except Exception:  # runs lost to the interrupt: the next sweep re-runs them
                 continue
-            for row in got if isinstance(got, list) else [got]:
+            for row in done:
                 rows.setdefault(row["index"], row)
     all_rows = [rows[i] for i in sorted(rows)]
     write_results(results, spec, all_rows)
