@@ -36,6 +36,50 @@ from .stereo import DisparityMatcher, MatcherConfig, _ndimage, refine_disparity,
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
 
+RANGE_CUES = ("surface", "silhouette")
+"""Where the range comes from (:attr:`PipelineConfig.range_cue`)."""
+
+MIN_SILHOUETTE_ROWS = 10
+"""Fewest rows with both outline edges seen in both images for a silhouette disparity."""
+
+
+def _row_edges(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, first column, last column) of every row of ``mask`` with a pixel in it."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    sub = mask[rows]
+    first = np.argmax(sub, axis=1)
+    last = mask.shape[1] - 1 - np.argmax(sub[:, ::-1], axis=1)
+    return rows, first, last
+
+
+def silhouette_disparity(
+    left_mask: np.ndarray, right_mask: np.ndarray, border_margin: int = 2
+) -> tuple[float, int]:
+    """The disparity [px] of a target's outline, from its masks in a rectified pair, and the
+    number of rows it used.
+
+    In every row where both masks have pixels, the outline's left edge and its right edge are
+    each matched across the images (first column left − first column right, last − last); the
+    result is the mean over rows of the two edges' mean. Rows where an edge lies within
+    ``border_margin`` px of the image border (cut off by it) are left out. Edges are whole
+    pixels, and the mean over rows averages that quantisation out as the outline's edges
+    cross pixel columns. NaN (and the count) with fewer than :data:`MIN_SILHOUETTE_ROWS` rows.
+    """
+    if left_mask.shape != right_mask.shape or left_mask.ndim != 2:
+        raise ValueError(
+            f"right_mask: expected the shape of left_mask {left_mask.shape}, got {right_mask.shape}"
+        )
+    rows_l, first_l, last_l = _row_edges(left_mask)
+    rows_r, first_r, last_r = _row_edges(right_mask)
+    _, il, ir = np.intersect1d(rows_l, rows_r, assume_unique=True, return_indices=True)
+    lo, hi = border_margin, left_mask.shape[1] - 1 - border_margin
+    ok = (first_l[il] > lo) & (last_l[il] < hi) & (first_r[ir] > lo) & (last_r[ir] < hi)
+    n = int(np.count_nonzero(ok))
+    if n < MIN_SILHOUETTE_ROWS:
+        return math.nan, n
+    d = 0.5 * ((first_l[il] - first_r[ir]) + (last_l[il] - last_r[ir]))
+    return float(np.mean(d[ok])), n
+
 
 @dataclass(frozen=True)
 class PipelineConfig:
@@ -72,6 +116,26 @@ class PipelineConfig:
         denoise: estimate the image noise of each frame and, when there is some, smooth the
             pair before detection and matching (:mod:`.denoise`: heavy noise biases the range,
             smoothing removes most of it); clean images pass untouched.
+        range_cue: where the range comes from. ``"surface"``: the refined disparity of the
+            target's pixels (the visible surface), pushed ``body_offset`` further.
+            ``"silhouette"``: the disparity of the silhouette's edges
+            (:func:`silhouette_disparity`, the colour detector run on the right image too),
+            pushed ``silhouette_offset`` further; a frame where it cannot be measured, or where
+            it is more than ``silhouette_tolerance`` px from the median disparity of the
+            target's pixels (the right image's blob is something else, an occluder cuts the
+            outline), uses the surface cue. Needs the ``color`` detector (the others find the
+            target in the left image only) and uses the surface cue otherwise. Why: the
+            proxy's texture is coarse, low-contrast blocks, and under heavy image noise SGBM
+            loses their edges and fills the body in from its outline, so the surface
+            disparity drops (1–2 % at σ = 48–96 grey levels on static renders, up to 4 px on a
+            leg nearer than the rest) and the range comes out long, +3 to +5 cm in the loop.
+            The outline against the background stays sharp: its disparity moves by
+            −0.08 % / −0.27 % over the same frames, and the loop's range bias by < 0.2 cm.
+        silhouette_offset: metres from the silhouette's depth to the estimated centre. The
+            outline of a body seen from behind at an angle lies near its centre's depth (the
+            extreme corners of a rotated box are opposite corners); 0.015 m is what made the
+            range bias ≈ 0 on follow_circle (with 0.05 m it was +3.4 cm).
+        silhouette_tolerance: [px] see ``range_cue``.
     """
 
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
@@ -88,8 +152,15 @@ class PipelineConfig:
     refine_window: float = 1.0
     refine_max_pixels: int = 2000
     denoise: bool = True
+    range_cue: str = "surface"
+    silhouette_offset: float = 0.015
+    silhouette_tolerance: float = 4.0
 
     def __post_init__(self) -> None:
+        if self.range_cue not in RANGE_CUES:
+            raise ValueError(
+                f"range_cue: expected one of {', '.join(RANGE_CUES)}, got {self.range_cue!r}"
+            )
         if self.band < 0 or self.band % 16:
             raise ValueError(f"band: expected 0 or a positive multiple of 16, got {self.band!r}")
         if self.max_scale < 1 or self.max_scale & (self.max_scale - 1):
@@ -171,6 +242,7 @@ class StereoPipeline:
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
         self.last_blur = 0.0  # [px] the pre-smoothing the last frame got (0 = none)
+        self.last_range_cue = ""  # the range cue the last valid estimate used ('' = none)
 
     @property
     def predicted_disparity(self) -> float | None:
@@ -318,6 +390,8 @@ class StereoPipeline:
         oracle detector (ignored by the others)."""
         left = to_gray(left_rgb)
         self.last_blur = 0.0
+        self.last_range_cue = ""
+        d_silhouette = math.nan
         if self.cfg.denoise:
             left_rgb, right_rgb, self.last_blur = denoise_pair(left_rgb, right_rgb, left)
             if self.last_blur:
@@ -333,6 +407,12 @@ class StereoPipeline:
                 return Estimate(False, "not detected")
             disparity = self._match_target(left, right, det)
             self.last_disparity = disparity
+            if self.cfg.range_cue == "silhouette" and self.detector.name == "color":
+                right_det = self.detector.detect(right_rgb, None, None, None)
+                if right_det is not None:
+                    d_silhouette, _ = silhouette_disparity(
+                        det.mask, right_det.mask, self.cfg.border_margin
+                    )
         else:
             # the depth detector finds the target in the disparity: the full frame, full range
             disparity = self.matcher.compute(left, right)
@@ -341,21 +421,26 @@ class StereoPipeline:
             self.last_detection = det
             if det is None:
                 return Estimate(False, "not detected")
-        est = self._estimate(left, right, det, disparity)
+        est = self._estimate(left, right, det, disparity, d_silhouette)
         self._d_pred = est.disparity if est.valid else None
         return est
 
     def _estimate(
-        self, left: np.ndarray, right: np.ndarray, det: Detection, disparity: np.ndarray
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        det: Detection,
+        disparity: np.ndarray,
+        d_silhouette: float = math.nan,
     ) -> Estimate:
-        """The estimate from a detection and the disparity map over it."""
+        """The estimate from a detection and the disparity map over it (and the outline's
+        disparity, NaN when not measured: see ``range_cue``)."""
         cfg = self.cfg
-        h, w = left.shape
+        w = left.shape[1]
         x0, x1 = det.box[0], det.box[2]
         # per-pixel work only inside the mask's extent (the same pixels, in the same order)
         inner = _extent_slices(det, left.shape)
-        ey0, ex0 = inner[0].start, inner[1].start
-        ey1, ex1 = inner[0].stop - 1, inner[1].stop - 1
+        ey0 = inner[0].start
         disp = disparity[inner]
         usable = det.mask[inner] & np.isfinite(disp)
         n = int(np.count_nonzero(usable))
@@ -368,20 +453,13 @@ class StereoPipeline:
         d0 = float(np.median(disp[usable]))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
-        # sub-pixel refinement of one shift, on the pixels the single-shift model fits: those
-        # within refine_window of the median (a near person spans ±6 px of disparity, and a
-        # fit over all of it rarely converges)
-        near = np.zeros((h, w), bool)
-        near[inner] = usable
-        if cfg.refine_window > 0:
-            near[inner] &= np.abs(disp - d0) <= cfg.refine_window
-        # converged at steps < 1e-3 px (250× below sigma_d): with 1e-4 over half of the near
-        # fits crept for 10 steps and "failed" (measured on follow_circle frames); the range's
-        # σ comes from the error model, so the fit's own standard error is not computed
-        d, _ = refine_disparity(
-            left, right, near, d0, max_pixels=cfg.refine_max_pixels or None, tolerance=1e-3,
-            bounds=(ex0, ey0, ex1, ey1), standard_error=False,
-        )  # fmt: skip
+        offset = cfg.body_offset
+        if abs(d_silhouette - d0) <= cfg.silhouette_tolerance:  # False for NaN
+            d, offset = d_silhouette, cfg.silhouette_offset
+            self.last_range_cue = "silhouette"
+        else:
+            d = self._refine(left, right, inner, disp, usable, d0)
+            self.last_range_cue = "surface"
         z = self.f * self.baseline / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
@@ -401,6 +479,37 @@ class StereoPipeline:
         cx_, cy_ = self.to_robot(0.0, 0.0, 0.0)  # the camera's own footprint position
         dx, dy = sx - cx_, sy - cy_
         norm = math.hypot(dx, dy)
-        ex, ey = sx + cfg.body_offset * dx / norm, sy + cfg.body_offset * dy / norm
+        ex, ey = sx + offset * dx / norm, sy + offset * dy / norm
         sigma = float(self.error_model.depth_sigma(z))
         return Estimate(True, "", ex, ey, sx, sy, d, sigma, n, det.detector, det.box)
+
+    def _refine(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        inner: tuple[slice, slice],
+        disp: np.ndarray,
+        usable: np.ndarray,
+        d0: float,
+    ) -> float:
+        """The surface cue: one sub-pixel disparity [px] for the target's pixels ``usable``
+        (of the box ``inner``, whose disparities are ``disp``), from their median ``d0``."""
+        cfg = self.cfg
+        h, w = left.shape
+        ey0, ex0 = inner[0].start, inner[1].start
+        ey1, ex1 = inner[0].stop - 1, inner[1].stop - 1
+        # sub-pixel refinement of one shift, on the pixels the single-shift model fits: those
+        # within refine_window of the median (a near person spans ±6 px of disparity, and a
+        # fit over all of it rarely converges)
+        near = np.zeros((h, w), bool)
+        near[inner] = usable
+        if cfg.refine_window > 0:
+            near[inner] &= np.abs(disp - d0) <= cfg.refine_window
+        # converged at steps < 1e-3 px (250× below sigma_d): with 1e-4 over half of the near
+        # fits crept for 10 steps and "failed" (measured on follow_circle frames); the range's
+        # σ comes from the error model, so the fit's own standard error is not computed
+        d, _ = refine_disparity(
+            left, right, near, d0, max_pixels=cfg.refine_max_pixels or None, tolerance=1e-3,
+            bounds=(ex0, ey0, ex1, ey1), standard_error=False,
+        )  # fmt: skip
+        return d

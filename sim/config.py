@@ -288,7 +288,9 @@ class StereoConfig(_Section):
     ``band``, ``match_disparity``, ``max_scale``, ``refine_window``, ``refine_max_pixels``: the
     band search and refinement of perception.pipeline.PipelineConfig; ``band = 0`` with
     ``refine_window = 0`` and ``refine_max_pixels = 0`` is the pre-band (full-range) pipeline.
-    ``denoise``: noise-adaptive pre-smoothing (perception.denoise; clean images untouched)."""
+    ``denoise``: noise-adaptive pre-smoothing (perception.denoise; clean images untouched).
+    ``range_cue``, ``silhouette_offset``, ``silhouette_tolerance``: the range from the visible
+    surface's disparity or from the silhouette's edges (PipelineConfig explains when each)."""
 
     detector: Literal["color", "depth", "oracle"] = "color"
     min_pixels: int = Field(150, ge=1)
@@ -302,6 +304,9 @@ class StereoConfig(_Section):
     refine_window: float = Field(1.0, ge=0)
     refine_max_pixels: int = Field(2000, ge=0)
     denoise: bool = True
+    range_cue: Literal["surface", "silhouette"] = "surface"
+    silhouette_offset: float = Field(0.015, ge=0, le=1.0)
+    silhouette_tolerance: float = Field(4.0, gt=0)
     matcher: MatcherSection = MatcherSection()
 
     def pipeline(self, sigma_d: float):

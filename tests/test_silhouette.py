@@ -1,0 +1,99 @@
+"""The silhouette range cue (perception/pipeline.py, ``range_cue = "silhouette"``): the edge
+disparity against masks shifted by a known amount, its guards, and on rendered frames that
+heavy image noise moves it far less than the surface cue."""
+
+import math
+
+import numpy as np
+import pytest
+
+from stereotrack.perception.noise import NoiseStages
+from stereotrack.perception.pipeline import (
+    MIN_SILHOUETTE_ROWS,
+    PipelineConfig,
+    StereoPipeline,
+    silhouette_disparity,
+)
+
+
+def ellipse_mask(h=120, w=200, cx=100.0, cy=60.0, a=30.0, b=50.0):
+    y, x = np.mgrid[0:h, 0:w]
+    return ((x - cx) / a) ** 2 + ((y - cy) / b) ** 2 <= 1.0
+
+
+@pytest.mark.parametrize("shift", [0.0, 3.0, 7.5, 12.25])
+def test_shifted_outline_gives_its_shift(shift):
+    """The right mask is the left one moved left by ``shift`` px: the outline's disparity is
+    the shift (sub-pixel shifts come out of the mean over rows to within 0.05 px)."""
+    left = ellipse_mask(cx=100.0)
+    right = ellipse_mask(cx=100.0 - shift)
+    d, n = silhouette_disparity(left, right)
+    assert n == np.count_nonzero(left.any(axis=1) & right.any(axis=1))
+    assert d == pytest.approx(shift, abs=0.05)
+
+
+def test_rows_cut_by_the_border_are_left_out():
+    left = ellipse_mask(cx=25.0)  # its left edge reaches column 0 in the middle rows
+    right = ellipse_mask(cx=20.0)
+    d, n = silhouette_disparity(left, right, border_margin=2)
+    assert n < np.count_nonzero(left.any(axis=1))
+    assert d == pytest.approx(5.0, abs=0.05)
+
+
+def test_too_few_rows_is_nan_and_shapes_must_match():
+    left = np.zeros((50, 60), bool)
+    left[10 : 10 + MIN_SILHOUETTE_ROWS - 1, 20:30] = True
+    d, n = silhouette_disparity(left, left)
+    assert math.isnan(d) and n == MIN_SILHOUETTE_ROWS - 1
+    with pytest.raises(ValueError, match="right_mask"):
+        silhouette_disparity(left, left[:, :-1])
+
+
+def test_unknown_range_cue_is_rejected():
+    with pytest.raises(ValueError, match="range_cue"):
+        PipelineConfig(range_cue="centroid")
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    """The person 1.6 m ahead, turned 20° from facing away (seen from behind at an angle, as
+    when following): the case where noise biased the surface cue most."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_perception_accuracy import standing
+
+    from stereotrack.control.robot import RobotParams
+    from stereotrack.sim.pybullet_world import PyBulletWorld
+
+    world = PyBulletWorld(RobotParams(), standing(1.6, 0.0, math.radians(20)), (0, 0, 0))
+    frame, rig = world.render_stereo(), world.rig
+    world.close()
+    return frame, rig
+
+
+def test_noise_moves_the_silhouette_cue_far_less_than_the_surface_cue(rendered):
+    """σ = 48 and 96 grey levels per channel, 6 seeds each: the mean range change against the
+    clean frame (measured: surface +5.6 / +7.4 cm, silhouette +0.9 / +0.6 cm). The silhouette
+    cue is used on every frame (the right image's blob is the person)."""
+    frame, rig = rendered
+    shift = {}
+    for cue in ("surface", "silhouette"):
+        pipe = StereoPipeline(
+            rig.K, rig.baseline, rig.mount_pose_robot(0.0), PipelineConfig(range_cue=cue)
+        )
+        clean = pipe.process(frame.left, frame.right)
+        assert clean.valid and pipe.last_range_cue == cue
+        for sigma in (48.0, 96.0):
+            e = []
+            for seed in range(6):
+                noise, _ = NoiseStages(image_sigma=sigma).build(np.random.default_rng(seed))
+                est = pipe.process(*noise(frame.left, frame.right))
+                assert est.valid and pipe.last_range_cue == cue
+                e.append(est.range - clean.range)
+            shift[cue, sigma] = float(np.mean(e))
+    print("\n" + ", ".join(f"{c} σ{s:g}: {v:+.4f} m" for (c, s), v in shift.items()))
+    for sigma in (48.0, 96.0):
+        assert shift["surface", sigma] > 0.02  # the bias the cue exists for
+        assert abs(shift["silhouette", sigma]) < 0.25 * shift["surface", sigma]
