@@ -130,11 +130,14 @@ class PipelineConfig:
             disparity drops (1–2 % at σ = 48–96 grey levels on static renders, up to 4 px on a
             leg nearer than the rest) and the range comes out long, +3 to +5 cm in the loop.
             The outline against the background stays sharp: its disparity moves by
-            −0.08 % / −0.27 % over the same frames, and the loop's range bias by < 0.2 cm.
+            −0.08 % / −0.27 % over the same frames, and the loop's range bias by ≈ 0.6 cm
+            (follow_circle, 15 s: −0.5 / −0.0 / +0.1 cm at σ = 0 / 48 / 96, against
+            −1.0 / +2.1 / +3.7 cm with the surface cue).
         silhouette_offset: metres from the silhouette's depth to the estimated centre. The
             outline of a body seen from behind at an angle lies near its centre's depth (the
-            extreme corners of a rotated box are opposite corners); 0.015 m is what made the
-            range bias ≈ 0 on follow_circle (with 0.05 m it was +3.4 cm).
+            extreme corners of a rotated box are opposite corners; seen exactly from behind,
+            the box's outline is its back face, ~10 cm nearer); 0.015 m made the range bias
+            −0.5 cm on follow_circle (15 s; with 0.05 m it was +3.4 cm).
         silhouette_tolerance: [px] see ``range_cue``.
     """
 
@@ -242,7 +245,7 @@ class StereoPipeline:
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
         self.last_blur = 0.0  # [px] the pre-smoothing the last frame got (0 = none)
-        self.last_range_cue = ""  # the range cue the last valid estimate used ('' = none)
+        self.last_range_cue = ""  # the last frame's range cue ('' = none chosen)
 
     @property
     def predicted_disparity(self) -> float | None:
