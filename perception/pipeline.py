@@ -116,29 +116,39 @@ class PipelineConfig:
         denoise: estimate the image noise of each frame and, when there is some, smooth the
             pair before detection and matching (:mod:`.denoise`: heavy noise biases the range,
             smoothing removes most of it); clean images pass untouched.
-        range_cue: where the range comes from. ``"surface"``: the refined disparity of the
-            target's pixels (the visible surface), pushed ``body_offset`` further.
-            ``"silhouette"``: the disparity of the silhouette's edges
-            (:func:`silhouette_disparity`, the colour detector run on the right image too),
-            pushed ``silhouette_offset`` further; a frame where it cannot be measured, or where
-            it is more than ``silhouette_tolerance`` px from the median disparity of the
-            target's pixels (the right image's blob is something else, an occluder cuts the
-            outline), uses the surface cue. Needs the ``color`` detector (the others find the
-            target in the left image only) and uses the surface cue otherwise. Why: the
-            proxy's texture is coarse, low-contrast blocks, and under heavy image noise SGBM
-            loses their edges and fills the body in from its outline, so the surface
-            disparity drops (1–2 % at σ = 48–96 grey levels on static renders, up to 4 px on a
-            leg nearer than the rest) and the range comes out long, +3 to +5 cm in the loop.
-            The outline against the background stays sharp: its disparity moves by
-            −0.08 % / −0.27 % over the same frames, and the loop's range bias by ≈ 0.6 cm
-            (follow_circle, 15 s: −0.5 / −0.0 / +0.1 cm at σ = 0 / 48 / 96, against
-            −1.0 / +2.1 / +3.7 cm with the surface cue).
-        silhouette_offset: metres from the silhouette's depth to the estimated centre. The
+        range_cue: where the range comes from. ``"surface"`` (default): the refined disparity
+            of the target's pixels (the visible surface), pushed ``body_offset`` further.
+            ``"silhouette"`` (experimental): the disparity of the outline's edges
+            (:func:`silhouette_disparity`; the colour detector also runs on the right image),
+            pushed ``silhouette_offset`` further. A frame where it cannot be measured, or where
+            its depth is more than ``silhouette_tolerance`` metres from that of the median
+            disparity of the target's pixels (the right image's blob is something else, an
+            occluder cuts the outline), uses the surface cue; so does every frame with a
+            detector other than ``color`` (they find the target in the left image only).
+
+            Why it exists: the proxy's texture is coarse, low-contrast blocks. Under heavy
+            image noise SGBM loses their edges and fills the body in from its outline, so the
+            surface disparity drops (1–2 % at σ = 48–96 grey levels on static renders, up to
+            4 px on a leg nearer than the rest) and the range comes out long. The outline
+            against the background stays sharp: on the same frames its disparity moves by
+            −0.08 % / −0.27 %. On follow_circle (30 s, 3 seeds) the range bias is +0.2 / +0.6 /
+            +0.2 cm at σ = 0 / 48 / 96 and the range RMSE 0.011 / 0.019 / 0.035 m, against
+            −1.0 / +2.1 / +3.7 cm and 0.042 / 0.053 / 0.081 m for the surface cue (15 s).
+
+            Why it is not the default: the proxy's torso is a box, and the outline of a box
+            seen *exactly* from behind (or the front) is its back (front) face, not a pair of
+            opposite corners near the centre's depth, so the range comes out ~10 cm short
+            there. follow_rectangle, whose straight legs are walked straight ahead of the
+            robot, has a range bias of −4.8 cm and RMSE 0.066 m with it against −2.8 cm and
+            0.054 m with the surface cue (30 s, clean). A rounded torso would remove this.
+        silhouette_offset: metres from the outline's depth to the estimated centre. The
             outline of a body seen from behind at an angle lies near its centre's depth (the
-            extreme corners of a rotated box are opposite corners; seen exactly from behind,
-            the box's outline is its back face, ~10 cm nearer); 0.015 m made the range bias
-            −0.5 cm on follow_circle (15 s; with 0.05 m it was +3.4 cm).
-        silhouette_tolerance: [px] see ``range_cue``.
+            extreme corners of a rotated box are opposite corners); 0.015 m made the range
+            bias ≈ 0 on follow_circle (with 0.05 m it was +3.4 cm).
+        silhouette_tolerance: [m] see ``range_cue``. 0.4 m: the outline lies up to 0.32 m
+            behind the median of the visible surface on follow_circle frames (0.21 m at the
+            99th percentile: the body's depth plus a swinging leg), and a wrong blob or a cut
+            outline is off by more.
     """
 
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
@@ -157,7 +167,7 @@ class PipelineConfig:
     denoise: bool = True
     range_cue: str = "surface"
     silhouette_offset: float = 0.015
-    silhouette_tolerance: float = 4.0
+    silhouette_tolerance: float = 0.4
 
     def __post_init__(self) -> None:
         if self.range_cue not in RANGE_CUES:
@@ -457,7 +467,13 @@ class StereoPipeline:
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
         offset = cfg.body_offset
-        if abs(d_silhouette - d0) <= cfg.silhouette_tolerance:  # False for NaN
+        fb = self.f * self.baseline
+        # in depth, not disparity: how far the outline lies behind the visible surface is a
+        # body length, and a noise-biased surface median must not change which frames pass
+        if self._d_min <= d_silhouette <= self._d_max and d_silhouette + self.doffs > 0 and (
+            abs(fb / (d_silhouette + self.doffs) - fb / (d0 + self.doffs))
+            <= cfg.silhouette_tolerance
+        ):  # fmt: skip
             d, offset = d_silhouette, cfg.silhouette_offset
             self.last_range_cue = "silhouette"
         else:

@@ -306,7 +306,7 @@ class StereoConfig(_Section):
     denoise: bool = True
     range_cue: Literal["surface", "silhouette"] = "surface"
     silhouette_offset: float = Field(0.015, ge=0, le=1.0)
-    silhouette_tolerance: float = Field(4.0, gt=0)
+    silhouette_tolerance: float = Field(0.4, gt=0, description="[m]")
     matcher: MatcherSection = MatcherSection()
 
     def pipeline(self, sigma_d: float):

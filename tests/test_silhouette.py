@@ -97,3 +97,41 @@ def test_noise_moves_the_silhouette_cue_far_less_than_the_surface_cue(rendered):
     for sigma in (48.0, 96.0):
         assert shift["surface", sigma] > 0.02  # the bias the cue exists for
         assert abs(shift["silhouette", sigma]) < 0.25 * shift["surface", sigma]
+
+
+def test_an_implausible_outline_falls_back_to_the_surface_cue(rendered, monkeypatch):
+    """An outline whose depth is more than ``silhouette_tolerance`` from the surface's (the
+    right image's blob is something else) is not used: the estimate is the surface cue's,
+    exactly. Within the tolerance it is used, and the range follows it."""
+    import stereotrack.perception.pipeline as pipeline
+
+    frame, rig = rendered
+    args = (rig.K, rig.baseline, rig.mount_pose_robot(0.0))
+    surface = StereoPipeline(*args, PipelineConfig(range_cue="surface"))
+    ref = surface.process(frame.left, frame.right)
+    fb = rig.K[0, 0] * rig.baseline
+    for dz, used in ((0.3, "silhouette"), (0.5, "surface"), (-0.5, "surface")):
+        d_fake = fb / (fb / ref.disparity + dz)
+        monkeypatch.setattr(pipeline, "silhouette_disparity", lambda *a, d=d_fake, **k: (d, 50))
+        pipe = StereoPipeline(*args, PipelineConfig(range_cue="silhouette"))
+        est = pipe.process(frame.left, frame.right)
+        assert pipe.last_range_cue == used
+        if used == "surface":
+            assert est == ref
+        else:  # the same ray, scaled by the depth ratio (seen from the camera)
+            assert est.disparity == d_fake
+            cx, cy = pipe.to_robot(0.0, 0.0, 0.0)
+            seen = math.hypot(est.surface_x - cx, est.surface_y - cy)
+            ref_seen = math.hypot(ref.surface_x - cx, ref.surface_y - cy)
+            assert seen / ref_seen == pytest.approx(ref.disparity / d_fake, rel=1e-9)
+            assert est.bearing == pytest.approx(ref.bearing, abs=0.02)
+
+
+def test_no_outline_in_the_right_image_uses_the_surface_cue(rendered):
+    frame, rig = rendered
+    args = (rig.K, rig.baseline, rig.mount_pose_robot(0.0))
+    right = frame.right.copy()
+    right[:, :, 0] = right[:, :, 1]  # no red channel above green: nothing of the person's hue
+    ref = StereoPipeline(*args, PipelineConfig(range_cue="surface")).process(frame.left, right)
+    pipe = StereoPipeline(*args, PipelineConfig(range_cue="silhouette"))
+    assert pipe.process(frame.left, right) == ref and pipe.last_range_cue == "surface"
