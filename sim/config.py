@@ -335,12 +335,15 @@ class HumanConfig(_Section):
     """The human proxy of the PyBullet world (the model world's human is a point).
 
     Sizes [m]. ``collide = false`` makes it visual only, so a robot told to reach d_d = 0 can
-    drive through it (the paper's cases). ``gait`` swings its legs as it walks.
+    drive through it (the paper's cases). ``gait`` swings its legs as it walks. ``shape``:
+    ``box`` (a box torso and box legs) or ``round`` (an elliptic-cylinder torso of the same
+    width and depth, cylinder legs).
     """
 
     height: float = Field(1.7, ge=0.5, le=2.5)
     width: float = Field(0.45, ge=0.1, le=1.5)
     depth: float = Field(0.25, ge=0.05, le=1.0)
+    shape: Literal["box", "round"] = "box"
     collide: bool = True
     gait: bool = True
 

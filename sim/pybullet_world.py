@@ -35,9 +35,13 @@ The human proxy
 ---------------
 A static (kinematic) multibody moved along the scenario's path every physics step and facing
 its walking direction: a torso box (``scene.human.width`` × ``depth``), a head and two legs
-that swing with the distance walked (``gait``). All of it is covered in a fine, high-contrast
-texture of saturated orange (hue ≈ 15°, value 0.35–1) — block matching needs texture, and the
-colour stands out from the grey floor for a colour detector. Mass 0 means the robot cannot push
+that swing with the distance walked (``gait``); with ``scene.human.shape = "round"`` the torso
+is an elliptic cylinder of the same width and depth and the legs are cylinders (a box seen
+exactly from behind shows its back face as its outline, a rounded body its widest section,
+at the centre's depth: see perception.pipeline's ``range_cue``). All of it is covered in a
+fine, high-contrast texture of saturated orange (hue ≈ 15°, value 0.35–1) — block matching
+needs texture, and the colour stands out from the grey floor for a colour detector. Mass 0
+means the robot cannot push
 it; ``collide = false`` makes it visual only. Robot–human contacts are counted once per new
 contact (checked every control step).
 """
@@ -220,6 +224,40 @@ def robot_urdf(robot: RobotParams, camera: CameraConfig | None = None) -> str:
   </link>{wheel("wheel_right", -rc)}{wheel("wheel_left", rc)}{caster("caster_front", CASTER_X, caster_z)}{caster("caster_rear", -CASTER_X, caster_z + REAR_CASTER_CLEARANCE)}
 </robot>
 """  # noqa: E501
+
+
+def elliptic_cylinder(
+    a: float, b: float, height: float, n: int = 32
+) -> tuple[list, list, list, list]:
+    """A closed elliptic cylinder mesh for ``createVisualShape(GEOM_MESH, …)``: semi-axes ``a``
+    along x and ``b`` along y, z in [−height/2, height/2]; (vertices, triangle indices, uvs,
+    normals). The side's u runs once round the ellipse and v up it, so the texture wraps it."""
+    verts, uvs, normals, idx = [], [], [], []
+    for k in range(n + 1):
+        t = 2.0 * math.pi * k / n
+        nx, ny = b * math.cos(t), a * math.sin(t)
+        norm = math.hypot(nx, ny)
+        for z, v in ((-0.5 * height, 0.0), (0.5 * height, 1.0)):
+            verts.append([a * math.cos(t), b * math.sin(t), z])
+            uvs.append([k / n, v])
+            normals.append([nx / norm, ny / norm, 0.0])
+    for k in range(n):
+        i0, i1, i2, i3 = 2 * k, 2 * k + 1, 2 * k + 2, 2 * k + 3
+        idx += [i0, i2, i1, i1, i2, i3]
+    for z, up in ((-0.5 * height, False), (0.5 * height, True)):  # the two caps, as fans
+        centre = len(verts)
+        verts.append([0.0, 0.0, z])
+        uvs.append([0.5, 0.5])
+        normals.append([0.0, 0.0, 1.0 if up else -1.0])
+        for k in range(n + 1):
+            t = 2.0 * math.pi * k / n
+            verts.append([a * math.cos(t), b * math.sin(t), z])
+            uvs.append([0.5 + 0.5 * math.cos(t), 0.5 + 0.5 * math.sin(t)])
+            normals.append([0.0, 0.0, 1.0 if up else -1.0])
+        for k in range(n):
+            j, j1 = centre + 1 + k, centre + 2 + k
+            idx += [centre, j, j1] if up else [centre, j1, j]
+    return verts, idx, uvs, normals
 
 
 def _texture(path: Path, size: int, hsv_fn) -> Path:
@@ -411,13 +449,44 @@ class PyBulletWorld:
             )
             return vis, col
 
-        torso_vis, torso_col = shape(
-            p.GEOM_BOX,
-            (0, 0, leg_len + 0.5 * torso_h),
-            halfExtents=[0.5 * h.depth, 0.5 * h.width, 0.5 * torso_h],
-        )
-        leg_half = [0.5 * 0.6 * h.depth, 0.5 * leg_w, 0.5 * leg_len]
-        legs = [shape(p.GEOM_BOX, (0, 0, -0.5 * leg_len), halfExtents=leg_half) for _ in range(2)]
+        torso_at = (0, 0, leg_len + 0.5 * torso_h)
+        if h.shape == "round":  # an elliptic-cylinder torso (mesh) and cylinder legs
+            verts, idx, uvs, normals = elliptic_cylinder(0.5 * h.depth, 0.5 * h.width, torso_h)
+            torso_vis = p.createVisualShape(
+                p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
+                visualFramePosition=torso_at, physicsClientId=c,
+            )  # fmt: skip
+            torso_col = -1
+            if h.collide:
+                torso_col = p.createCollisionShape(
+                    p.GEOM_MESH, vertices=verts, collisionFramePosition=torso_at,
+                    physicsClientId=c,
+                )  # fmt: skip
+            r_leg = 0.5 * min(leg_w, 0.6 * h.depth)
+
+            def leg() -> tuple[int, int]:
+                at = (0, 0, -0.5 * leg_len)
+                vis = p.createVisualShape(
+                    p.GEOM_CYLINDER, radius=r_leg, length=leg_len, visualFramePosition=at,
+                    physicsClientId=c,
+                )  # fmt: skip
+                if not h.collide:
+                    return vis, -1
+                col = p.createCollisionShape(
+                    p.GEOM_CYLINDER, radius=r_leg, height=leg_len, collisionFramePosition=at,
+                    physicsClientId=c,
+                )  # fmt: skip
+                return vis, col
+
+            legs = [leg(), leg()]
+        else:
+            torso_vis, torso_col = shape(
+                p.GEOM_BOX, torso_at, halfExtents=[0.5 * h.depth, 0.5 * h.width, 0.5 * torso_h]
+            )
+            leg_half = [0.5 * 0.6 * h.depth, 0.5 * leg_w, 0.5 * leg_len]
+            legs = [
+                shape(p.GEOM_BOX, (0, 0, -0.5 * leg_len), halfExtents=leg_half) for _ in range(2)
+            ]
         head = shape(p.GEOM_SPHERE, (0, 0, 0), radius=head_r)
         link_vis = [legs[0][0], legs[1][0], head[0]]
         link_col = [legs[0][1], legs[1][1], head[1]]

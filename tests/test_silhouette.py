@@ -135,3 +135,45 @@ def test_no_outline_in_the_right_image_uses_the_surface_cue(rendered):
     ref = StereoPipeline(*args, PipelineConfig(range_cue="surface")).process(frame.left, right)
     pipe = StereoPipeline(*args, PipelineConfig(range_cue="silhouette"))
     assert pipe.process(frame.left, right) == ref and pipe.last_range_cue == "surface"
+
+
+def test_a_round_torso_makes_the_outline_independent_of_the_facing():
+    """The person 1.1 and 1.6 m ahead, facing away, turned 20° and 40°, and facing the robot.
+    A box torso seen exactly from behind or the front shows its back or front face as its
+    outline, ~10 cm nearer than the outline of the turned box (measured spread of the range
+    error over these 8 views: 0.106 m); the round torso's widest section is at its centre's
+    depth in every view (0.015 m). The surface cue works on both (|error| ≤ 3 cm)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_perception_accuracy import standing
+
+    from stereotrack.control.robot import RobotParams
+    from stereotrack.sim.config import SceneConfig
+    from stereotrack.sim.pybullet_world import PyBulletWorld
+
+    spread = {}
+    for shape in ("box", "round"):
+        scene = SceneConfig.model_validate({"human": {"shape": shape}})
+        errors = {"surface": [], "silhouette": []}
+        for rng in (1.1, 1.6):
+            for face in (0, 20, 40, 180):
+                target = standing(rng, 0.0, math.radians(face))
+                world = PyBulletWorld(RobotParams(), target, (0, 0, 0), scene=scene)
+                frame, rig = world.render_stereo(), world.rig
+                world.close()
+                for cue in errors:
+                    pipe = StereoPipeline(
+                        rig.K,
+                        rig.baseline,
+                        rig.mount_pose_robot(0.0),
+                        PipelineConfig(range_cue=cue),
+                    )
+                    est = pipe.process(frame.left, frame.right)
+                    assert est.valid and pipe.last_range_cue == cue
+                    errors[cue].append(est.range - rng)
+        assert max(abs(e) for e in errors["surface"]) <= 0.03
+        spread[shape] = max(errors["silhouette"]) - min(errors["silhouette"])
+    assert spread["box"] > 0.08
+    assert spread["round"] < 0.03
