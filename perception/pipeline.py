@@ -144,7 +144,9 @@ class PipelineConfig:
         silhouette_offset: metres from the outline's depth to the estimated centre. The
             outline of a body seen from behind at an angle lies near its centre's depth (the
             extreme corners of a rotated box are opposite corners); 0.015 m made the range
-            bias ≈ 0 on follow_circle (with 0.05 m it was +3.4 cm).
+            bias ≈ 0 on follow_circle with the box torso (with 0.05 m it was +3.4 cm). With
+            ``scene.human.shape = "round"`` it came out −2.0 cm (follow_circle, 30 s), so
+            ≈ 0.035 m would centre it there.
         silhouette_tolerance: [m] see ``range_cue``. 0.4 m: the outline lies up to 0.32 m
             behind the median of the visible surface on follow_circle frames (0.21 m at the
             99th percentile: the body's depth plus a swinging leg), and a wrong blob or a cut
