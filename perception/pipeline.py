@@ -4,16 +4,21 @@ disparity (:mod:`.stereo`, optionally only around the predicted target) → dete
 (:mod:`.detect`) → a robust statistic over the target's pixels, refined to sub-pixel → one
 triangulated point → the robot frame through the camera's mount pose → validity and σ.
 
-Which point the controller uses: stereo sees the *near surface* of the body, while eq. 15's
-distance (and the metrics' ground truth) is to the person's centre. The pipeline therefore
+Which point the controller uses: stereo sees the body's *surface* and its *outline*, while
+eq. 15's distance (and the metrics' ground truth) is to the person's centre. The pipeline
 reports both: ``surface_*`` (what was measured: the direction of the silhouette's centre and
-the refined depth of the visible pixels) and ``x``/``y``, the estimated centre — the surface
-point pushed ``body_offset`` metres further along the horizontal viewing ray. The default,
-0.09 m, is what we measured for the shipped proxy: its torso is 0.25 m deep, but the legs and
-the part of a side face in view pull the matched depth back; with 0.15 m the follow runs kept a
-+6 cm range bias, with 0.09 m it is −0.2 cm (follow_circle, 60 s). The controller uses the
-centre; accuracy is judged surface against surface truth (tests/test_perception_accuracy.py)
-and centre against centre truth (summary.json's perception block).
+the depth of the range cue) and ``x``/``y``, the estimated centre — that point pushed a body
+offset further along the horizontal viewing ray. The default range cue is the *outline*
+(``range_cue = "silhouette"``): the outline of a rounded body (the default proxy,
+``scene.human.shape = "round"``) lies at its centre's depth whichever way it faces, and heavy
+image noise does not move it, where it biases the surface's disparity (see
+:class:`PipelineConfig`); its offset, 0.035 m, made the range bias −0.1 cm on follow_circle
+(30 s). The surface cue (the refined depth of the visible pixels, ``body_offset`` = 0.09 m,
+measured on the box-torso proxy: +6 cm of range bias with 0.15 m, −0.2 cm with 0.09 m on
+follow_circle, 60 s) is the fallback and the detectors other than ``color`` use it. The
+controller uses the centre; the matcher's accuracy is judged surface against surface truth
+and the default's centre against centre truth (tests/test_perception_accuracy.py), and every
+run's centre against centre truth in summary.json's perception block.
 
 Frames: the camera's optical frame is OpenCV's (X right, Y down, Z forward). ``T_robot_cam``
 maps it to the robot's *footprint* frame — REP-103 axes with x, y those of the axle midpoint and
@@ -116,37 +121,38 @@ class PipelineConfig:
         denoise: estimate the image noise of each frame and, when there is some, smooth the
             pair before detection and matching (:mod:`.denoise`: heavy noise biases the range,
             smoothing removes most of it); clean images pass untouched.
-        range_cue: where the range comes from. ``"surface"`` (default): the refined disparity
-            of the target's pixels (the visible surface), pushed ``body_offset`` further.
-            ``"silhouette"`` (experimental): the disparity of the outline's edges
-            (:func:`silhouette_disparity`; the colour detector also runs on the right image),
-            pushed ``silhouette_offset`` further. A frame where it cannot be measured, or where
-            its depth is more than ``silhouette_tolerance`` metres from that of the median
-            disparity of the target's pixels (the right image's blob is something else, an
-            occluder cuts the outline), uses the surface cue; so does every frame with a
-            detector other than ``color`` (they find the target in the left image only).
+        range_cue: where the range comes from. ``"silhouette"`` (default): the disparity of
+            the outline's edges (:func:`silhouette_disparity`; the colour detector also runs on
+            the right image), pushed ``silhouette_offset`` further. A frame where it cannot be
+            measured, or where its depth is more than ``silhouette_tolerance`` metres from that
+            of the median disparity of the target's pixels (the right image's blob is something
+            else, an occluder cuts the outline), uses the surface cue; so does every frame with
+            a detector other than ``color`` (they find the target in the left image only).
+            ``"surface"``: the refined disparity of the target's pixels (the visible surface),
+            pushed ``body_offset`` further.
 
-            Why it exists: the proxy's texture is coarse, low-contrast blocks. Under heavy
+            Why the outline: the proxy's texture is coarse, low-contrast blocks. Under heavy
             image noise SGBM loses their edges and fills the body in from its outline, so the
-            surface disparity drops (1–2 % at σ = 48–96 grey levels on static renders, up to
-            4 px on a leg nearer than the rest) and the range comes out long. The outline
-            against the background stays sharp: on the same frames its disparity moves by
-            −0.08 % / −0.27 %. On follow_circle (30 s, 3 seeds) the range bias is +0.2 / +0.6 /
-            +0.2 cm at σ = 0 / 48 / 96 and the range RMSE 0.011 / 0.019 / 0.035 m, against
-            −1.0 / +2.1 / +3.7 cm and 0.042 / 0.053 / 0.081 m for the surface cue (15 s).
+            surface disparity drops (on the box torso: 1–2 % at σ = 48–96 grey levels on static
+            renders, up to 4 px on a leg nearer than the rest) and the range comes out long,
+            which cancels the P-type law's lag and hides the noise in the tracking error. The
+            outline against the background stays sharp: on the same frames its disparity moves
+            by −0.08 % / −0.27 %. On follow_circle with the round torso (30 s) the range bias is
+            −0.1 / +0.2 / +0.3 / +2.5 cm at σ = 0 / 96 / 128 / 192 and the range RMSE
+            0.010 / 0.037 / 0.055 / 0.17 m; the surface cue on the box gave −1.0 / +2.1 / +3.7 cm
+            and 0.042 / 0.053 / 0.081 m at σ = 0 / 48 / 96 (15 s).
 
-            Why it is not the default: the proxy's torso is a box, and the outline of a box
-            seen *exactly* from behind (or the front) is its back (front) face, not a pair of
-            opposite corners near the centre's depth, so the range comes out ~10 cm short
-            there. follow_rectangle, whose straight legs are walked straight ahead of the
-            robot, has a range bias of −4.8 cm and RMSE 0.066 m with it against −2.8 cm and
-            0.054 m with the surface cue (30 s, clean). A rounded torso would remove this.
-        silhouette_offset: metres from the outline's depth to the estimated centre. The
-            outline of a body seen from behind at an angle lies near its centre's depth (the
-            extreme corners of a rotated box are opposite corners); 0.015 m made the range
-            bias ≈ 0 on follow_circle with the box torso (with 0.05 m it was +3.4 cm). With
-            ``scene.human.shape = "round"`` it came out −2.0 cm (follow_circle, 30 s), so
-            ≈ 0.035 m would centre it there.
+            Where it is worse: the outline's edges are whole pixels, so at long range it is
+            coarser than the refined surface (0.26 m at 6 m, one σ_Z of the error model); on a
+            *box* torso seen exactly from behind or the front the outline is its back or front
+            face, ~10 cm short of the centre (``scene.human.shape = "box"``: use the surface
+            cue). follow_rectangle (30 s, clean): range bias −2.0 cm, RMSE 0.061 m, RMS distance
+            error 0.087 m, bearing 2.6°, against −2.8 cm, 0.054 m, 0.078 m, 3.0° for the box
+            torso with the surface cue.
+        silhouette_offset: metres from the outline's depth to the estimated centre. The outline
+            of a rounded body lies near its centre's depth, a little nearer (tangent rays).
+            0.035 m made the range bias −0.1 cm on follow_circle with the round torso (30 s;
+            with 0.015 m it was −2.0 cm); with the box torso 0.015 m did (0.05 m: +3.4 cm).
         silhouette_tolerance: [m] see ``range_cue``. 0.4 m: the outline lies up to 0.32 m
             behind the median of the visible surface on follow_circle frames (0.21 m at the
             99th percentile: the body's depth plus a swinging leg), and a wrong blob or a cut
@@ -167,8 +173,8 @@ class PipelineConfig:
     refine_window: float = 1.0
     refine_max_pixels: int = 2000
     denoise: bool = True
-    range_cue: str = "surface"
-    silhouette_offset: float = 0.015
+    range_cue: str = "silhouette"
+    silhouette_offset: float = 0.035
     silhouette_tolerance: float = 0.4
 
     def __post_init__(self) -> None:

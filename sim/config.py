@@ -304,8 +304,8 @@ class StereoConfig(_Section):
     refine_window: float = Field(1.0, ge=0)
     refine_max_pixels: int = Field(2000, ge=0)
     denoise: bool = True
-    range_cue: Literal["surface", "silhouette"] = "surface"
-    silhouette_offset: float = Field(0.015, ge=0, le=1.0)
+    range_cue: Literal["surface", "silhouette"] = "silhouette"
+    silhouette_offset: float = Field(0.035, ge=0, le=1.0)
     silhouette_tolerance: float = Field(0.4, gt=0, description="[m]")
     matcher: MatcherSection = MatcherSection()
 
@@ -336,14 +336,14 @@ class HumanConfig(_Section):
 
     Sizes [m]. ``collide = false`` makes it visual only, so a robot told to reach d_d = 0 can
     drive through it (the paper's cases). ``gait`` swings its legs as it walks. ``shape``:
-    ``box`` (a box torso and box legs) or ``round`` (an elliptic-cylinder torso of the same
-    width and depth, cylinder legs).
+    ``round`` (default: an elliptic-cylinder torso of ``width`` × ``depth``, cylinder legs) or
+    ``box`` (a box torso and box legs, the proxy before the silhouette range cue).
     """
 
     height: float = Field(1.7, ge=0.5, le=2.5)
     width: float = Field(0.45, ge=0.1, le=1.5)
     depth: float = Field(0.25, ge=0.05, le=1.0)
-    shape: Literal["box", "round"] = "box"
+    shape: Literal["box", "round"] = "round"
     collide: bool = True
     gait: bool = True
 

@@ -34,16 +34,15 @@ Generated from :class:`RobotParams` so that its reduced dynamics are exactly the
 The human proxy
 ---------------
 A static (kinematic) multibody moved along the scenario's path every physics step and facing
-its walking direction: a torso box (``scene.human.width`` × ``depth``), a head and two legs
-that swing with the distance walked (``gait``); with ``scene.human.shape = "round"`` the torso
-is an elliptic cylinder of the same width and depth and the legs are cylinders (a box seen
-exactly from behind shows its back face as its outline, a rounded body its widest section,
-at the centre's depth: see perception.pipeline's ``range_cue``). All of it is covered in a
-fine, high-contrast texture of saturated orange (hue ≈ 15°, value 0.35–1) — block matching
-needs texture, and the colour stands out from the grey floor for a colour detector. Mass 0
-means the robot cannot push
-it; ``collide = false`` makes it visual only. Robot–human contacts are counted once per new
-contact (checked every control step).
+its walking direction: a torso (``scene.human.width`` × ``depth``), a head and two legs that
+swing with the distance walked (``gait``). ``scene.human.shape = "round"`` (default): an
+elliptic-cylinder torso and cylinder legs, so that the outline lies at the body's centre depth
+whichever way it faces (perception.pipeline's default range cue relies on it); ``"box"``: a box
+torso and box legs, whose outline seen exactly from behind is its back face. All of it is
+covered in a fine, high-contrast texture of saturated orange (hue ≈ 15°, value 0.35–1) — block
+matching needs texture, and the colour stands out from the grey floor for a colour detector.
+Mass 0 means the robot cannot push it; ``collide = false`` makes it visual only. Robot–human
+contacts are counted once per new contact (checked every control step).
 """
 
 from __future__ import annotations

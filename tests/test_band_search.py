@@ -78,8 +78,10 @@ def _true_disparity(frame, rig, mask):
 def test_band_search_agrees_with_full_search_and_falls_back(rendered):
     for frame, rig in rendered:
         args = (rig.K, rig.baseline, rig.mount_pose_robot(0.0))
-        reference = StereoPipeline(*args, PipelineConfig(band=0)).process(frame.left, frame.right)
-        pipe = StereoPipeline(*args, PipelineConfig())
+        # the surface cue: the matched disparities are what the band search is judged on
+        full = PipelineConfig(band=0, range_cue="surface")
+        reference = StereoPipeline(*args, full).process(frame.left, frame.right)
+        pipe = StereoPipeline(*args, PipelineConfig(range_cue="surface"))
         first = pipe.process(frame.left, frame.right)  # coarse pass, then the band
         assert pipe.predicted_disparity == pytest.approx(first.disparity)
         tracked = pipe.process(frame.left, frame.right)  # band around the last estimate

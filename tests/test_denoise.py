@@ -50,13 +50,18 @@ def test_blur_rule():
 
 @pytest.fixture(scope="module")
 def rendered():
-    """The person standing 2 m ahead, rendered by the shipped rig."""
+    """The person standing 2 m ahead, rendered by the shipped rig: the box-torso proxy, the one
+    this module's figures were measured on (on the round torso the surface cue's noise bias is
+    larger, about +10 cm here, and smoothing does not reduce it: the default silhouette range
+    cue is what removes it there, see tests/test_silhouette.py)."""
     from stereotrack.control.robot import RobotParams
+    from stereotrack.sim.config import SceneConfig
     from stereotrack.sim.pybullet_world import PyBulletWorld
     from stereotrack.sim.targets import PolylinePath
 
     target = PolylinePath([(2.0, 0.0), (2.0 - 1e-4, 0.0)], speed=1e-9, loop=False)
-    world = PyBulletWorld(RobotParams(), target, (0, 0, 0))
+    box = SceneConfig.model_validate({"human": {"shape": "box"}})
+    world = PyBulletWorld(RobotParams(), target, (0, 0, 0), scene=box)
     frame, rig = world.render_stereo(), world.rig
     world.close()
     return frame, rig

@@ -36,9 +36,9 @@ def measure(detector):
             world._place_human(0.0)
             frame = world.render_stereo()
             world.close()
-            pipe = StereoPipeline(
-                rig.K, rig.baseline, rig.mount_pose_robot(0.0), PipelineConfig(detector=detector)
-            )
+            # the surface cue: its disparity is the matched pixels', judged against their depth
+            cfg = PipelineConfig(detector=detector, range_cue="surface")
+            pipe = StereoPipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0), cfg)
             est = pipe.process(frame.left, frame.right, frame.mask)
             xs = np.nonzero(frame.mask)[1]
             in_view = xs.size and xs.min() > 2 and xs.max() < rig.width - 3
@@ -87,3 +87,38 @@ def test_depth_detector_finds_any_target():
     assert abs(np.mean(dz / r[ok, 4])) <= 0.02
     assert np.sqrt(np.mean((dz / r[ok, 6]) ** 2)) <= 1.5
     assert math.degrees(np.sqrt(np.mean(r[ok, 7] ** 2))) <= 2.0
+
+
+@pytest.mark.parametrize("facing_away", [False, True])
+def test_default_centre_accuracy(facing_away):
+    """The default pipeline (colour detector, silhouette range cue) against the true centre of
+    the person, seen from the front or from behind, 1–6 m across the field of view: every
+    valid view's range error within 6 cm plus twice the stereo error model's σ_Z (the outline's
+    edges are whole pixels: at 6 m a pixel of disparity is 0.6 m), the mean over all views
+    within 3 cm, the bearing error RMS within 0.6°. Measured: mean +2.4 cm, worst 0.26 m at
+    6 m (σ_Z = 0.26 m there), bearing 0.3°."""
+    errors, bearings = [], []
+    for rng in RANGES:
+        for frac in ACROSS:
+            world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0))
+            rig = world.rig
+            b = frac * math.atan(0.5 * rig.width / rig.fx)
+            x, y = rng * math.cos(b), rng * math.sin(b)
+            world.target = standing(x, y, b + (0.0 if facing_away else math.pi))
+            world._last_target = (x, y)
+            world._place_human(0.0)
+            frame = world.render_stereo()
+            world.close()
+            xs = np.nonzero(frame.mask)[1]
+            if not (xs.size and xs.min() > 2 and xs.max() < rig.width - 3):
+                continue  # cut by the image border: not this test's case
+            pipe = StereoPipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0))
+            est = pipe.process(frame.left, frame.right)
+            assert est.valid and pipe.last_range_cue == "silhouette"
+            sigma_z = rng**2 * SIGMA_D / (rig.fx * rig.baseline)
+            assert abs(est.range - rng) <= 0.06 + 2.0 * sigma_z, (rng, frac, est.range)
+            errors.append(est.range - rng)
+            bearings.append(est.bearing - b)
+    assert len(errors) >= 30
+    assert abs(np.mean(errors)) <= 0.03
+    assert math.degrees(np.sqrt(np.mean(np.square(bearings)))) <= 0.6

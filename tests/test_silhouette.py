@@ -56,7 +56,8 @@ def test_unknown_range_cue_is_rejected():
 
 @pytest.fixture(scope="module")
 def rendered():
-    """The person 1.6 m ahead, turned 20° from facing away (seen from behind at an angle, as
+    """The box-torso proxy (``scene.human.shape = "box"``, the shape the noise bias was
+    measured on) 1.6 m ahead, turned 20° from facing away (seen from behind at an angle, as
     when following): the case where noise biased the surface cue most."""
     import sys
     from pathlib import Path
@@ -65,9 +66,11 @@ def rendered():
     from test_perception_accuracy import standing
 
     from stereotrack.control.robot import RobotParams
+    from stereotrack.sim.config import SceneConfig
     from stereotrack.sim.pybullet_world import PyBulletWorld
 
-    world = PyBulletWorld(RobotParams(), standing(1.6, 0.0, math.radians(20)), (0, 0, 0))
+    box = SceneConfig.model_validate({"human": {"shape": "box"}})
+    world = PyBulletWorld(RobotParams(), standing(1.6, 0.0, math.radians(20)), (0, 0, 0), scene=box)
     frame, rig = world.render_stereo(), world.rig
     world.close()
     return frame, rig
