@@ -1,14 +1,16 @@
 """Noise-adaptive pre-smoothing of a stereo pair before detection and matching.
 
 Heavy sensor noise does not only scatter the stereo estimate, it *biases* it: on rendered frames
-of the person standing 1–2 m away, with independent Gaussian noise of σ = 96 grey levels per
-channel, SGBM's disparities over the person come out 0.2–0.6 px low (more in the middle of the
-body than at its edges; the same with the oracle mask, so it is the matcher, not the detector),
+of the person (the box-torso proxy) standing 1–2 m away, with independent Gaussian noise of
+σ = 96 grey levels per channel, SGBM's disparities over the person come out 0.2–0.6 px low
+(more in the middle of the body than at its edges; the same with the oracle mask, so it is the
+matcher, not the detector),
 and the range is over-estimated: +0.9 cm at 1 m and +2.7 cm at 2 m against the truth, where the
 clean frames give −0.4 and −1.5 cm (colour detector, 6 noise seeds). A follower that trusts
 that range drives closer than d_d. Smoothing both images with a Gaussian of σ_b ≈ 2 px first
 brings it to −0.2 and +0.1 cm and cuts the scatter 2–4×, while on clean images the same
-smoothing would blur texture for nothing.
+smoothing would blur texture for nothing. (The default range cue, the outline, is not biased by
+noise in the first place: see perception.pipeline.)
 
 So the smoothing is adaptive: the noise level is estimated from the left image itself and the
 pair is smoothed only when there is noise to remove:
