@@ -487,7 +487,7 @@ class StereoPipeline:
         else:
             d = self._refine(left, right, inner, disp, usable, d0)
             self.last_range_cue = "surface"
-        z = self.f * self.baseline / (d + self.doffs)
+        z = fb / (d + self.doffs)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
         # the visible pixels is pulled toward a side face seen at an angle.

@@ -439,53 +439,39 @@ class PyBulletWorld:
             str(_texture(self._tmp / "human.png", 256, _human_hsv)), physicsClientId=c
         )
 
-        def shape(geom: int, offset, **size) -> tuple[int, int]:
+        def shape(geom: int, offset, collision: dict | None = None, **size) -> tuple[int, int]:
+            """A visual shape and, with ``collide``, its collision twin (``collision``: the
+            collision shape's own size arguments where they differ, e.g. a cylinder's
+            ``height`` for the visual's ``length``, or a mesh without its uvs)."""
             vis = p.createVisualShape(geom, visualFramePosition=offset, physicsClientId=c, **size)
             if not h.collide:
                 return vis, -1
             col = p.createCollisionShape(
-                geom, collisionFramePosition=offset, physicsClientId=c, **size
-            )
+                geom, collisionFramePosition=offset, physicsClientId=c,
+                **(size if collision is None else collision),
+            )  # fmt: skip
             return vis, col
 
         torso_at = (0, 0, leg_len + 0.5 * torso_h)
+        leg_at = (0, 0, -0.5 * leg_len)
         if h.shape == "round":  # an elliptic-cylinder torso (mesh) and cylinder legs
             verts, idx, uvs, normals = elliptic_cylinder(0.5 * h.depth, 0.5 * h.width, torso_h)
-            torso_vis = p.createVisualShape(
-                p.GEOM_MESH, vertices=verts, indices=idx, uvs=uvs, normals=normals,
-                visualFramePosition=torso_at, physicsClientId=c,
+            torso_vis, torso_col = shape(
+                p.GEOM_MESH, torso_at, {"vertices": verts},
+                vertices=verts, indices=idx, uvs=uvs, normals=normals,
             )  # fmt: skip
-            torso_col = -1
-            if h.collide:
-                torso_col = p.createCollisionShape(
-                    p.GEOM_MESH, vertices=verts, collisionFramePosition=torso_at,
-                    physicsClientId=c,
-                )  # fmt: skip
             r_leg = 0.5 * min(leg_w, 0.6 * h.depth)
-
-            def leg() -> tuple[int, int]:
-                at = (0, 0, -0.5 * leg_len)
-                vis = p.createVisualShape(
-                    p.GEOM_CYLINDER, radius=r_leg, length=leg_len, visualFramePosition=at,
-                    physicsClientId=c,
-                )  # fmt: skip
-                if not h.collide:
-                    return vis, -1
-                col = p.createCollisionShape(
-                    p.GEOM_CYLINDER, radius=r_leg, height=leg_len, collisionFramePosition=at,
-                    physicsClientId=c,
-                )  # fmt: skip
-                return vis, col
-
-            legs = [leg(), leg()]
+            leg_collision = {"radius": r_leg, "height": leg_len}
+            legs = [
+                shape(p.GEOM_CYLINDER, leg_at, leg_collision, radius=r_leg, length=leg_len)
+                for _ in range(2)
+            ]
         else:
             torso_vis, torso_col = shape(
                 p.GEOM_BOX, torso_at, halfExtents=[0.5 * h.depth, 0.5 * h.width, 0.5 * torso_h]
             )
             leg_half = [0.5 * 0.6 * h.depth, 0.5 * leg_w, 0.5 * leg_len]
-            legs = [
-                shape(p.GEOM_BOX, (0, 0, -0.5 * leg_len), halfExtents=leg_half) for _ in range(2)
-            ]
+            legs = [shape(p.GEOM_BOX, leg_at, halfExtents=leg_half) for _ in range(2)]
         head = shape(p.GEOM_SPHERE, (0, 0, 0), radius=head_r)
         link_vis = [legs[0][0], legs[1][0], head[0]]
         link_col = [legs[0][1], legs[1][1], head[1]]

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from test_perception_accuracy import standing
 
 from stereotrack.perception.noise import NoiseStages
 from stereotrack.perception.pipeline import (
@@ -59,12 +60,6 @@ def rendered():
     """The box-torso proxy (``scene.human.shape = "box"``, the shape the noise bias was
     measured on) 1.6 m ahead, turned 20° from facing away (seen from behind at an angle, as
     when following): the case where noise biased the surface cue most."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_perception_accuracy import standing
-
     from stereotrack.control.robot import RobotParams
     from stereotrack.sim.config import SceneConfig
     from stereotrack.sim.pybullet_world import PyBulletWorld
@@ -146,12 +141,6 @@ def test_a_round_torso_makes_the_outline_independent_of_the_facing():
     outline, ~10 cm nearer than the outline of the turned box (measured spread of the range
     error over these 8 views: 0.106 m); the round torso's widest section is at its centre's
     depth in every view (0.015 m). The surface cue works on both (|error| ≤ 3 cm)."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_perception_accuracy import standing
-
     from stereotrack.control.robot import RobotParams
     from stereotrack.sim.config import SceneConfig
     from stereotrack.sim.pybullet_world import PyBulletWorld
