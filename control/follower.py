@@ -17,7 +17,7 @@ import math
 from collections import deque
 from typing import Protocol
 
-from .errors import to_robot_frame, tracking_errors
+from stereotrack.control.errors import to_robot_frame, tracking_errors
 
 TRACK, HOLD, SEARCH = "track", "hold", "search"
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .robot import RobotParams
+from stereotrack.control.robot import RobotParams
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .calib import Rectifier, StereoCalibration, check_image_size, load_calibration
-from .pipeline import PipelineConfig, StereoPipeline
+from stereotrack.perception.calib import (
+    Rectifier,
+    StereoCalibration,
+    check_image_size,
+    load_calibration,
+)
+from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
 OUTPUT_COLUMNS = (

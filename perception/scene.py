@@ -16,7 +16,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .noise import NO_ESTIMATE, Est
+from stereotrack.perception.noise import NO_ESTIMATE, Est
 
 Perception = Callable[[float, float], Est]
 

@@ -57,10 +57,9 @@ from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
 from stereotrack.control.pd import SpeedController
 from stereotrack.perception.model import NoisyPerception
 from stereotrack.perception.noise import FrameDrops, Latency
-
-from . import runner
-from .config import ScenarioConfig
-from .runner import COLUMNS, CsvStream, RunResult
+from stereotrack.sim import runner
+from stereotrack.sim.config import ScenarioConfig
+from stereotrack.sim.runner import COLUMNS, CsvStream, RunResult
 
 __all__ = [
     "batch_key",
@@ -901,7 +900,7 @@ def batch_throughput(
     scenario in the model world (seeds 0…n−1, σ_d varied over lanes), writing no files —
     what ``stereotrack bench`` reports as robot-s per wall-second. The wall time covers the
     whole :func:`run_batch` call (set-up, loop, summaries), not the fuzzy tables' build."""
-    from .config import load_scenario
+    from stereotrack.sim.config import load_scenario
 
     overrides = [f'perception="{perception}"', f"duration={float(duration)!r}", 'world="model"']
     base = load_scenario(scenario, overrides)

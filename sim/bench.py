@@ -37,8 +37,8 @@ The figures:
     would mean everything else — matching, detection, triangulation, controllers, physics,
     logging — is free. The real-time factor and the perception share are printed too.
 ``perception_vs_naive``
-    Our pipeline against :mod:`stereotrack.perception.naive` (full-frame stock SGBM + median
-    over the detected blob) on the same 320×240 frames rendered here, decoded in memory, in
+    Our pipeline against :mod:`stereotrack.perception.stereo.baseline` (full-frame stock SGBM
+    + median over the detected blob) on the same 320×240 frames rendered here, decoded in memory, in
     sequence: the speed-up, and the range bias and RMSE of each against the true centre.
 ``offline_pairs_per_s``
     ``stereotrack process`` on 640×480 pairs rendered here (PNG on disk, 128 disparities,
@@ -73,7 +73,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import finite_or_none
+from stereotrack.sim.metrics import finite_or_none
 
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 40, "fuzzy_grid": 501,
@@ -191,8 +191,8 @@ def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
 
 # ------------------------------------------------------------------------------ model world
 def bench_model_world(duration: float) -> Figure:
-    from .config import load_scenario
-    from .runner import run
+    from stereotrack.sim.config import load_scenario
+    from stereotrack.sim.runner import run
 
     cfg = load_scenario("paper_circle", [f"duration={duration}"])
     wall = min(run(cfg).summary["wall_time"] for _ in range(3))
@@ -209,9 +209,9 @@ def bench_model_world(duration: float) -> Figure:
 
 def bench_batch(n_lanes: int, duration: float) -> Figure:
     """The batched model world (sim.batch) against single runs of the same configuration."""
-    from .batch import batch_throughput
-    from .config import load_scenario
-    from .runner import run
+    from stereotrack.sim.batch import batch_throughput
+    from stereotrack.sim.config import load_scenario
+    from stereotrack.sim.runner import run
 
     # the first call in a process pays the first touch of its ~0.5 GB trajectory buffer (slow
     # on this VM: ~2 ms/MB); the second reuses the freed memory. Both are printed.
@@ -286,8 +286,8 @@ def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
     """In a child: follow_circle with stereo perception for ``duration`` s — the time inside
     rendering and inside the perception pipeline from the world's and the stage's own
     counters, and the RSS sampled along the way; returns the figures (JSON-able)."""
-    from .config import load_scenario
-    from .runner import build, run
+    from stereotrack.sim.config import load_scenario
+    from stereotrack.sim.runner import build, run
 
     base = rss_bytes()
     cfg = load_scenario("follow_circle", [f"duration={duration}"])
@@ -309,8 +309,8 @@ def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
 def child_long_run(duration: float, out: str) -> dict[str, Any]:
     """In a child: a long model-world run with noisy perception, every timing stage, the
     Kalman filter and trajectory.csv streaming; the RSS at minute 1 and at the end."""
-    from .config import load_scenario
-    from .runner import run
+    from stereotrack.sim.config import load_scenario
+    from stereotrack.sim.runner import run
 
     overrides = [
         f"duration={duration}", "perception=noisy", "controller.d_d=1.0",
@@ -329,7 +329,7 @@ def child_baseline_rss() -> dict[str, Any]:
     import cv2  # noqa: F401
     import pybullet  # noqa: F401
 
-    from . import runner  # noqa: F401
+    from stereotrack.sim import runner  # noqa: F401
 
     return {"rss": rss_bytes(), "peak": peak_rss_bytes()}
 
@@ -381,9 +381,9 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
     """Render ``n_pairs`` stereo pairs of follow_circle (the person 1 m ahead and walking
     away, then followed) at ``width``×``height`` into a dataset folder (CONTRACT layout, what
     ``run --dump-images`` writes); returns that folder."""
-    from .config import load_scenario
-    from .recording import FrameRecorder
-    from .runner import build, run
+    from stereotrack.sim.config import load_scenario
+    from stereotrack.sim.output.recording import FrameRecorder
+    from stereotrack.sim.runner import build, run
 
     cfg = load_scenario(
         "follow_circle",
@@ -402,10 +402,9 @@ def _pipelines(dataset, num_disparities: int | None):
     geometry; ``num_disparities`` None: the calibration's ndisp, as ``process`` does."""
     from stereotrack.perception.calib import Rectifier
     from stereotrack.perception.dataset import pipeline_for
-    from stereotrack.perception.naive import NaivePipeline
-    from stereotrack.perception.pipeline import PipelineConfig
-
-    from .cli import _matcher_config
+    from stereotrack.perception.stereo.baseline import NaivePipeline
+    from stereotrack.perception.stereo.pipeline import PipelineConfig
+    from stereotrack.sim.cli import _matcher_config
 
     cfg = PipelineConfig(matcher=_matcher_config("sgbm", dataset.calib, num_disparities))
     rectifier = Rectifier(dataset.calib)
@@ -506,7 +505,7 @@ def bench_offline(n_pairs: int) -> Figure:
 
 # ------------------------------------------------------------------------------ sweeps
 def bench_sweep_scaling(n_runs: int, duration: float) -> Figure:
-    from .sweep import load_spec, run_sweep
+    from stereotrack.sim.sweep import load_spec, run_sweep
 
     with tempfile.TemporaryDirectory() as tmp:
         spec_path = Path(tmp) / "scaling.toml"

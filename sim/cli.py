@@ -17,8 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from stereotrack.control.fuzzy import FisError, load_fis, shipped_fis_path
-
-from .config import ConfigError, load_scenario, scenario_description, scenario_names
+from stereotrack.sim.config import ConfigError, load_scenario, scenario_description, scenario_names
 
 DEFAULT_SCENARIO = "follow_circle"
 """What ``stereotrack run`` runs without a SCENARIO (CONTRACT): the robot following the circling
@@ -153,7 +152,7 @@ def _refuse_existing_run(out: Path) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from . import runner
+    from stereotrack.sim import runner
 
     overrides = list(args.overrides)
     for key in ("world", "perception", "duration", "seed"):
@@ -169,7 +168,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
     observers = ()
     if args.dump_images or args.video:
-        from .recording import FrameRecorder
+        from stereotrack.sim.output.recording import FrameRecorder
 
         out.mkdir(parents=True, exist_ok=True)
         recorder = FrameRecorder(
@@ -184,7 +183,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         observers = (recorder,)
     result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
     if not args.no_plots:
-        from .plots import plot_run
+        from stereotrack.sim.output.plots import plot_run
 
         plot_run(result, out / "plots")
     s = result.summary
@@ -218,10 +217,14 @@ def cmd_step(args: argparse.Namespace) -> int:
 
     from stereotrack.control.pd import PDGains
     from stereotrack.control.robot import RobotParams
-
-    from .plots import plot_step
-    from .step import STEP_COLUMNS, analytic_metrics, continuous_response, step_metrics
-    from .step import step_response as response
+    from stereotrack.sim.output.plots import plot_step
+    from stereotrack.sim.step import (
+        STEP_COLUMNS,
+        analytic_metrics,
+        continuous_response,
+        step_metrics,
+    )
+    from stereotrack.sim.step import step_response as response
 
     if args.v_ref == 0 and args.omega_ref == 0:
         raise UsageError("step: --v-ref and --omega-ref are both 0; nothing to step")
@@ -257,7 +260,7 @@ def cmd_step(args: argparse.Namespace) -> int:
 
 
 def _matcher_config(kind: str, calib, num_disparities: int | None):
-    from stereotrack.perception.stereo import MatcherConfig
+    from stereotrack.perception.stereo.matcher import MatcherConfig
 
     n = num_disparities or getattr(calib, "ndisp", None) or 64
     n = int(-(-n // 16) * 16)  # OpenCV wants a multiple of 16: round up, so ndisp is covered
@@ -269,7 +272,7 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
     from stereotrack.perception.dataset import read_pair
     from stereotrack.perception.dispio import write_disparity
-    from stereotrack.perception.stereo import DisparityMatcher, to_gray
+    from stereotrack.perception.stereo.matcher import DisparityMatcher, to_gray
 
     if args.out.suffix.lower() not in (".pfm", ".npy", ".png"):
         raise UsageError(f"--out {args.out}: use .pfm, .npy or .png")
@@ -290,7 +293,7 @@ def cmd_disparity(args: argparse.Namespace) -> int:
 
 def cmd_process(args: argparse.Namespace) -> int:
     from stereotrack.perception.dataset import Dataset, process_dataset
-    from stereotrack.perception.pipeline import PipelineConfig
+    from stereotrack.perception.stereo.pipeline import PipelineConfig
 
     dataset = Dataset(args.dataset, args.calib)
     out = args.out or args.dataset / "estimates.csv"
@@ -318,7 +321,7 @@ def cmd_fis(args: argparse.Namespace) -> int:
     ctrl = load_fis(path if path.is_file() else shipped_fis_path(args.file))
     print(ctrl.describe())
     if args.plot:
-        from .plots import plot_fis
+        from stereotrack.sim.output.plots import plot_fis
 
         plot_fis(ctrl, args.plot)
         print(f"wrote {args.plot}")
@@ -326,13 +329,13 @@ def cmd_fis(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import main_sweep  # lazy: sweep imports UsageError from here
+    from stereotrack.sim.sweep import main_sweep  # lazy: sweep imports UsageError from here
 
     return main_sweep(args)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import main_bench
+    from stereotrack.sim.bench import main_bench
 
     return main_bench(args)
 

@@ -311,8 +311,8 @@ class StereoConfig(_Section):
 
     def pipeline(self, sigma_d: float):
         """The perception.pipeline.PipelineConfig these settings describe."""
-        from stereotrack.perception.pipeline import PipelineConfig
-        from stereotrack.perception.stereo import MatcherConfig
+        from stereotrack.perception.stereo.matcher import MatcherConfig
+        from stereotrack.perception.stereo.pipeline import PipelineConfig
 
         fields = self.model_dump()
         return PipelineConfig(

@@ -29,11 +29,11 @@ from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain
 from stereotrack.perception.scene import CrossingOcclusion, FieldOfView
-
-from . import metrics
-from .config import ConfigError, ScenarioConfig
-from .targets import CirclePath, PolylinePath, Sidestep, rectangle_path
-from .world import ModelWorld, World
+from stereotrack.sim import metrics
+from stereotrack.sim.config import ConfigError, ScenarioConfig
+from stereotrack.sim.worlds.model import ModelWorld
+from stereotrack.sim.worlds.protocol import World
+from stereotrack.sim.worlds.targets import CirclePath, PolylinePath, Sidestep, rectangle_path
 
 COLUMNS = (
     "t", "robot_x", "robot_y", "robot_theta", "v", "omega", "v_ref", "omega_ref",
@@ -92,8 +92,8 @@ def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None
     start = (cfg.start.x, cfg.start.y, cfg.start.theta)
     if cfg.world == "model":
         return ModelWorld(cfg.robot.params(), make_target(cfg), start, cfg.rates.physics)
-    from .camera import RightCameraError
-    from .pybullet_world import PyBulletWorld, clutter_boxes
+    from stereotrack.sim.worlds.camera import RightCameraError
+    from stereotrack.sim.worlds.pybullet import PyBulletWorld, clutter_boxes
 
     clutter = []
     if cfg.scene.clutter:
@@ -146,7 +146,7 @@ def make_perception(cfg: ScenarioConfig, rng: np.random.Generator, world: World,
         raise ConfigError(
             f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"
         )
-    from .stereo_stage import StereoPerception
+    from stereotrack.sim.stereo_stage import StereoPerception
 
     return StereoPerception(world, cfg.stereo.pipeline(cfg.noise.sigma_d), image_noise)
 

@@ -9,9 +9,8 @@ import numpy as np
 
 from stereotrack.control.pd import PDGains, SpeedController, closed_loop_time_constants
 from stereotrack.control.robot import RobotParams, body_velocity
-
-from .targets import CirclePath
-from .world import ModelWorld
+from stereotrack.sim.worlds.model import ModelWorld
+from stereotrack.sim.worlds.targets import CirclePath
 
 STEP_COLUMNS = ("t", "v_ref", "v", "omega_ref", "omega", "tau_r", "tau_l")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from stereotrack.perception.pipeline import Estimate, PipelineConfig, StereoPipeline
+from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
 
 
 class StereoPerception:

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from stereotrack.control.robot import RobotParams
-from stereotrack.perception.naive import NaivePipeline, naive_estimate
-from stereotrack.perception.pipeline import PipelineConfig, StereoPipeline
-from stereotrack.perception.stereo import DisparityMatcher, MatcherConfig, refine_disparity
-from stereotrack.sim.pybullet_world import PyBulletWorld
-from stereotrack.sim.targets import PolylinePath
+from stereotrack.perception.stereo.baseline import NaivePipeline, naive_estimate
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, refine_disparity
+from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
+from stereotrack.sim.worlds.pybullet import PyBulletWorld
+from stereotrack.sim.worlds.targets import PolylinePath
 
 
 def textured_pair(d: int, h: int = 120, w: int = 200, seed: int = 0):

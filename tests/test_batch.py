@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from stereotrack.control.fuzzy import load_fis, shipped_fis_path
 from stereotrack.sim import batch, runner
 from stereotrack.sim.config import load_scenario
-from stereotrack.sim.targets import PolylinePath, rectangle_path
+from stereotrack.sim.worlds.targets import PolylinePath, rectangle_path
 
 DURATION = 8.0
 MIXED = [

@@ -19,7 +19,7 @@ import pybullet as p
 import pybullet_data
 import pytest
 
-from stereotrack.sim.camera import (
+from stereotrack.sim.worlds.camera import (
     StereoRig,
     pose_matrix,
     render_stereo,

@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from stereotrack.perception.denoise import (
+from stereotrack.perception.noise import NoiseStages
+from stereotrack.perception.stereo.denoise import (
     MAX_BLUR,
     MIN_NOISE,
     blur_sigma,
     denoise_pair,
     estimate_noise,
 )
-from stereotrack.perception.noise import NoiseStages
 
 
 def smooth_scene(h=240, w=320, seed=0):
@@ -56,8 +56,8 @@ def rendered():
     cue is what removes it there, see tests/test_silhouette.py)."""
     from stereotrack.control.robot import RobotParams
     from stereotrack.sim.config import SceneConfig
-    from stereotrack.sim.pybullet_world import PyBulletWorld
-    from stereotrack.sim.targets import PolylinePath
+    from stereotrack.sim.worlds.pybullet import PyBulletWorld
+    from stereotrack.sim.worlds.targets import PolylinePath
 
     target = PolylinePath([(2.0, 0.0), (2.0 - 1e-4, 0.0)], speed=1e-9, loop=False)
     box = SceneConfig.model_validate({"human": {"shape": "box"}})
@@ -71,7 +71,7 @@ def test_heavy_noise_bias_removed_on_rendered_frames(rendered):
     """σ = 96 grey levels per channel: without pre-smoothing the range comes out biased long
     against the clean frame's estimate (SGBM's disparities low); with it the bias is at most
     half as large and the scatter smaller (measured: +6.2 cm → +2.1 cm)."""
-    from stereotrack.perception.pipeline import PipelineConfig, StereoPipeline
+    from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
 
     frame, rig = rendered
     errors = {}

@@ -21,7 +21,7 @@ def _disparity(h=7, w=11, seed=0) -> np.ndarray:
 
 
 def test_colorize_disparity_is_shared_with_sim_frames():
-    from stereotrack.sim import frames
+    from stereotrack.sim.output import frames
 
     assert frames.colorize_disparity is colorize_disparity
     assert "colorize_disparity" in frames.__all__

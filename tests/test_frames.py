@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from stereotrack.perception.calib import StereoCalibration
-from stereotrack.sim.camera import StereoFrame, StereoRig
-from stereotrack.sim.frames import (
+from stereotrack.sim.output.frames import (
     FrameDumper,
     VideoWriter,
     colorize_disparity,
@@ -18,6 +17,7 @@ from stereotrack.sim.frames import (
     mask_box,
     true_disparity,
 )
+from stereotrack.sim.worlds.camera import StereoFrame, StereoRig
 
 RIG = StereoRig(width=64, height=48)
 CALIB = StereoCalibration.ideal(RIG.K, RIG.baseline, (RIG.width, RIG.height))

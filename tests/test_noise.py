@@ -22,7 +22,7 @@ from stereotrack.perception.noise import (
     NoiseStages,
     jpeg_roundtrip,
 )
-from stereotrack.perception.stereo import (
+from stereotrack.perception.stereo.matcher import (
     DisparityMatcher,
     MatcherConfig,
     refine_disparity,

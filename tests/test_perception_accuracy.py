@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from stereotrack.control.robot import RobotParams
-from stereotrack.perception.pipeline import PipelineConfig, StereoPipeline
-from stereotrack.sim.pybullet_world import PyBulletWorld
-from stereotrack.sim.targets import PolylinePath
+from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
+from stereotrack.sim.worlds.pybullet import PyBulletWorld
+from stereotrack.sim.worlds.targets import PolylinePath
 
 RANGES = (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0)
 ACROSS = (-0.85, -0.6, -0.3, 0.0, 0.3, 0.6, 0.85)  # fractions of the half field of view

@@ -8,9 +8,9 @@ import pytest
 
 from stereotrack.control.robot import RobotParams
 from stereotrack.sim.config import HumanConfig, ObstacleConfig, SceneConfig
-from stereotrack.sim.pybullet_world import WHEEL_MASS, PyBulletWorld
-from stereotrack.sim.targets import CirclePath, PolylinePath
-from stereotrack.sim.world import ModelWorld
+from stereotrack.sim.worlds.model import ModelWorld
+from stereotrack.sim.worlds.pybullet import WHEEL_MASS, PyBulletWorld
+from stereotrack.sim.worlds.targets import CirclePath, PolylinePath
 
 P = RobotParams()
 FAR = CirclePath(center=(50.0, 50.0), radius=1.0)  # a human well out of the way
@@ -158,7 +158,7 @@ def test_obstacles_are_placed(pyb):
 def test_calibration_error_moves_the_right_image_as_geometry_says(error, expected_shift, pyb):
     """The right camera rendered with a calibration error that perception does not know:
     the human's image in the right camera shifts by what the error's geometry predicts."""
-    from stereotrack.sim.camera import RightCameraError
+    from stereotrack.sim.worlds.camera import RightCameraError
 
     facing_robot = PolylinePath([(3.0, 0.2), (3.0 - 1e-6, 0.2)], speed=1e-7, loop=False)
 

@@ -16,8 +16,8 @@ from stereotrack.control.robot import (
     pose_rates,
     wheel_rates,
 )
-from stereotrack.sim.targets import CirclePath
-from stereotrack.sim.world import ModelWorld
+from stereotrack.sim.worlds.model import ModelWorld
+from stereotrack.sim.worlds.targets import CirclePath
 
 P = RobotParams()
 finite = st.floats(-50, 50, allow_nan=False)

@@ -19,9 +19,9 @@ from hypothesis import strategies as st
 from runs import run
 
 from stereotrack.control.robot import RobotParams
-from stereotrack.perception.detect import ColorDetector
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.scene import FieldOfView
+from stereotrack.perception.stereo.detect import ColorDetector
 from stereotrack.sim.cli import main
 from stereotrack.sim.config import (
     CameraConfig,
@@ -30,10 +30,10 @@ from stereotrack.sim.config import (
     load_scenario,
     validate,
 )
-from stereotrack.sim.pybullet_world import PARKED, PyBulletWorld, clutter_boxes
 from stereotrack.sim.runner import build, generators
 from stereotrack.sim.sweep import load_spec, plan
-from stereotrack.sim.targets import CirclePath, PolylinePath, Sidestep
+from stereotrack.sim.worlds.pybullet import PARKED, PyBulletWorld, clutter_boxes
+from stereotrack.sim.worlds.targets import CirclePath, PolylinePath, Sidestep
 
 P = RobotParams()
 

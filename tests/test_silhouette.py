@@ -9,7 +9,7 @@ import pytest
 from test_perception_accuracy import standing
 
 from stereotrack.perception.noise import NoiseStages
-from stereotrack.perception.pipeline import (
+from stereotrack.perception.stereo.pipeline import (
     MIN_SILHOUETTE_ROWS,
     PipelineConfig,
     StereoPipeline,
@@ -62,7 +62,7 @@ def rendered():
     when following): the case where noise biased the surface cue most."""
     from stereotrack.control.robot import RobotParams
     from stereotrack.sim.config import SceneConfig
-    from stereotrack.sim.pybullet_world import PyBulletWorld
+    from stereotrack.sim.worlds.pybullet import PyBulletWorld
 
     box = SceneConfig.model_validate({"human": {"shape": "box"}})
     world = PyBulletWorld(RobotParams(), standing(1.6, 0.0, math.radians(20)), (0, 0, 0), scene=box)
@@ -101,7 +101,7 @@ def test_an_implausible_outline_falls_back_to_the_surface_cue(rendered, monkeypa
     """An outline whose depth is more than ``silhouette_tolerance`` from the surface's (the
     right image's blob is something else) is not used: the estimate is the surface cue's,
     exactly. Within the tolerance it is used, and the range follows it."""
-    import stereotrack.perception.pipeline as pipeline
+    import stereotrack.perception.stereo.pipeline as pipeline
 
     frame, rig = rendered
     args = (rig.K, rig.baseline, rig.mount_pose_robot(0.0))
@@ -143,7 +143,7 @@ def test_a_round_torso_makes_the_outline_independent_of_the_facing():
     depth in every view (0.015 m). The surface cue works on both (|error| ≤ 3 cm)."""
     from stereotrack.control.robot import RobotParams
     from stereotrack.sim.config import SceneConfig
-    from stereotrack.sim.pybullet_world import PyBulletWorld
+    from stereotrack.sim.worlds.pybullet import PyBulletWorld
 
     spread = {}
     for shape in ("box", "round"):

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stereotrack.perception.stereo import (
+from stereotrack.perception.stereo.matcher import (
     REFINE_FAILED_SIGMA,
     DisparityMatcher,
     MatcherConfig,

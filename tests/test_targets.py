@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stereotrack.sim.targets import CirclePath, PolylinePath, rectangle_path
+from stereotrack.sim.worlds.targets import CirclePath, PolylinePath, rectangle_path
 
 
 def speed_along(path, t0, t1, n=20001):

@@ -9,8 +9,13 @@ from pathlib import Path
 import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
-
-from .frames import FrameDumper, VideoWriter, draw_overlay, mask_box, true_disparity
+from stereotrack.sim.output.frames import (
+    FrameDumper,
+    VideoWriter,
+    draw_overlay,
+    mask_box,
+    true_disparity,
+)
 
 
 class FrameRecorder:

@@ -40,8 +40,7 @@ import numpy as np
 import tomli_w
 
 from stereotrack.perception.model import StereoErrorModel
-
-from .config import ConfigError, ScenarioConfig, load_scenario, read_toml
+from stereotrack.sim.config import ConfigError, ScenarioConfig, load_scenario, read_toml
 
 SPEC_KEYS = ("scenario", "world", "perception", "duration", "seeds", "grid")
 WORLDS = ("model", "pybullet")
@@ -214,7 +213,7 @@ def read_finished(folder: Path) -> dict | None:
 def run_one(p: RunPlan) -> dict:
     """Run one plan into its (cleared) folder; never raises: a failure is a ``failed`` row with
     the error's one-line message (the traceback goes to the folder's error.txt)."""
-    from . import runner
+    from stereotrack.sim import runner
 
     if p.folder.exists():
         shutil.rmtree(p.folder)  # partial files of an unfinished run
@@ -231,7 +230,7 @@ def run_chunk(plans: list[RunPlan], batched: bool = True) -> list[dict]:
     would write), or one by one with ``batched=False``. Never raises: a run that fails is a
     ``failed`` row (error.txt in its folder), the others finish; if the batch engine itself
     breaks, the plans run one by one."""
-    from . import batch
+    from stereotrack.sim import batch
 
     if not batched:
         return [run_one(p) for p in plans]
@@ -352,7 +351,7 @@ class DaskPool:
         try:
             import distributed
         except ImportError:
-            from .cli import UsageError
+            from stereotrack.sim.cli import UsageError
 
             msg = f"--executor dask: dask.distributed is not installed; {DASK_HINT}"
             raise UsageError(msg) from None
@@ -407,7 +406,7 @@ def tasks(todo: list[RunPlan], workers: int, *, batched: bool = True) -> list[li
     """The units of work: plans that can share a batch (:func:`.batch.batch_key`) in chunks of
     at most :data:`MAX_CHUNK`, about one chunk per worker and group so that the workers stay
     busy; every other plan alone. Chunks keep the plans' index order."""
-    from . import batch
+    from stereotrack.sim import batch
 
     if not batched:
         return [[p] for p in todo]
@@ -594,7 +593,7 @@ def _groups(rows: list[dict], key: str, spec: SweepSpec) -> dict[tuple[str, Any]
 
 def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[dict]) -> None:
     """report.md and plots/ (one PNG per swept key, the range-error plot) in ``out``."""
-    from . import plots  # noqa: F401  (selects matplotlib's Agg backend)
+    from stereotrack.sim.output import plots  # noqa: F401  (selects matplotlib's Agg backend)
 
     plot_dir = out / "plots"
     plot_dir.mkdir(exist_ok=True)

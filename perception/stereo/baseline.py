@@ -17,8 +17,8 @@ import math
 import cv2
 import numpy as np
 
-from .pipeline import Estimate, PipelineConfig, StereoPipeline
-from .stereo import to_gray
+from stereotrack.perception.stereo.matcher import to_gray
+from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
 
 __all__ = ["NaivePipeline", "naive_estimate"]
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
 from stereotrack.perception.dispio import colorize_disparity
-from stereotrack.sim.camera import StereoFrame, StereoRig
+from stereotrack.sim.worlds.camera import StereoFrame, StereoRig
 
 __all__ = [
     "FrameDumper",

@@ -1,39 +1,12 @@
-"""Worlds: the only code that owns the simulated robot and human.
-
-Every world offers the same named accessors (:class:`World`), so the runner, perception and
-control never know which one they are in. The :class:`ModelWorld` integrates the paper's model
-directly; the PyBullet world (a later issue) implements the same interface.
-"""
+"""The model world: the paper's robot as equations (eq. 4 and eq. 13–14), the human a point
+moving along its path. It implements :class:`stereotrack.sim.worlds.protocol.World`."""
 
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 from stereotrack.control.robot import RobotParams
-
-
-class TargetPath(Protocol):
-    def position(self, t: float) -> tuple[float, float]: ...
-    def heading(self, t: float) -> float: ...
-
-
-class World(Protocol):
-    """What the runner needs from a world (all SI, world frame, REP-103 robot frame)."""
-
-    physics_dt: float
-    renderer: str | None
-
-    @property
-    def time(self) -> float: ...
-    def robot_pose(self) -> tuple[float, float, float]: ...
-    def wheel_rates(self) -> tuple[float, float]: ...
-    def lateral_slip(self) -> float: ...
-    def target_position(self) -> tuple[float, float]: ...
-    def apply_torques(self, tau_r: float, tau_l: float) -> None: ...
-    def step(self, n: int = 1) -> None: ...
-    def collisions(self) -> int | None: ...
-    def close(self) -> None: ...
+from stereotrack.sim.worlds.protocol import TargetPath
 
 
 class ModelWorld:

@@ -61,10 +61,9 @@ import pybullet as p
 import pybullet_data
 
 from stereotrack.control.robot import RobotParams
-
-from .config import CameraConfig, ObstacleConfig, SceneConfig
-from .targets import PolylinePath
-from .world import TargetPath
+from stereotrack.sim.config import CameraConfig, ObstacleConfig, SceneConfig
+from stereotrack.sim.worlds.protocol import TargetPath
+from stereotrack.sim.worlds.targets import PolylinePath
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -680,7 +679,7 @@ class PyBulletWorld:
 
     def _ensure_rig(self):
         """Select the renderer and build the stereo rig (once)."""
-        from .camera import StereoRig, select_renderer
+        from stereotrack.sim.worlds.camera import StereoRig, select_renderer
 
         if self._rig is None:
             cam = self.camera
@@ -695,7 +694,7 @@ class PyBulletWorld:
     def render_stereo(self):
         """Render the stereo pair at the current state (see :mod:`.camera`). The wall time it
         takes is added to ``render_seconds`` (and ``render_calls`` counts the calls)."""
-        from .camera import render_stereo
+        from stereotrack.sim.worlds.camera import render_stereo
 
         t0 = time.perf_counter()
         rig = self._ensure_rig()

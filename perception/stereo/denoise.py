@@ -35,7 +35,7 @@ import math
 import cv2
 import numpy as np
 
-from .stereo import to_gray
+from stereotrack.perception.stereo.matcher import to_gray
 
 MIN_NOISE = 3.0
 """[grey levels] estimated noise below which the pair is left as it is."""

@@ -33,10 +33,16 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .denoise import denoise_pair
-from .detect import Detection, make_detector
-from .model import StereoErrorModel
-from .stereo import DisparityMatcher, MatcherConfig, _ndimage, refine_disparity, to_gray
+from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.stereo.denoise import denoise_pair
+from stereotrack.perception.stereo.detect import Detection, make_detector
+from stereotrack.perception.stereo.matcher import (
+    DisparityMatcher,
+    MatcherConfig,
+    _ndimage,
+    refine_disparity,
+    to_gray,
+)
 
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
