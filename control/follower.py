@@ -17,7 +17,11 @@ import math
 from collections import deque
 from typing import Protocol
 
+from pydantic import Field, StrictFloat
+from pydantic.dataclasses import dataclass
+
 from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.params import PARAMS
 
 TRACK, HOLD, SEARCH = "track", "hold", "search"
 
@@ -26,30 +30,38 @@ class SisoController(Protocol):
     def __call__(self, x: float) -> float: ...
 
 
+@dataclass(frozen=True, config=PARAMS)
+class FollowerParams:
+    """The high-level loop's parameters (in section ``[controller]``): eq. 15–16's set points
+    and what to do while the target is not seen."""
+
+    d_d: StrictFloat = Field(0.0, ge=0, description="[m] desired distance (eq. 15)")
+    phi_d: StrictFloat = Field(
+        0.0, ge=-math.pi, le=math.pi, description="[rad] desired bearing, positive right"
+    )
+    hold_time: StrictFloat = Field(
+        0.5, ge=0, description="[s] how long the last estimate keeps being used when lost"
+    )
+    search_rate: StrictFloat = Field(
+        1.0, ge=0, description="[rad/s] |ω| of the search turn toward where the target went"
+    )
+
+
 class TargetFollower:
     """Eq. 15–18 with a hold-then-search policy for lost targets.
 
     Args:
         distance: FLC_distance (e_d [m] → v [m/s]); angle: FLC_angle (e_φ [rad] → ω [rad/s]).
-        d_d: desired distance [m]; phi_d: desired bearing [rad] (positive right, Table 1).
-        hold_time: how long the last estimate keeps being used [s].
-        search_rate: |ω| [rad/s] of the search turn, toward the last known bearing.
+        params: set points, hold time and search rate.
     """
 
     def __init__(
-        self,
-        distance: SisoController,
-        angle: SisoController,
-        d_d: float = 0.0,
-        phi_d: float = 0.0,
-        hold_time: float = 0.5,
-        search_rate: float = 1.0,
+        self, distance: SisoController, angle: SisoController, params: FollowerParams
     ) -> None:
-        if not (hold_time >= 0 and search_rate >= 0):
-            raise ValueError("hold_time and search_rate must be >= 0")
         self.distance, self.angle = distance, angle
-        self.d_d, self.phi_d = d_d, phi_d
-        self.hold_time, self.search_rate = hold_time, search_rate
+        self.params = params
+        self.d_d, self.phi_d = params.d_d, params.phi_d
+        self.hold_time, self.search_rate = params.hold_time, params.search_rate
         self.mode = SEARCH
         self.e_d = self.e_phi = math.nan
         self.v_ref = self.omega_ref = 0.0

@@ -36,30 +36,32 @@ O(h) in the small coupling terms. The controller remembers the last references; 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+from pydantic import Field, StrictFloat
+from pydantic.dataclasses import dataclass
+
+from stereotrack.control.params import PARAMS
 from stereotrack.control.robot import RobotParams
 
 
-@dataclass(frozen=True)
-class PDGains:
-    """Gains of eq. 20, found by the paper with particle swarm optimisation (Section 4)."""
+@dataclass(frozen=True, config=PARAMS)
+class SpeedLoopParams:
+    """The PD speed loop's parameters (in section ``[controller]``): the gains of eq. 20, which
+    the paper found by particle swarm optimisation (Section 4), and an optional torque limit.
 
-    kpv: float = 218.0
-    kdv: float = 45.0
-    kpw: float = 181.0
-    kdw: float = 28.0
+    ``torque_limit`` bounds |τ| per wheel; turning has priority: the wheels' common (forward)
+    torque is cut first and the differential (turning) part only if it alone exceeds the bound.
+    Scaling both together instead lets a hard brake starve the turn, and a follower then swings
+    wide at every corner. Unset (the paper's case): no limit."""
 
-    def __post_init__(self) -> None:
-        for name in ("kpv", "kpw"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ValueError(f"controller.{name}: must be a positive number")
-        for name in ("kdv", "kdw"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                raise ValueError(f"controller.{name}: must be a number >= 0")
+    kpv: StrictFloat = Field(218.0, gt=0, description="[N·s/m] K_pv, force per speed error")
+    kdv: StrictFloat = Field(45.0, ge=0, description="[N·s²/m] K_dv")
+    kpw: StrictFloat = Field(181.0, gt=0, description="[N·m·s/rad] K_pω")
+    kdw: StrictFloat = Field(28.0, ge=0, description="[N·m·s²/rad] K_dω")
+    torque_limit: StrictFloat | None = Field(None, gt=0, description="[N·m] |τ| per wheel")
 
 
-def closed_loop_time_constants(robot: RobotParams, gains: PDGains) -> tuple[float, float]:
+def closed_loop_time_constants(robot: RobotParams, gains: SpeedLoopParams) -> tuple[float, float]:
     """Continuous closed-loop time constants (T_v, T_ω) [s] of eq. 13 with eq. 19–20."""
     return (robot.mass + gains.kdv) / gains.kpv, (robot.inertia + gains.kdw) / gains.kpw
 
@@ -71,26 +73,16 @@ class SpeedController:
 
     Args:
         robot: the nominal model the law inverts (M̄, C̄, B̄ of eq. 14).
-        gains: K_pv, K_dv, K_pω, K_dω of eq. 20.
+        params: K_pv, K_dv, K_pω, K_dω of eq. 20 and the torque limit.
         period: control period h [s] over which the torque is held.
-        torque_limit: optional |τ| bound per wheel [N·m]. Turning has priority: the wheels'
-            common (forward) torque is cut first and the differential (turning) part only if it
-            alone exceeds the bound. Scaling both together instead lets a hard brake starve the
-            turn — a follower then swings wide at every corner.
     """
 
     def __init__(
-        self,
-        robot: RobotParams,
-        gains: PDGains | None = None,
-        period: float = 1.0 / 120.0,
-        torque_limit: float | None = None,
+        self, robot: RobotParams, params: SpeedLoopParams, period: float = 1.0 / 120.0
     ) -> None:
-        gains = gains or PDGains()
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"control period must be positive, got {period!r}")
-        if torque_limit is not None and not (torque_limit > 0):
-            raise ValueError(f"controller.torque_limit: must be positive, got {torque_limit!r}")
+        gains, torque_limit = params, params.torque_limit
         self.robot, self.gains, self.period, self.torque_limit = robot, gains, period, torque_limit
         t_v, t_w = closed_loop_time_constants(robot, gains)
         m, md = robot.mass, robot.mass * robot.com_offset

@@ -2,7 +2,7 @@
 (eq. 13–14).
 
 Everything here is a small pure function over floats or numpy arrays (broadcasting), in SI units.
-Conventions (CONTRACT): the robot frame is REP-103 (x forward, y left), its origin the midpoint of
+Conventions: the robot frame is REP-103 (x forward, y left), its origin the midpoint of
 the driving-wheel axle, the paper's point I = (x1, y1); heading θ and angular velocity ω are
 positive counter-clockwise seen from above; φ̇_R, φ̇_L are the right and left wheel rates in
 rad/s, positive when the wheel rolls the robot forward.
@@ -11,40 +11,26 @@ rad/s, positive when the wheel rolls the robot forward.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydantic import Field, StrictFloat
+from pydantic.dataclasses import dataclass
+
+from stereotrack.control.params import PARAMS
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=PARAMS)
 class RobotParams:
-    """Physical parameters of the robot (the paper's Section 5 values are the defaults).
+    """Physical parameters of the robot (section ``[robot]``); the paper's Section 5 values are
+    the defaults. The moment of inertia is about the vertical axis through the axle midpoint
+    (the paper's eq. 14 uses it directly, as in Fierro & Lewis's reduced model)."""
 
-    Attributes:
-        mass: total mass m [kg].
-        inertia: moment of inertia I about the vertical axis through the axle midpoint [kg·m²]
-            (the paper's eq. 14 uses it directly, as in Fierro & Lewis's reduced model).
-        com_offset: distance d of the centre of mass ahead of the axle midpoint [m].
-        wheel_radius: driving-wheel radius r [m].
-        half_axle: r_c, the distance from the axle midpoint to each driving wheel [m].
-    """
-
-    mass: float = 3.6
-    inertia: float = 0.1
-    com_offset: float = 0.05
-    wheel_radius: float = 0.05
-    half_axle: float = 0.2025
-
-    def __post_init__(self) -> None:
-        for name in ("mass", "inertia", "wheel_radius", "half_axle"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"robot.{name}: must be a positive finite number, got {value!r}")
-        if not (np.isfinite(self.com_offset) and self.com_offset >= 0):
-            raise ValueError(
-                f"robot.com_offset: must be a finite number >= 0, got {self.com_offset!r}"
-            )
+    mass: StrictFloat = Field(3.6, gt=0, description="[kg] total mass m")
+    inertia: StrictFloat = Field(0.1, gt=0, description="[kg·m²] I about the axle midpoint")
+    com_offset: StrictFloat = Field(0.05, ge=0, description="[m] d, CoM ahead of the axle")
+    wheel_radius: StrictFloat = Field(0.05, gt=0, description="[m] driving-wheel radius r")
+    half_axle: StrictFloat = Field(0.2025, gt=0, description="[m] r_c, axle midpoint to a wheel")
 
     def b_matrix(self) -> np.ndarray:
         """B̄ of eq. 14 (maps wheel torques [τ_R, τ_L] to [force N, moment N·m])."""

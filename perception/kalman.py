@@ -14,20 +14,28 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydantic import Field, StrictFloat
+from pydantic.dataclasses import dataclass
+
+from stereotrack.perception.params import PARAMS
+
+
+@dataclass(frozen=True, config=PARAMS)
+class KalmanParams:
+    """The filter's parameters (section ``[filter]``)."""
+
+    accel_sigma: StrictFloat = Field(1.0, gt=0, description="[m/s²] process noise")
+    meas_sigma: StrictFloat = Field(0.05, gt=0, description="[m] measurement noise")
+    gate: StrictFloat = Field(9.21, gt=0, description="[-] squared Mahalanobis gate (χ², 2 dof)")
+    max_coast: StrictFloat = Field(0.5, ge=0, description="[s] prediction through a dropout")
 
 
 class ConstantVelocityKF:
     """Track one target: :meth:`step` with each new perception result."""
 
-    def __init__(
-        self,
-        accel_sigma: float = 1.0,
-        meas_sigma: float = 0.05,
-        gate: float = 9.21,
-        max_coast: float = 0.5,
-    ) -> None:
-        if min(accel_sigma, meas_sigma, gate) <= 0 or max_coast < 0:
-            raise ValueError("Kalman filter parameters must be positive")
+    def __init__(self, params: KalmanParams) -> None:
+        accel_sigma, meas_sigma = params.accel_sigma, params.meas_sigma
+        gate, max_coast = params.gate, params.max_coast
         self.q, self.r2, self.gate, self.max_coast = accel_sigma**2, meas_sigma**2, gate, max_coast
         self.x: np.ndarray | None = None  # state
         self.P = np.eye(4)

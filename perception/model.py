@@ -8,33 +8,35 @@ midpoint looking along the robot's x axis, with its image +X to the robot's righ
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydantic import Field, StrictFloat
+from pydantic.dataclasses import dataclass
+
+from stereotrack.perception.params import PARAMS
 
 
-@dataclass(frozen=True)
-class StereoErrorModel:
+@dataclass(frozen=True, config=PARAMS)
+class DisparityNoise:
+    """The stereo error model's noise levels (in section ``[noise]``): σ_d on the disparity
+    and σ_u on the target's image column. They drive ``--perception noisy`` and are the σ the
+    stereo pipeline reports its estimates with."""
+
+    sigma_d: StrictFloat = Field(0.25, ge=0, description="[px] disparity noise σ_d")
+    sigma_u: StrictFloat = Field(0.25, ge=0, description="[px] image-column noise σ_u")
+
+
+@dataclass(frozen=True, config=PARAMS, kw_only=True)
+class StereoErrorModel(DisparityNoise):
     """First-order error model of a rectified stereo pair.
 
     Depth from disparity is Z = f·B/δ, so a disparity error σ_d [px] gives
     σ_Z = Z²·σ_d/(f·B) [m]; a column error σ_u [px] gives a lateral error Z·σ_u/f.
-
-    Attributes:
-        focal_px: focal length f [px]; baseline: B [m]; sigma_d, sigma_u: [px].
     """
 
-    focal_px: float
-    baseline: float
-    sigma_d: float = 0.25
-    sigma_u: float = 0.25
-
-    def __post_init__(self) -> None:
-        if not (self.focal_px > 0 and self.baseline > 0):
-            raise ValueError("stereo model needs a positive focal length and baseline")
-        if not (self.sigma_d >= 0 and self.sigma_u >= 0):
-            raise ValueError("stereo model noise levels must be >= 0")
+    focal_px: StrictFloat = Field(gt=0, description="[px] focal length f")
+    baseline: StrictFloat = Field(gt=0, description="[m] baseline B")
 
     def depth_sigma(self, z: ArrayLike) -> np.ndarray:
         """σ_Z = Z²·σ_d/(f·B) [m] at depth Z [m]."""

@@ -21,31 +21,23 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Annotated, Any
 
 import cv2
 import numpy as np
+from pydantic import Field, StrictFloat, StrictInt, field_validator, model_validator
+from pydantic.dataclasses import dataclass
 
-Est = tuple[float, float, bool]
-"""One perception output: (x [m], y [m], valid)."""
-
-NO_ESTIMATE: Est = (math.nan, math.nan, False)
-"""What a stage delivers for a frame without an estimate."""
+from stereotrack.perception.params import PARAMS
+from stereotrack.perception.stage import NO_ESTIMATE, Est
 
 Pair = tuple[float, float]
+PerCamera = tuple[StrictFloat, StrictFloat]
+"""A (left, right) value; a single number applies to both cameras."""
+PositivePerCamera = tuple[Annotated[StrictFloat, Field(gt=0)], Annotated[StrictFloat, Field(gt=0)]]
 
 
-def _pair(value: float | Sequence[float], name: str) -> Pair:
-    """A scalar (both cameras) or a (left, right) pair → (left, right)."""
-    if isinstance(value, int | float):
-        return float(value), float(value)
-    vals = tuple(float(v) for v in value)
-    if len(vals) != 2:
-        raise ValueError(f"{name}: expected a number or a (left, right) pair, got {value!r}")
-    return vals[0], vals[1]
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=PARAMS)
 class NoiseStages:
     """Parameters of every vision-noise stage; the defaults switch everything off.
 
@@ -76,33 +68,41 @@ class NoiseStages:
             after a random delay, uniform on [0, J) frame periods; see :class:`Jitter`.
     """
 
-    image_sigma: float = 0.0
-    shot_gain: float = 0.0
-    blur_sigma: float = 0.0
-    brightness: float | Pair = (0.0, 0.0)
-    contrast: float | Pair = (1.0, 1.0)
-    gamma: float | Pair = (1.0, 1.0)
-    jpeg_quality: int = 0
-    latency_frames: int = 0
-    drop_p: float = 0.0
-    drop_burst_p_stay: float = 0.0
-    jitter_frames: float = 0.0
+    image_sigma: StrictFloat = Field(0.0, ge=0, description="[grey levels] read noise σ")
+    shot_gain: StrictFloat = Field(0.0, ge=0, description="[grey levels] shot noise gain g")
+    blur_sigma: StrictFloat = Field(0.0, ge=0, description="[px] Gaussian blur σ")
+    brightness: PerCamera = Field((0.0, 0.0), description="[grey levels] offset b, [left, right]")
+    contrast: PositivePerCamera = Field((1.0, 1.0), description="[-] gain c, [left, right]")
+    gamma: PositivePerCamera = Field((1.0, 1.0), description="[-] exponent γ, [left, right]")
+    jpeg_quality: StrictInt = Field(0, ge=0, le=100, description="[-] 1…100; 0 = off")
+    latency_frames: StrictInt = Field(0, ge=0, description="[camera frames] fixed delay")
+    drop_p: StrictFloat = Field(0.0, ge=0, lt=1, description="[-] fraction of frames dropped")
+    drop_burst_p_stay: StrictFloat = Field(
+        0.0, ge=0, lt=1, description="[-] P(the frame after a dropped one is dropped too)"
+    )
+    jitter_frames: StrictFloat = Field(
+        0.0, ge=0, le=100, description="[camera frames] delivery delay U[0, J)"
+    )
 
-    def __post_init__(self) -> None:
-        for name in ("brightness", "contrast", "gamma"):
-            object.__setattr__(self, name, _pair(getattr(self, name), name))
-        for name in ("image_sigma", "shot_gain", "blur_sigma"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not all(c > 0 for c in self.contrast) or not all(g > 0 for g in self.gamma):
-            raise ValueError("contrast and gamma must be > 0")
-        if not (isinstance(self.jpeg_quality, int) and 0 <= self.jpeg_quality <= 100):
-            raise ValueError(f"jpeg_quality must be an int in 0…100, got {self.jpeg_quality!r}")
-        if not (isinstance(self.latency_frames, int) and self.latency_frames >= 0):
-            raise ValueError(f"latency_frames must be an int >= 0, got {self.latency_frames!r}")
-        _check_drops(self.drop_p, self.drop_burst_p_stay)
-        if not (math.isfinite(self.jitter_frames) and self.jitter_frames >= 0):
-            raise ValueError(f"jitter_frames must be finite and >= 0, got {self.jitter_frames!r}")
+    @field_validator("brightness", "contrast", "gamma", mode="before")
+    @classmethod
+    def _both_cameras(cls, value: Any) -> Any:
+        """A single number applies to both cameras."""
+        return (
+            (value, value)
+            if isinstance(value, int | float) and not isinstance(value, bool)
+            else value
+        )
+
+    @model_validator(mode="after")
+    def _reachable_drop_rate(self) -> NoiseStages:
+        p, p_stay = self.drop_p, self.drop_burst_p_stay
+        if p_stay > 0 and p * (1 - p_stay) > 1 - p:
+            raise ValueError(
+                f"drop_p: {p} is unreachable with drop_burst_p_stay {p_stay}: needs "
+                f"drop_burst_p_stay >= {(2 * p - 1) / p:.3g}"
+            )
+        return self
 
     @property
     def image_enabled(self) -> bool:
@@ -141,18 +141,6 @@ class NoiseStages:
 
 def _photometric_on(cfg: NoiseStages, cam: int) -> bool:
     return cfg.brightness[cam] != 0 or cfg.contrast[cam] != 1 or cfg.gamma[cam] != 1  # type: ignore[index]
-
-
-def _check_drops(p: float, p_stay: float) -> None:
-    if not 0 <= p < 1:
-        raise ValueError(f"drop probability must be in [0, 1), got {p}")
-    if not 0 <= p_stay < 1:
-        raise ValueError(f"burst_p_stay must be in [0, 1), got {p_stay}")
-    if p_stay > 0 and p * (1 - p_stay) > 1 - p:
-        raise ValueError(
-            f"drop rate {p} is unreachable with burst_p_stay {p_stay}: needs p_stay >= "
-            f"{(2 * p - 1) / p:.3g}"
-        )
 
 
 # --------------------------------------------------------------------------- image noise
@@ -228,8 +216,7 @@ class Latency:
     name = "latency"
 
     def __init__(self, n_frames: int) -> None:
-        if not (isinstance(n_frames, int) and n_frames >= 0):
-            raise ValueError(f"n_frames must be an int >= 0, got {n_frames!r}")
+        NoiseStages(latency_frames=n_frames)  # the parameter's rules are NoiseStages'
         self.n = n_frames
         self._buf: deque[Est] = deque(maxlen=n_frames + 1)
 
@@ -265,7 +252,7 @@ class FrameDrops:
     def __init__(
         self, p: float, burst_p_stay: float = 0.0, rng: np.random.Generator | None = None
     ) -> None:
-        _check_drops(p, burst_p_stay)
+        NoiseStages(drop_p=p, drop_burst_p_stay=burst_p_stay)  # the rules are NoiseStages'
         if p > 0 and rng is None:
             raise ValueError("FrameDrops needs a generator when p > 0")
         self.p, self.p_stay, self.rng = float(p), float(burst_p_stay), rng
@@ -317,8 +304,7 @@ class Jitter:
     name = "jitter"
 
     def __init__(self, jitter_frames: float, rng: np.random.Generator | None = None) -> None:
-        if not (math.isfinite(jitter_frames) and jitter_frames >= 0):
-            raise ValueError(f"jitter_frames must be finite and >= 0, got {jitter_frames!r}")
+        NoiseStages(jitter_frames=jitter_frames)  # the parameter's rules are NoiseStages'
         if jitter_frames > 0 and rng is None:
             raise ValueError("Jitter needs a generator when jitter_frames > 0")
         self.j, self.rng = float(jitter_frames), rng

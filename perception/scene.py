@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
-from stereotrack.perception.noise import NO_ESTIMATE, Est
+from pydantic import Field, StrictFloat, model_validator
+from pydantic.dataclasses import dataclass
 
-Perception = Callable[[float, float], Est]
+from stereotrack.perception.params import PARAMS
+from stereotrack.perception.stage import NO_ESTIMATE, Est, PerceptionStage
 
 CROSSING_MARGIN = 1.0
 """[m] how far beyond its half width from the line of sight a crossing box enters and leaves."""
@@ -38,7 +39,7 @@ class FieldOfView:
 
     name = "field_of_view"
 
-    def __init__(self, perception: Perception, hfov: float) -> None:
+    def __init__(self, perception: PerceptionStage, hfov: float) -> None:
         if not 0 < hfov < math.pi:
             raise ValueError(f"hfov must be in (0, π) rad, got {hfov!r}")
         self.perception, self.hfov = perception, float(hfov)
@@ -53,29 +54,36 @@ class FieldOfView:
         return est if self.visible(x, y) else NO_ESTIMATE
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=PARAMS)
 class CrossingSchedule:
-    """When the crossing box of ``scene.crossing`` is where (see sim.config.CrossingConfig).
+    """When a crossing box is where (the timing of section ``[scene.crossing]``).
 
     Crossing k (k = 0, 1, …) is centred on the line of sight at t_k = first + k·period; the
     box centre's signed offset from the line, along the line's left normal, is
     s(t) = speed·(t − t_k): it comes from the camera's right (s < 0) and leaves to its left.
     It is on stage while |s| ≤ width/2 + :data:`CROSSING_MARGIN`. A point target behind it is
-    occluded exactly while |s| ≤ width/2, i.e. |t − t_k| ≤ width/(2·speed).
-
-    Args:
-        period: [s] between crossings, > 0 (callers build no schedule when off).
-        first: t_0 [s]. width: box extent along its motion [m]. speed: [m/s].
+    occluded exactly while |s| ≤ width/2, i.e. |t − t_k| ≤ width/(2·speed). Crossings must
+    not overlap: period ≥ (width + 2·margin)/speed. ``period = 0`` switches them off.
     """
 
-    period: float
-    first: float
-    width: float
-    speed: float
+    period: StrictFloat = Field(0.0, ge=0, description="[s] between crossings; 0 = off")
+    first: StrictFloat = Field(5.0, ge=0, description="[s] the first crossing's centre time")
+    width: StrictFloat = Field(0.5, gt=0, le=5.0, description="[m] box extent along its motion")
+    speed: StrictFloat = Field(1.0, gt=0, le=20.0, description="[m/s]")
 
-    def __post_init__(self) -> None:
-        if not (self.period > 0 and self.width > 0 and self.speed > 0 and self.first >= 0):
-            raise ValueError("crossing: period, width and speed must be > 0 and first >= 0")
+    @model_validator(mode="after")
+    def _no_overlap(self) -> CrossingSchedule:
+        need = (self.width + 2.0 * CROSSING_MARGIN) / self.speed
+        if self.period > 0 and self.period < need * (1 - 1e-9):
+            raise ValueError(
+                f"period: {self.period} s is shorter than one crossing ((width + "
+                f"{2 * CROSSING_MARGIN:g} m)/speed = {need:.3g} s): crossings would overlap"
+            )
+        return self
+
+    @property
+    def enabled(self) -> bool:
+        return self.period > 0
 
     def centre_time(self, t: float) -> float:
         """t_k of the crossing nearest to time t [s]."""
@@ -84,16 +92,22 @@ class CrossingSchedule:
 
     def offset(self, t: float) -> float | None:
         """The box centre's signed offset s [m] from the line of sight at time t, or None when
-        the box is off stage."""
+        the box is off stage (always, when crossings are off)."""
+        if self.period == 0:
+            return None
         s = self.speed * (t - self.centre_time(t))
         return s if abs(s) <= 0.5 * self.width + CROSSING_MARGIN else None
 
     def occluded(self, t: float) -> bool:
         """Whether the box covers the line of sight at time t [s]."""
+        if self.period == 0:
+            return False
         return abs(t - self.centre_time(t)) <= 0.5 * self.width / self.speed
 
     def intervals(self, t_end: float) -> list[tuple[float, float]]:
         """The occlusion intervals [t_k − w/(2v), t_k + w/(2v)] that start before ``t_end``."""
+        if self.period == 0:
+            return []
         half = 0.5 * self.width / self.speed
         out, k = [], 0
         while self.first + k * self.period - half < t_end:
@@ -117,7 +131,7 @@ class CrossingOcclusion:
     name = "crossing_occlusion"
 
     def __init__(
-        self, perception: Perception, schedule: CrossingSchedule, clock: Callable[[], float]
+        self, perception: PerceptionStage, schedule: CrossingSchedule, clock: Callable[[], float]
     ) -> None:
         self.perception, self.schedule, self.clock = perception, schedule, clock
 

@@ -44,6 +44,7 @@ Why the results are identical, not merely close:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -57,9 +58,10 @@ from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
 from stereotrack.control.pd import SpeedController
 from stereotrack.perception.model import NoisyPerception
 from stereotrack.perception.noise import FrameDrops, Latency
-from stereotrack.sim import runner
-from stereotrack.sim.config import ScenarioConfig
-from stereotrack.sim.runner import COLUMNS, CsvStream, RunResult
+from stereotrack.sim import build, metrics, runner
+from stereotrack.sim.config import ScenarioConfig, load_scenario
+from stereotrack.sim.results import COLUMNS, CsvStream
+from stereotrack.sim.runner import RunResult
 
 __all__ = [
     "batch_key",
@@ -270,7 +272,7 @@ def unsupported_reason(cfg: ScenarioConfig) -> str | None:
         return f"perception {cfg.perception!r} (only ideal and noisy are batched)"
     if cfg.filter.enabled:
         return "the Kalman filter (filter.enabled)"
-    if cfg.noise.stages().image_enabled:
+    if cfg.noise.image_enabled:
         return "image noise (needs rendered images; the single run reports the error)"
     if cfg.noise.jitter_frames > 0:
         return "camera-rate jitter (noise.jitter_frames)"
@@ -357,11 +359,7 @@ def _simulate(
         np.copyto(out[2], st[1])
 
     # PD speed loop: the constants of each lane's own SpeedController
-    pds = [
-        SpeedController(c.robot.params(), c.controller.gains(), 1.0 / c.rates.control,
-                        c.controller.torque_limit)
-        for c in cfgs
-    ]  # fmt: skip
+    pds = [SpeedController(c.robot, c.controller, 1.0 / c.rates.control) for c in cfgs]
     P = lambda name: np.array([getattr(p, name) for p in pds], dtype=float)  # noqa: E731
     kappa_v, kappa_w, pcv, pcw = P("_kappa_v"), P("_kappa_w"), P("_cv"), P("_cw")
     decay_v, decay_w, inv_h = P("_decay_v"), P("_decay_w"), P("_inv_h")
@@ -404,7 +402,7 @@ def _simulate(
     co, so = np.cos(oth), np.sin(oth)
 
     # targets
-    paths = [runner.make_target(c) for c in cfgs]
+    paths = [build.make_target(c) for c in cfgs]
 
     # perception and timing faults, each lane with its single run's generators
     block = every * -(-_BLOCK // every)  # a whole number of perception frames
@@ -416,9 +414,9 @@ def _simulate(
     drop_p, drop_stay, drop_enter = np.zeros(n), np.zeros(n), np.zeros(n)
     latency = np.zeros(n, dtype=np.int64)
     for i, c in enumerate(cfgs):
-        perception_rng, noise_rng, _ = runner.generators(c.seed)
-        _, stages = c.noise.stages().build(noise_rng)
-        perceive = runner.make_perception(c, perception_rng, None)
+        perception_rng, noise_rng, _ = build.generators(c.seed)
+        _, stages = c.noise.build(noise_rng)
+        perceive = build.make_perception(c, perception_rng, None)
         if isinstance(perceive, NoisyPerception):
             noisy[i] = True
             p_rngs[i] = perceive.rng
@@ -768,11 +766,11 @@ def _controller(spec: str, key: str) -> FuzzyController:
         try:
             path = shipped_fis_path(spec)
         except ValueError:
-            return runner.load_controller(spec, key)  # raises the single run's error
+            return build.load_controller(spec, key)  # raises the single run's error
     st = path.stat()
     ident = (str(path.resolve()), st.st_size, st.st_mtime_ns)
     if ident not in _CONTROLLERS:
-        _CONTROLLERS[ident] = runner.load_controller(str(path), key)
+        _CONTROLLERS[ident] = build.load_controller(str(path), key)
     return _CONTROLLERS[ident]
 
 
@@ -787,12 +785,12 @@ def _write_outputs(result: RunResult, out_dir: Path) -> None:
             stream.write(rows[s : s + runner._FLUSH_ROWS])
     finally:
         stream.close()
-    result.write_summary(out_dir)
+    result.summary.write(out_dir)
 
 
 def _single(cfg: ScenarioConfig, out_dir: Path | None, return_exceptions: bool):
     try:
-        return runner.run(cfg, out_dir)
+        return runner.run(build.build(cfg), out_dir)
     except Exception as exc:
         if not return_exceptions:
             raise
@@ -865,10 +863,15 @@ def run_batch(
                 data = outcome.data[lane]  # a contiguous view; copied only if kept
                 if keep_data:
                     data = data.copy()
-                summary = runner.summarize(
-                    cfgs[i],
+                c = cfgs[i]
+                summary = metrics.summarize(
                     data,
                     slice(0, None, every),  # the rows of np.arange(0, len(data), every), uncopied
+                    control_rate=c.rates.control,
+                    seed=c.seed,
+                    world=c.world,
+                    perception_mode=c.perception,
+                    d_d=c.controller.d_d,
                     wall_time=share,
                     interrupted=outcome.interrupted,
                     collisions=None,
@@ -900,17 +903,15 @@ def batch_throughput(
     scenario in the model world (seeds 0…n−1, σ_d varied over lanes), writing no files —
     what ``stereotrack bench`` reports as robot-s per wall-second. The wall time covers the
     whole :func:`run_batch` call (set-up, loop, summaries), not the fuzzy tables' build."""
-    from stereotrack.sim.config import load_scenario
-
     overrides = [f'perception="{perception}"', f"duration={float(duration)!r}", 'world="model"']
     base = load_scenario(scenario, overrides)
     cfgs = [
-        base.model_copy(update={"seed": i, "noise": base.noise.model_copy(
-            update={"sigma_d": 0.25 + 0.01 * (i % 50)})})
+        base.model_copy(update={"seed": i, "noise": dataclasses.replace(
+            base.noise, sigma_d=0.25 + 0.01 * (i % 50))})
         for i in range(n_lanes)
     ]  # fmt: skip
     wall0 = time.perf_counter()
     results = run_batch(cfgs, keep_data=False)
     wall = time.perf_counter() - wall0
-    robot_seconds = sum(r.summary["duration"] for r in results)
+    robot_seconds = sum(r.summary.duration for r in results)
     return robot_seconds, wall

@@ -73,7 +73,20 @@ from typing import Any
 
 import numpy as np
 
+from stereotrack.control.fuzzy import load_fis, shipped_fis_path
+from stereotrack.perception.calib import Rectifier
+from stereotrack.perception.dataset import Dataset, pipeline_for, process_dataset
+from stereotrack.perception.stereo.baseline import NaivePipeline
+from stereotrack.perception.stereo.matcher import matcher_for
+from stereotrack.perception.stereo.pipeline import PipelineConfig
+from stereotrack.sim.batch import batch_throughput
+from stereotrack.sim.build import build
+from stereotrack.sim.config import load_scenario
 from stereotrack.sim.metrics import finite_or_none
+from stereotrack.sim.output.recording import FrameRecorder
+from stereotrack.sim.runner import run
+from stereotrack.sim.sweep.run import run_sweep
+from stereotrack.sim.sweep.spec import load_spec
 
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 40, "fuzzy_grid": 501,
@@ -142,8 +155,6 @@ def bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
 def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
     from skfuzzy import control as skc
 
-    from stereotrack.control.fuzzy import load_fis, shipped_fis_path
-
     rng = np.random.default_rng(0)
     per: dict[str, tuple[float, float, float]] = {}
     for name in ("distance", "angle"):
@@ -191,13 +202,10 @@ def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
 
 # ------------------------------------------------------------------------------ model world
 def bench_model_world(duration: float) -> Figure:
-    from stereotrack.sim.config import load_scenario
-    from stereotrack.sim.runner import run
-
     cfg = load_scenario("paper_circle", [f"duration={duration}"])
-    wall = min(run(cfg).summary["wall_time"] for _ in range(3))
+    wall = min(run(build(cfg)).summary.wall_time for _ in range(3))
     with tempfile.TemporaryDirectory() as tmp:
-        csv_wall = run(cfg, Path(tmp) / "run").summary["wall_time"]
+        csv_wall = run(build(cfg), Path(tmp) / "run").summary.wall_time
     rtf = duration / wall
     return Figure(
         "model_world_rtf", rtf, 1.0, rtf, 500.0, "sim s/wall s", "higher",
@@ -209,16 +217,13 @@ def bench_model_world(duration: float) -> Figure:
 
 def bench_batch(n_lanes: int, duration: float) -> Figure:
     """The batched model world (sim.batch) against single runs of the same configuration."""
-    from stereotrack.sim.batch import batch_throughput
-    from stereotrack.sim.config import load_scenario
-    from stereotrack.sim.runner import run
 
     # the first call in a process pays the first touch of its ~0.5 GB trajectory buffer (slow
     # on this VM: ~2 ms/MB); the second reuses the freed memory. Both are printed.
     cold = batch_throughput(n_lanes, duration)
     robot_s, wall = batch_throughput(n_lanes, duration)
     cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
-    single_wall = min(run(cfg).summary["wall_time"] for _ in range(2))
+    single_wall = min(run(build(cfg)).summary.wall_time for _ in range(2))
     rate, single_rate = robot_s / wall, duration / single_wall
     return Figure(
         "batch_model_world", rate, single_rate, rate / single_rate, 1e4, "robot s/wall s",
@@ -286,32 +291,27 @@ def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
     """In a child: follow_circle with stereo perception for ``duration`` s — the time inside
     rendering and inside the perception pipeline from the world's and the stage's own
     counters, and the RSS sampled along the way; returns the figures (JSON-able)."""
-    from stereotrack.sim.config import load_scenario
-    from stereotrack.sim.runner import build, run
 
     base = rss_bytes()
     cfg = load_scenario("follow_circle", [f"duration={duration}"])
     parts = build(cfg)
     sampler = RssSampler([min(10.0, duration / 2), duration - 1.0 / cfg.rates.perception])
-    res = run(cfg, Path(out), parts=parts, observers=(sampler,))
+    res = run(parts, Path(out), observers=(sampler,))
     samples = list(sampler.samples.values())
     world, stage = parts.world, parts.perception
     return {
-        "wall": res.summary["wall_time"], "render": world.render_seconds,
+        "wall": res.summary.wall_time, "render": world.render_seconds,
         "frames": world.render_calls, "perception": stage.perception_seconds,
         "duration": duration, "base_rss": base, "peak_rss": peak_rss_bytes(),
         "growth": samples[-1] - samples[0] if samples else 0,
-        "renderer": res.summary["renderer"],
-        "range_rmse": (res.summary["perception"] or {}).get("range_rmse"),
+        "renderer": res.summary.renderer,
+        "range_rmse": res.summary.flat()["perception.range_rmse"],
     }  # fmt: skip
 
 
 def child_long_run(duration: float, out: str) -> dict[str, Any]:
     """In a child: a long model-world run with noisy perception, every timing stage, the
     Kalman filter and trajectory.csv streaming; the RSS at minute 1 and at the end."""
-    from stereotrack.sim.config import load_scenario
-    from stereotrack.sim.runner import run
-
     overrides = [
         f"duration={duration}", "perception=noisy", "controller.d_d=1.0",
         "rates.perception=30.0", "noise.latency_frames=2", "noise.drop_p=0.1",
@@ -319,13 +319,14 @@ def child_long_run(duration: float, out: str) -> dict[str, Any]:
     ]  # fmt: skip
     cfg = load_scenario("paper_circle", overrides)
     sampler = RssSampler([60.0, duration - 1.0])
-    run(cfg, Path(out), observers=(sampler,))
+    run(build(cfg), Path(out), observers=(sampler,))
     s = sampler.samples
     return {"minute1": s[60.0], "end": s[duration - 1.0], "peak": peak_rss_bytes()}
 
 
 def child_baseline_rss() -> dict[str, Any]:
     """In a child: the RSS of an interpreter with stereotrack's heavy imports loaded."""
+    # imported here on purpose: what they take is what this measures
     import cv2  # noqa: F401
     import pybullet  # noqa: F401
 
@@ -381,9 +382,6 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
     """Render ``n_pairs`` stereo pairs of follow_circle (the person 1 m ahead and walking
     away, then followed) at ``width``×``height`` into a dataset folder (CONTRACT layout, what
     ``run --dump-images`` writes); returns that folder."""
-    from stereotrack.sim.config import load_scenario
-    from stereotrack.sim.output.recording import FrameRecorder
-    from stereotrack.sim.runner import build, run
 
     cfg = load_scenario(
         "follow_circle",
@@ -393,20 +391,14 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
     parts = build(cfg)
     ndisp = 128 if width >= 640 else 64  # the person at 1 m: ~70 px at 640x480, ~35 at 320x240
     recorder = FrameRecorder(root, parts.world, 30.0, dump=True, video=False, ndisp=ndisp)
-    run(cfg, root / "run", parts=parts, observers=(recorder,))
+    run(parts, root / "run", observers=(recorder,))
     return root / "frames"
 
 
 def _pipelines(dataset, num_disparities: int | None):
     """(rectifier, our pipeline, the naive one, their config) for a dataset, on the same
     geometry; ``num_disparities`` None: the calibration's ndisp, as ``process`` does."""
-    from stereotrack.perception.calib import Rectifier
-    from stereotrack.perception.dataset import pipeline_for
-    from stereotrack.perception.stereo.baseline import NaivePipeline
-    from stereotrack.perception.stereo.pipeline import PipelineConfig
-    from stereotrack.sim.cli import _matcher_config
-
-    cfg = PipelineConfig(matcher=_matcher_config("sgbm", dataset.calib, num_disparities))
+    cfg = PipelineConfig(matcher=matcher_for("sgbm", dataset.calib.ndisp, num_disparities))
     rectifier = Rectifier(dataset.calib)
     ours = pipeline_for(rectifier, dataset.calib, cfg)
     naive = NaivePipeline(ours.K, ours.baseline, ours.T, cfg, doffs=ours.doffs)
@@ -420,7 +412,6 @@ def compare_pipelines(
     (ours predicts each frame's disparity band from the previous estimate, as in the loop):
     seconds per frame (best of ``repeats`` passes) and the range error of each against the
     ground truth (the person's centre)."""
-    from stereotrack.perception.dataset import Dataset
 
     dataset = Dataset(frames, None)
     rectifier, ours, naive, _ = _pipelines(dataset, num_disparities)
@@ -469,7 +460,6 @@ def child_offline(frames: str, num_disparities: int | None) -> dict[str, Any]:
     """In a (one-core) child: ``process`` over a dataset (what the CLI runs: PNG decode,
     rectification, estimate, CSV row) and the naive pipeline over the same files; pairs per
     second of each, best of two."""
-    from stereotrack.perception.dataset import Dataset, process_dataset
 
     dataset = Dataset(Path(frames), None)
     rectifier, _, naive, cfg = _pipelines(dataset, num_disparities)
@@ -505,7 +495,6 @@ def bench_offline(n_pairs: int) -> Figure:
 
 # ------------------------------------------------------------------------------ sweeps
 def bench_sweep_scaling(n_runs: int, duration: float) -> Figure:
-    from stereotrack.sim.sweep import load_spec, run_sweep
 
     with tempfile.TemporaryDirectory() as tmp:
         spec_path = Path(tmp) / "scaling.toml"
@@ -589,20 +578,3 @@ def format_details(figures: list[Figure]) -> str:
         for k, v in f.extra.items():
             lines.append(f"    {k} = {_num(v) if isinstance(v, float) else v}")
     return "\n".join(lines)
-
-
-def main_bench(args) -> int:
-    """``stereotrack bench [--json FILE] [--quick]``."""
-    print(HEADER, flush=True)
-    t0 = time.perf_counter()
-    figures = run_bench(quick=args.quick, log=lambda line: print(line, flush=True))
-    print()
-    print(format_details(figures))
-    print(f"\nbench took {time.perf_counter() - t0:.1f} s ({'quick' if args.quick else 'full'})")
-    if args.json:
-        doc = {f.name: f.record() for f in figures}
-        tmp = Path(str(args.json) + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-        tmp.replace(args.json)
-        print(f"wrote {args.json}")
-    return 0

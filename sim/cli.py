@@ -1,34 +1,37 @@
-"""The ``stereotrack`` command line (CONTRACT's CLI section).
+"""The ``stereotrack`` command line: argument parsing and dispatch to :mod:`.commands`.
 
-Bad input — an unknown option, a bad file, a bad value — ends with exit status 2 and one line
-naming the file or field and what is wrong; never a traceback. Nothing is written before the
-input has been validated, and an existing run folder is never overwritten.
+Bad input (an unknown option, a bad file, a bad value) ends with exit status 2 and one line
+naming the file or field and what is wrong, never a traceback. Nothing is written before the
+input has been validated, and an existing run folder is never overwritten. Nothing imports
+this module; it imports the rest.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
-import time
+from importlib.metadata import version
 from pathlib import Path
+from typing import get_args
 
-import numpy as np
+import pydantic
 
-from stereotrack.control.fuzzy import FisError, load_fis, shipped_fis_path
-from stereotrack.sim.config import ConfigError, load_scenario, scenario_description, scenario_names
-
-DEFAULT_SCENARIO = "follow_circle"
-"""What ``stereotrack run`` runs without a SCENARIO (CONTRACT): the robot following the circling
-human in the PyBullet world (with ideal perception until stereo perception lands)."""
-
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
-
-
-class UsageError(Exception):
-    """Bad input from the user: printed as one line, exit status 2."""
+from stereotrack.control.fuzzy import FisError
+from stereotrack.perception.calib import CalibrationError
+from stereotrack.perception.dataset import DatasetError
+from stereotrack.perception.stereo.detect import DetectorName
+from stereotrack.perception.stereo.matcher import MatcherKind
+from stereotrack.sim.commands.bench import main_bench
+from stereotrack.sim.commands.fis import main_fis
+from stereotrack.sim.commands.run import DEFAULT_SCENARIO, main_run, main_scenarios
+from stereotrack.sim.commands.step import main_step
+from stereotrack.sim.commands.stereo import main_disparity, main_process
+from stereotrack.sim.commands.sweep import main_sweep
+from stereotrack.sim.config import describe
+from stereotrack.sim.config.schema import PerceptionName, WorldName
+from stereotrack.sim.errors import EXIT_USAGE, ConfigError, UsageError
+from stereotrack.sim.sweep.executors import ExecutorName
 
 
 class _Parser(argparse.ArgumentParser):
@@ -66,12 +69,19 @@ def _finite(text: str) -> float:
     return value
 
 
+CALIBRATION_FORMATS = (
+    "OpenCV FileStorage YAML (M1 D1 M2 D2 R T ...), a ROS camera_info pair (left.yaml / "
+    "right.yaml), Middlebury calib.txt or KITTI calib_cam_to_cam.txt"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="stereotrack",
-        description="Stereo-vision human tracking with the fuzzy + PD controller of Pavlovic et al."
-        " (2017), in a model world and in PyBullet.",
+        description="Stereo-vision person following with the fuzzy + PD controller of Pavlovic "
+        "et al. (2017), in a model world and in PyBullet.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version('stereotrack')}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("run", help="run a scenario and write its output folder")
@@ -81,9 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_SCENARIO,
         help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})",
     )
-    p.add_argument("--world", choices=("model", "pybullet"), help="override the scenario's world")
+    p.add_argument("--world", choices=get_args(WorldName), help="override the scenario's world")
     p.add_argument(
-        "--perception", choices=("ideal", "noisy", "stereo"), help="override the perception mode"
+        "--perception", choices=get_args(PerceptionName), help="override the perception mode"
     )
     p.add_argument("--duration", type=_positive, help="simulated seconds")
     p.add_argument("--seed", type=_seed, help="seed of the run's random generator")
@@ -97,267 +107,80 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, help="output folder (default: runs/NAME-TIMESTAMP)")
     p.add_argument("--no-plots", action="store_true", help="skip plots/")
-    p.add_argument("--dump-images", action="store_true", help="write frames/ (PyBullet world)")
-    p.add_argument("--video", action="store_true", help="write video.mp4 (PyBullet world)")
+    p.add_argument(
+        "--dump-images", action="store_true", help="write frames/, a dataset (PyBullet world)"
+    )
+    p.add_argument(
+        "--video", action="store_true", help="write video.mp4 with an overlay (PyBullet world)"
+    )
+    p.set_defaults(func=main_run)
 
-    sub.add_parser("scenarios", help="list the shipped scenarios")
+    p = sub.add_parser("scenarios", help="list the shipped scenarios")
+    p.set_defaults(func=main_scenarios)
 
     p = sub.add_parser("step", help="step response of the PD speed loop (paper Fig. 6)")
     p.add_argument("--out", type=Path, default=Path("runs/step"), help="output folder")
     p.add_argument("--v-ref", type=_finite, default=1.0, help="linear velocity step [m/s]")
     p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
-    p.add_argument("--duration", type=_positive, default=2.0, help="[s]")
+    p.add_argument("--duration", type=_positive, default=2.0, help="simulated seconds")
+    p.set_defaults(func=main_step)
 
     p = sub.add_parser("disparity", help="one stereo pair → a disparity map (.pfm, .npy, .png)")
-    p.add_argument("left", type=Path)
-    p.add_argument("right", type=Path)
-    p.add_argument("--calib", type=Path, help="calibration (any CONTRACT format); rectifies")
-    p.add_argument("--matcher", choices=("bm", "sgbm"), default="sgbm")
-    p.add_argument("--num-disparities", type=int, help="default: the calibration's ndisp or 64")
-    p.add_argument("--out", type=Path, required=True, help=".pfm (inf = invalid), .npy, .png")
+    p.add_argument("left", type=Path, help="left image (any format OpenCV reads)")
+    p.add_argument("right", type=Path, help="right image")
+    p.add_argument(
+        "--calib", type=Path, help=f"calibration to rectify the pair with: {CALIBRATION_FORMATS}"
+    )
+    p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
+    p.add_argument(
+        "--num-disparities",
+        type=int,
+        help="disparity search range [px], rounded up to a multiple of 16 (default: the "
+        "calibration's ndisp, else 64)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help=".pfm (float32, invalid = inf), .npy (float32, invalid = nan) or .png (colour)",
+    )
+    p.set_defaults(func=main_disparity)
 
     p = sub.add_parser("process", help="target estimates for every frame of a recorded dataset")
-    p.add_argument("dataset", type=Path)
-    p.add_argument("--calib", type=Path, help="calibration (default: DATASET/calib.yaml)")
-    p.add_argument("--matcher", choices=("bm", "sgbm"), default="sgbm")
-    p.add_argument("--detector", choices=("color", "depth", "oracle"), default="color")
+    p.add_argument(
+        "dataset", type=Path, help="a folder with left/, right/ and a calibration (see README)"
+    )
+    p.add_argument(
+        "--calib",
+        type=Path,
+        help=f"calibration (default: DATASET/calib.yaml): {CALIBRATION_FORMATS}",
+    )
+    p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
+    p.add_argument("--detector", choices=get_args(DetectorName), default="color")
     p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
+    p.set_defaults(func=main_process)
 
     p = sub.add_parser("sweep", help="a parameter sweep: many runs, results.csv, report.md")
     p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
-    p.add_argument("--workers", type=int, help="parallel runs (default: os.cpu_count())")
-    p.add_argument("--executor", choices=("local", "dask"), default="local")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: LocalCluster)")
+    p.add_argument("--workers", type=int, help="parallel runs (default: the number of CPUs)")
+    p.add_argument("--executor", choices=get_args(ExecutorName), default="local")
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="Dask scheduler (default: a local cluster)"
+    )
     p.add_argument("--out", type=Path, help="output folder (default: runs/sweep-SPEC); resumes")
+    p.set_defaults(func=main_sweep)
 
     p = sub.add_parser("bench", help="performance figures, each against a same-run baseline")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
+    p.set_defaults(func=main_bench)
 
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
+    p.set_defaults(func=main_fis)
     return parser
-
-
-def _refuse_existing_run(out: Path) -> None:
-    for name in ("trajectory.csv", "summary.json", "step.csv"):
-        if (out / name).exists():
-            raise UsageError(
-                f"--out {out}: already holds a run ({name}); choose another folder or remove it"
-            )
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    from stereotrack.sim import runner
-
-    overrides = list(args.overrides)
-    for key in ("world", "perception", "duration", "seed"):
-        value = getattr(args, key)
-        if value is not None:
-            overrides.append(f"{key}={value!r}" if isinstance(value, str) else f"{key}={value}")
-    cfg = load_scenario(args.scenario, overrides)
-    if args.dump_images or args.video:
-        if cfg.world != "pybullet":
-            raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
-    out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    _refuse_existing_run(out)
-    parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
-    observers = ()
-    if args.dump_images or args.video:
-        from stereotrack.sim.output.recording import FrameRecorder
-
-        out.mkdir(parents=True, exist_ok=True)
-        recorder = FrameRecorder(
-            out,
-            parts.world,
-            cfg.rates.perception,
-            dump=args.dump_images,
-            video=args.video,
-            perception=parts.perception,
-            ndisp=cfg.stereo.matcher.num_disparities,
-        )
-        observers = (recorder,)
-    result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
-    if not args.no_plots:
-        from stereotrack.sim.output.plots import plot_run
-
-        plot_run(result, out / "plots")
-    s = result.summary
-    print(f"{cfg.name}: {cfg.world} world, {cfg.perception} perception, {s['duration']:.2f} s")
-    for key in (
-        "capture_time", "rms_distance_error", "max_distance_error", "rms_bearing_error_deg",
-        "valid_fraction", "lost_events", "collisions", "lateral_slip_max", "torque_rms",
-        "wall_time",
-    ):  # fmt: skip
-        value = s[key]
-        print(f"  {key:24s} {value:.4g}" if isinstance(value, float) else f"  {key:24s} {value}")
-    if s["perception"]:
-        for key, value in s["perception"].items():
-            print(f"  perception.{key:13s} {value:.4g}" if value is not None else f"  {key} -")
-    print(f"  output                   {out}")
-    if s["interrupted"]:
-        print("interrupted: the output holds the run up to the stop", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return 0
-
-
-def cmd_scenarios(_args: argparse.Namespace) -> int:
-    names = scenario_names()
-    width = max(map(len, names), default=0)
-    for name in names:
-        print(f"{name:{width}s}  {scenario_description(name)}")
-    return 0
-
-
-def cmd_step(args: argparse.Namespace) -> int:
-
-    from stereotrack.control.pd import PDGains
-    from stereotrack.control.robot import RobotParams
-    from stereotrack.sim.output.plots import plot_step
-    from stereotrack.sim.step import (
-        STEP_COLUMNS,
-        analytic_metrics,
-        continuous_response,
-        step_metrics,
-    )
-    from stereotrack.sim.step import step_response as response
-
-    if args.v_ref == 0 and args.omega_ref == 0:
-        raise UsageError("step: --v-ref and --omega-ref are both 0; nothing to step")
-    _refuse_existing_run(args.out)
-    robot, gains = RobotParams(), PDGains()
-    rows = response(args.v_ref, args.omega_ref, args.duration, robot, gains)
-    t = rows[:, 0]
-    v_c, w_c = continuous_response(t, args.v_ref, args.omega_ref, robot, gains)
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "step.csv", "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(STEP_COLUMNS)
-        w.writerows([repr(float(x)) for x in row] for row in rows)
-    plot_step(rows, (v_c, w_c), args.out / "step.png")
-    analytic = analytic_metrics(robot, gains)
-    print("PD speed loop step response (model world, 120 Hz control, 240 Hz physics)")
-    print(f"{'':8s}{'rise 10-90% [s]':>18s}{'overshoot [%]':>16s}{'settling 2% [s]':>18s}")
-    after = t > 0.02
-    for name, col, ref, cont in (
-        ("v", 2, args.v_ref, v_c),
-        ("omega", 4, args.omega_ref, w_c),
-    ):
-        if ref == 0:
-            continue
-        m = step_metrics(t, rows[:, col], ref)
-        a = analytic[name]
-        dev = float(np.max(np.abs(rows[after, col] - cont[after]) / np.abs(cont[after])))
-        print(f"{name:8s}{_fmt(m.rise_time):>18s}{m.overshoot:16.2f}{_fmt(m.settling_time):>18s}")
-        print(f"{'  analytic':8s}{a.rise_time:16.4f}{a.overshoot:16.2f}{a.settling_time:18.4f}")
-        print(f"  max relative deviation from the continuous loop after 20 ms: {dev:.2e}")
-    print(f"wrote {args.out / 'step.csv'} and {args.out / 'step.png'}")
-    return 0
-
-
-def _matcher_config(kind: str, calib, num_disparities: int | None):
-    from stereotrack.perception.stereo.matcher import MatcherConfig
-
-    n = num_disparities or getattr(calib, "ndisp", None) or 64
-    n = int(-(-n // 16) * 16)  # OpenCV wants a multiple of 16: round up, so ndisp is covered
-    return MatcherConfig(kind=kind, num_disparities=n)
-
-
-def cmd_disparity(args: argparse.Namespace) -> int:
-
-    from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
-    from stereotrack.perception.dataset import read_pair
-    from stereotrack.perception.dispio import write_disparity
-    from stereotrack.perception.stereo.matcher import DisparityMatcher, to_gray
-
-    if args.out.suffix.lower() not in (".pfm", ".npy", ".png"):
-        raise UsageError(f"--out {args.out}: use .pfm, .npy or .png")
-    left, right = read_pair(args.left, args.right, f"{args.left} / {args.right}")
-    calib = None
-    if args.calib is not None:
-        calib = load_calibration(args.calib)
-        check_image_size(calib, (left.shape[1], left.shape[0]), str(args.calib))
-        left, right = Rectifier(calib).rectify(left, right)
-    cfg = _matcher_config(args.matcher, calib, args.num_disparities)
-    disparity = DisparityMatcher(cfg).compute(to_gray(left), to_gray(right))
-    write_disparity(args.out, disparity)
-    valid = np.isfinite(disparity)
-    print(f"{args.out}: {disparity.shape[1]}x{disparity.shape[0]}, {cfg.num_disparities} "
-          f"disparities ({args.matcher}), {valid.mean():.1%} valid")  # fmt: skip
-    return 0
-
-
-def cmd_process(args: argparse.Namespace) -> int:
-    from stereotrack.perception.dataset import Dataset, process_dataset
-    from stereotrack.perception.stereo.pipeline import PipelineConfig
-
-    dataset = Dataset(args.dataset, args.calib)
-    out = args.out or args.dataset / "estimates.csv"
-    matcher = _matcher_config(args.matcher, dataset.calib, None)
-    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
-    progress = None
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-
-        def progress(items):
-            return tqdm(items, unit="frame", desc="process", leave=False)
-
-    counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=progress)
-    print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
-          f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
-    return 0
-
-
-def _fmt(x: float | None) -> str:
-    return "-" if x is None else f"{x:.4f}"
-
-
-def cmd_fis(args: argparse.Namespace) -> int:
-    path = Path(args.file)
-    ctrl = load_fis(path if path.is_file() else shipped_fis_path(args.file))
-    print(ctrl.describe())
-    if args.plot:
-        from stereotrack.sim.output.plots import plot_fis
-
-        plot_fis(ctrl, args.plot)
-        print(f"wrote {args.plot}")
-    return 0
-
-
-def cmd_sweep(args: argparse.Namespace) -> int:
-    from stereotrack.sim.sweep import main_sweep  # lazy: sweep imports UsageError from here
-
-    return main_sweep(args)
-
-
-def cmd_bench(args: argparse.Namespace) -> int:
-    from stereotrack.sim.bench import main_bench
-
-    return main_bench(args)
-
-
-COMMANDS = {
-    "bench": cmd_bench,
-    "run": cmd_run,
-    "scenarios": cmd_scenarios,
-    "step": cmd_step,
-    "fis": cmd_fis,
-    "disparity": cmd_disparity,
-    "process": cmd_process,
-    "sweep": cmd_sweep,
-}
-
-
-def _domain_errors() -> tuple[type[Exception], ...]:
-    """Bad-input errors of the perception layer (imported lazily: cheap commands stay cheap)."""
-    from stereotrack.perception.calib import CalibrationError
-    from stereotrack.perception.dataset import DatasetError
-
-    return (CalibrationError, DatasetError)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -365,9 +188,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FisError, *_domain_errors()) as exc:
+        return args.func(args)
+    except (UsageError, ConfigError, FisError, CalibrationError, DatasetError) as exc:
         print(f"stereotrack: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except pydantic.ValidationError as exc:  # a parameter given on the command line
+        key, reason = describe(exc)
+        print(f"stereotrack: error: {key}: {reason}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -8,9 +8,10 @@ from typing import Any
 import numpy as np
 
 from stereotrack.control.errors import wrap_angle
+from stereotrack.sim.results import COL, PerceptionSummary, RunSummary
 
 CAPTURE_TOLERANCE = 0.2
-"""|distance error| [m] within which the target counts as captured (CONTRACT)."""
+"""|distance error| [m] within which the target counts as captured."""
 
 
 def _rms(a: np.ndarray) -> float | None:
@@ -37,7 +38,7 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
 
     ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
     ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
-    |e_d| stays within :data:`CAPTURE_TOLERANCE` (CONTRACT), so a maximum taken after it could
+    |e_d| stays within :data:`CAPTURE_TOLERANCE`, so a maximum taken after it could
     never exceed the band; the maximum is taken from the first entry into the band instead, and
     so shows later excursions (a corner, a lost target). Without a capture the RMS figures are
     None; without any entry into the band the maximum is None too.
@@ -105,3 +106,50 @@ def finite_or_none(summary: dict[str, Any]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def summarize(
+    data: np.ndarray,
+    perception_rows: np.ndarray | slice,
+    *,
+    control_rate: float,
+    seed: int,
+    world: str,
+    perception_mode: str,
+    d_d: float,
+    wall_time: float,
+    interrupted: bool,
+    collisions: int | None,
+    renderer: str | None,
+) -> RunSummary:
+    """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order)."""
+    col = {name: data[:, i] for name, i in COL.items()}
+    tracking = tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"])
+    seen = data[perception_rows]
+    valid = seen[:, COL["est_valid"]] > 0.5
+    summary: dict[str, Any] = dict(
+        tracking,
+        valid_fraction=float(np.mean(valid)) if valid.size else None,
+        lost_events=lost_events(valid),
+        torque_rms=torque_rms(col["tau_r"], col["tau_l"]),
+        lateral_slip_max=float(np.max(np.abs(col["slip"]))) if len(data) else None,
+        collisions=collisions,
+        duration=float(col["t"][-1] + 1.0 / control_rate) if len(data) else 0.0,
+        seed=seed,
+        wall_time=wall_time,
+        interrupted=interrupted,
+        world=world,
+        perception_mode=perception_mode,
+        renderer=renderer,
+        d_d=d_d,
+        perception=None,
+    )
+    if perception_mode != "ideal":
+        ok = seen[valid]
+        summary["perception"] = perception_metrics(
+            *(ok[:, COL[name]] for name in ("est_x", "est_y", "true_x", "true_y"))
+        )
+    summary = finite_or_none(summary)
+    if summary["perception"] is not None:
+        summary["perception"] = PerceptionSummary(**summary["perception"])
+    return RunSummary(**summary)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stereotrack.control.pd import PDGains, SpeedController, closed_loop_time_constants
+from stereotrack.control.pd import SpeedController, SpeedLoopParams, closed_loop_time_constants
 from stereotrack.control.robot import RobotParams, body_velocity
 from stereotrack.sim.worlds.model import ModelWorld
 from stereotrack.sim.worlds.targets import CirclePath
@@ -29,18 +29,17 @@ def step_response(
     omega_ref: float = 1.0,
     duration: float = 2.0,
     robot: RobotParams | None = None,
-    gains: PDGains | None = None,
+    gains: SpeedLoopParams | None = None,
     control_rate: float = 120.0,
     physics_rate: float = 240.0,
-    torque_limit: float | None = None,
 ) -> np.ndarray:
-    """Both references stepped at t = 0 from rest; rows of STEP_COLUMNS at the control rate.
-
-    Each row holds the state at the start of a control period and the torques applied over it.
+    """Both references stepped at t = 0 from rest; rows of STEP_COLUMNS at the control rate
+    (the torque limit is the gains'). Each row holds the state at the start of a control
+    period and the torques applied over it.
     """
     robot = robot or RobotParams()
-    pd = SpeedController(robot, gains, period=1.0 / control_rate, torque_limit=torque_limit)
-    world = ModelWorld(robot, CirclePath(), physics_rate=physics_rate)
+    pd = SpeedController(robot, gains or SpeedLoopParams(), period=1.0 / control_rate)
+    world = ModelWorld(robot, CirclePath(), physics_rate=physics_rate)  # no one to follow
     substeps = round(physics_rate / control_rate)
     n = round(duration * control_rate) + 1
     rows = np.empty((n, len(STEP_COLUMNS)))
@@ -81,7 +80,7 @@ def step_metrics(t: np.ndarray, y: np.ndarray, final: float) -> StepMetrics:
     return StepMetrics(rise, overshoot, settling)
 
 
-def analytic_metrics(robot: RobotParams, gains: PDGains) -> dict[str, StepMetrics]:
+def analytic_metrics(robot: RobotParams, gains: SpeedLoopParams) -> dict[str, StepMetrics]:
     """Closed-form metrics of the continuous loop, y(t) = 1 − (1 − κ)·e^{−t/T}: it starts at κ,
     so the 10 % level is passed at once, 90 % at T·ln(10(1 − κ)) (0 if κ ≥ 0.9), the 2 % band
     reached at T·ln(50(1 − κ)); no overshoot. (The Coriolis coupling is ignored; it shifts v and
@@ -104,7 +103,7 @@ def continuous_response(
     v_ref: float,
     omega_ref: float,
     robot: RobotParams | None = None,
-    gains: PDGains | None = None,
+    gains: SpeedLoopParams | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(v, ω) at times ``t`` of the continuous closed loop eq. 13 + eq. 19–20, references stepped
     at t = 0 from rest. The step's derivative (an impulse) moves (v, ω) at once to
@@ -113,10 +112,10 @@ def continuous_response(
         (m + K_dv)·v̇ = K_pv·(v_ref − v) + m·d·ω²,   (I + K_dω)·ω̇ = K_pω·(ω_ref − ω) − m·d·ω·v,
 
     integrated to 1e-10 relative tolerance (scipy's DOP853)."""
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # scipy.integrate is slow to import
 
     robot = robot or RobotParams()
-    gains = gains or PDGains()
+    gains = gains or SpeedLoopParams()
     m, inertia, md = robot.mass, robot.inertia, robot.mass * robot.com_offset
 
     def rhs(_t, u):

@@ -5,7 +5,10 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+from stereotrack.perception.model import DisparityNoise
+from stereotrack.perception.noise import ImageNoise
 from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
+from stereotrack.sim.worlds.pybullet import PyBulletWorld
 
 
 class StereoPerception:
@@ -25,11 +28,19 @@ class StereoPerception:
 
     name = "stereo"
 
-    def __init__(self, world, cfg: PipelineConfig, image_noise=None) -> None:
+    def __init__(
+        self,
+        world: PyBulletWorld,
+        cfg: PipelineConfig,
+        image_noise: ImageNoise | None = None,
+        noise: DisparityNoise | None = None,
+    ) -> None:
         self.world = world
         self.image_noise = image_noise
         rig = world.rig
-        self.pipeline = StereoPipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0), cfg)
+        self.pipeline = StereoPipeline(
+            rig.K, rig.baseline, rig.mount_pose_robot(0.0), cfg, noise=noise
+        )
         self.last_frame = None
         self.last_estimate: Estimate | None = None
         self.perception_seconds = 0.0

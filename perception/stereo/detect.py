@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol, get_args
 
 import cv2
 import numpy as np
@@ -236,7 +236,10 @@ class OracleDetector:
         return _detection(np.asarray(truth_mask, dtype=bool), self.name)
 
 
+DetectorName = Literal["color", "depth", "oracle"]
+"""The detectors :func:`make_detector` builds."""
 DETECTORS = {"color": ColorDetector, "depth": DepthDetector, "oracle": OracleDetector}
+assert set(DETECTORS) == set(get_args(DetectorName))
 
 
 def make_detector(name: str) -> Detector:

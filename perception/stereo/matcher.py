@@ -35,11 +35,14 @@ thread-safe (use one per thread).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal, NoReturn
+from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import Field, StrictInt, model_validator
+from pydantic.dataclasses import dataclass
+
+from stereotrack.perception.params import PARAMS
 
 __all__ = [
     "REFINE_FAILED_SIGMA",
@@ -48,6 +51,11 @@ __all__ = [
     "refine_disparity",
     "to_gray",
 ]
+
+MatcherKind = Literal["bm", "sgbm"]
+"""The matchers: OpenCV's StereoBM (block matching) and StereoSGBM (semi-global)."""
+SgbmMode = Literal["sgbm", "hh", "3way"]
+"""StereoSGBM's path sets."""
 
 _DISP_SCALE = 16  # OpenCV's fixed-point disparity scale (1/16 px)
 _SGBM_MODES = {
@@ -65,7 +73,7 @@ def _is_int(value: object) -> bool:
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=PARAMS)
 class MatcherConfig:
     """Parameters of :class:`DisparityMatcher` (OpenCV StereoBM / StereoSGBM).
 
@@ -96,73 +104,47 @@ class MatcherConfig:
             over the full image height.
     """
 
-    kind: Literal["bm", "sgbm"] = "sgbm"
-    num_disparities: int = 64
-    min_disparity: int = 0
-    block_size: int = 5
-    p1: int | None = None
-    p2: int | None = None
-    uniqueness: int = 10
-    speckle_window: int = 100
-    speckle_range: int = 2
-    texture_threshold: int = 10
-    pre_filter_cap: int = 31
-    lr_check: int = 1
-    mode: Literal["sgbm", "hh", "3way"] = "sgbm"
-    roi_margin: int | None = None
+    kind: MatcherKind = "sgbm"
+    num_disparities: StrictInt = Field(64, ge=16, le=1024, multiple_of=16, description="[px]")
+    min_disparity: StrictInt = Field(0, ge=-256, le=256, description="[px]")
+    block_size: StrictInt = Field(5, ge=1, le=255, description="[px] odd")
+    p1: StrictInt | None = Field(None, ge=0, description="[-] SGBM penalty, ±1 px change")
+    p2: StrictInt | None = Field(None, ge=0, description="[-] SGBM penalty, larger change")
+    uniqueness: StrictInt = Field(10, ge=0, le=100, description="[%]")
+    speckle_window: StrictInt = Field(100, ge=0, description="[pixels]")
+    speckle_range: StrictInt = Field(2, ge=0, description="[px]")
+    texture_threshold: StrictInt = Field(10, ge=0, description="[-] BM only")
+    pre_filter_cap: StrictInt = Field(31, ge=1, le=63, description="[-]")
+    lr_check: StrictInt = Field(1, ge=-1, description="[px] -1 = off (BM)")
+    mode: SgbmMode = "sgbm"
+    roi_margin: StrictInt | None = Field(None, ge=0, description="[px] None = automatic")
 
-    def __post_init__(self) -> None:
-        def fail(field: str, what: str) -> NoReturn:
-            value = getattr(self, field)
-            raise ValueError(f"matcher.{field}: {what}, got {value!r}")
-
-        if self.kind not in ("bm", "sgbm"):
-            fail("kind", "must be 'bm' or 'sgbm'")
-        if self.mode not in _SGBM_MODES:
-            fail("mode", "must be 'sgbm', 'hh' or '3way'")
-        ints = (
-            "num_disparities",
-            "min_disparity",
-            "block_size",
-            "uniqueness",
-            "speckle_window",
-            "speckle_range",
-            "texture_threshold",
-            "pre_filter_cap",
-            "lr_check",
-        )
-        for field in ints:
-            if not _is_int(getattr(self, field)):
-                fail(field, "must be an integer")
-        for field in ("p1", "p2", "roi_margin"):
-            value = getattr(self, field)
-            if value is not None and (not _is_int(value) or value < 0):
-                fail(field, "must be None or an integer >= 0")
-        if self.num_disparities <= 0 or self.num_disparities % 16:
-            fail("num_disparities", "must be a positive multiple of 16")
-        if self.block_size % 2 == 0 or self.block_size < 1:
-            fail("block_size", "must be a positive odd integer")
-        if self.kind == "bm" and not 5 <= self.block_size <= 255:
-            fail("block_size", "must be between 5 and 255 for kind='bm'")
+    @model_validator(mode="after")
+    def _consistent(self) -> MatcherConfig:
+        if self.block_size % 2 == 0:
+            raise ValueError(f"block_size: must be odd, got {self.block_size}")
+        if self.kind == "bm" and self.block_size < 5:
+            raise ValueError(f"block_size: must be 5…255 for kind 'bm', got {self.block_size}")
         if self.p1 is not None and self.p2 is not None and self.p2 <= self.p1:
-            fail("p2", f"must be greater than p1 ({self.p1})")
-        if not 0 <= self.uniqueness <= 100:
-            fail("uniqueness", "must be between 0 and 100 [%]")
-        if self.speckle_window < 0:
-            fail("speckle_window", "must be >= 0")
-        if self.speckle_range < 0:
-            fail("speckle_range", "must be >= 0")
-        if self.texture_threshold < 0:
-            fail("texture_threshold", "must be >= 0")
-        if not 1 <= self.pre_filter_cap <= 63:
-            fail("pre_filter_cap", "must be between 1 and 63")
-        if self.lr_check < -1:
-            fail("lr_check", "must be >= 0, or -1 to disable the left-right check")
+            raise ValueError(f"p2: must be greater than p1 ({self.p1}), got {self.p2}")
+        return self
 
     @property
     def max_disparity(self) -> int:
         """One past the largest disparity searched [px]."""
         return self.min_disparity + self.num_disparities
+
+
+def matcher_for(
+    kind: MatcherKind = "sgbm", ndisp: int | None = None, num_disparities: int | None = None
+) -> MatcherConfig:
+    """A matcher for a recorded pair: ``num_disparities`` if given, else a calibration's
+    ``ndisp`` (its disparity range, e.g. Middlebury's), else the default range; rounded up to
+    the next multiple of 16 (OpenCV's matchers need one), so the whole range is searched."""
+    n = num_disparities or ndisp
+    if n is None:
+        return MatcherConfig(kind=kind)
+    return MatcherConfig(kind=kind, num_disparities=int(-(-int(n) // 16) * 16))
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
-"""The stereo perception pipeline: a rectified pair → the human's position in the robot frame.
+"""The stereo perception pipeline for one target: a rectified pair → its position in the robot
+frame.
 
-disparity (:mod:`.stereo`, optionally only around the predicted target) → detection
+disparity (:mod:`.matcher`, optionally only around the predicted target) → detection
 (:mod:`.detect`) → a robust statistic over the target's pixels, refined to sub-pixel → one
 triangulated point → the robot frame through the camera's mount pose → validity and σ.
 
@@ -8,17 +9,8 @@ Which point the controller uses: stereo sees the body's *surface* and its *outli
 eq. 15's distance (and the metrics' ground truth) is to the person's centre. The pipeline
 reports both: ``surface_*`` (what was measured: the direction of the silhouette's centre and
 the depth of the range cue) and ``x``/``y``, the estimated centre — that point pushed a body
-offset further along the horizontal viewing ray. The default range cue is the *outline*
-(``range_cue = "silhouette"``): the outline of a rounded body (the default proxy,
-``scene.human.shape = "round"``) lies at its centre's depth whichever way it faces, and heavy
-image noise does not move it, where it biases the surface's disparity (see
-:class:`PipelineConfig`); its offset, 0.035 m, made the range bias −0.1 cm on follow_circle
-(30 s). The surface cue (the refined depth of the visible pixels, ``body_offset`` = 0.09 m,
-measured on the box-torso proxy: +6 cm of range bias with 0.15 m, −0.2 cm with 0.09 m on
-follow_circle, 60 s) is the fallback and the detectors other than ``color`` use it. The
-controller uses the centre; the matcher's accuracy is judged surface against surface truth
-and the default's centre against centre truth (tests/test_perception_accuracy.py), and every
-run's centre against centre truth in summary.json's perception block.
+offset further along the horizontal viewing ray (:class:`PipelineConfig` says which cue and
+which offset).
 
 Frames: the camera's optical frame is OpenCV's (X right, Y down, Z forward). ``T_robot_cam``
 maps it to the robot's *footprint* frame — REP-103 axes with x, y those of the axle midpoint and
@@ -28,14 +20,18 @@ z measured up from the floor (ROS's ``base_footprint``), so heights above the fl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass as plain_dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import Field, StrictBool, StrictFloat, StrictInt
+from pydantic.dataclasses import dataclass
 
-from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.model import DisparityNoise, StereoErrorModel
+from stereotrack.perception.params import PARAMS
 from stereotrack.perception.stereo.denoise import denoise_pair
-from stereotrack.perception.stereo.detect import Detection, make_detector
+from stereotrack.perception.stereo.detect import Detection, DetectorName, make_detector
 from stereotrack.perception.stereo.matcher import (
     DisparityMatcher,
     MatcherConfig,
@@ -47,7 +43,7 @@ from stereotrack.perception.stereo.matcher import (
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
 
-RANGE_CUES = ("surface", "silhouette")
+RangeCue = Literal["surface", "silhouette"]
 """Where the range comes from (:attr:`PipelineConfig.range_cue`)."""
 
 MIN_SILHOUETTE_ROWS = 10
@@ -92,112 +88,69 @@ def silhouette_disparity(
     return float(np.mean(d[ok])), n
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=PARAMS)
 class PipelineConfig:
-    """Parameters of :class:`StereoPipeline` (the ``[stereo]`` section of a scenario).
+    """Parameters of :class:`StereoPipeline` (section ``[stereo]``); the disparity noise its
+    estimates are reported with is the error model's σ_d (:class:`DisparityNoise`).
 
-    Attributes:
-        matcher: disparity matcher settings.
-        detector: ``color``, ``depth`` or ``oracle``.
-        min_pixels: fewest target pixels with a valid disparity for an estimate.
-        border_margin: a detection whose box comes within this many pixels of the left or right
-            image border is cut off by it. Its depth is still measured, but its direction comes
-            from the edge that is not cut, half a ``body_width`` in (a person close by at the
-            side of the view is cut long before they are lost); cut on both sides, or with
-            less than a quarter of a body width visible, it is invalid ("at image border").
-        body_width: the target's width [m] (the proxy's 0.45 m; a person's shoulders).
-        body_offset: metres from the seen surface to the estimated centre (see module doc).
-        sigma_d: the disparity noise [px] of the stereo error model σ_Z = Z²σ_d/(f·B).
-        roi: match only around the target. With a detector that needs no disparity (``color``,
-            ``oracle``) the detection comes first and only its box is matched (with the margins
-            the matcher needs). False, or the ``depth`` detector (which finds the target in the
-            disparity): the full frame, full range, every frame.
-        band: disparities searched around the predicted target disparity (a multiple of 16, at
-            the matching scale, see the module doc); 0 searches the configured full range at
-            full resolution (the reference search). Needs ``roi`` and a detector that needs no
-            disparity; ``depth`` always searches the full range.
-        match_disparity: the matching scale s (1, 2, 4 … ≤ ``max_scale``) is the largest power
-            of two that keeps the predicted target disparity ≥ this many pixels at 1/s
-            resolution.
-        max_scale: the coarsest matching scale (1 = always full resolution).
-        refine_window: refine the disparity on the target pixels within this many pixels of
-            the median disparity (0: all of them).
-        refine_max_pixels: refine the disparity on at most about this many target pixels (a
-            regular grid subsample, see :func:`.stereo.refine_disparity`); 0 = all.
-        denoise: estimate the image noise of each frame and, when there is some, smooth the
-            pair before detection and matching (:mod:`.denoise`: heavy noise biases the range,
-            smoothing removes most of it); clean images pass untouched.
-        range_cue: where the range comes from. ``"silhouette"`` (default): the disparity of
-            the outline's edges (:func:`silhouette_disparity`; the colour detector also runs on
-            the right image), pushed ``silhouette_offset`` further. A frame where it cannot be
-            measured, or where its depth is more than ``silhouette_tolerance`` metres from that
-            of the median disparity of the target's pixels (the right image's blob is something
-            else, an occluder cuts the outline), uses the surface cue; so does every frame with
-            a detector other than ``color`` (they find the target in the left image only).
-            ``"surface"``: the refined disparity of the target's pixels (the visible surface),
-            pushed ``body_offset`` further.
+    ``border_margin``: a detection whose box comes within this many pixels of the left or right
+    image border is cut off by it. Its depth is still measured, but its direction comes from
+    the edge that is not cut, half a ``body_width`` in (a person close by at the side of the
+    view is cut long before they are lost); cut on both sides, or with less than a quarter of
+    a body width visible, it is invalid ("at image border").
 
-            Why the outline: the proxy's texture is coarse, low-contrast blocks. Under heavy
-            image noise SGBM loses their edges and fills the body in from its outline, so the
-            surface disparity drops (on the box torso: 1–2 % at σ = 48–96 grey levels on static
-            renders, up to 4 px on a leg nearer than the rest) and the range comes out long,
-            which cancels the P-type law's lag and hides the noise in the tracking error. The
-            outline against the background stays sharp: on the same frames its disparity moves
-            by −0.08 % / −0.27 %. On follow_circle with the round torso (30 s) the range bias is
-            −0.1 / +0.2 / +0.3 / +2.5 cm at σ = 0 / 96 / 128 / 192 and the range RMSE
-            0.010 / 0.037 / 0.055 / 0.17 m; the surface cue on the box gave −1.0 / +2.1 / +3.7 cm
-            and 0.042 / 0.053 / 0.081 m at σ = 0 / 48 / 96 (15 s).
+    ``roi``: match only around the target. With a detector that needs no disparity (``color``,
+    ``oracle``) the detection comes first and only its box is matched (with the margins the
+    matcher needs); False, or the ``depth`` detector, matches the full frame and range.
+    ``band`` searches that many disparities around the predicted target disparity at the
+    matching scale s, the largest power of two (≤ ``max_scale``) that keeps the predicted
+    disparity ≥ ``match_disparity`` px at 1/s resolution; ``band = 0`` searches the full
+    range at full resolution (the reference search). ``band = 0`` with ``refine_window = 0``
+    and ``refine_max_pixels = 0`` is the full-range pipeline without the band search.
 
-            Where it is worse: the outline's edges are whole pixels, so at long range it is
-            coarser than the refined surface (0.26 m at 6 m, one σ_Z of the error model); on a
-            *box* torso seen exactly from behind or the front the outline is its back or front
-            face, ~10 cm short of the centre (``scene.human.shape = "box"``: use the surface
-            cue). follow_rectangle (30 s, clean): range bias −2.0 cm, RMSE 0.061 m, RMS distance
-            error 0.087 m, bearing 2.6°, against −2.8 cm, 0.054 m, 0.078 m, 3.0° for the box
-            torso with the surface cue.
-        silhouette_offset: metres from the outline's depth to the estimated centre. The outline
-            of a rounded body lies near its centre's depth, a little nearer (tangent rays).
-            0.035 m made the range bias −0.1 cm on follow_circle with the round torso (30 s;
-            with 0.015 m it was −2.0 cm); with the box torso 0.015 m did (0.05 m: +3.4 cm).
-        silhouette_tolerance: [m] see ``range_cue``. 0.4 m: the outline lies up to 0.32 m
-            behind the median of the visible surface on follow_circle frames (0.21 m at the
-            99th percentile: the body's depth plus a swinging leg), and a wrong blob or a cut
-            outline is off by more.
+    ``range_cue`` says where the range comes from. ``"silhouette"``: the disparity of the
+    outline's edges (:func:`silhouette_disparity`; the colour detector also runs on the right
+    image), pushed ``silhouette_offset`` further; a frame where it cannot be measured, or where
+    its depth is more than ``silhouette_tolerance`` from that of the median disparity of the
+    target's pixels (the right image's blob is something else, an occluder cuts the outline),
+    and every frame with a detector other than ``color``, uses the surface cue.
+    ``"surface"``: the refined disparity of the target's pixels (the visible surface), pushed
+    ``body_offset`` further. The outline of a rounded body lies at its centre's depth whichever
+    way it faces, and image noise does not move it where it biases the surface disparity of a
+    coarsely textured body; at long range it is coarser than the refined surface (its edges are
+    whole pixels), and on a box torso seen square-on it is the front or back face.
     """
 
-    matcher: MatcherConfig = field(default_factory=MatcherConfig)
-    detector: str = "color"
-    min_pixels: int = 150
-    border_margin: int = 2
-    body_width: float = 0.45
-    body_offset: float = 0.09
-    sigma_d: float = 0.25
-    roi: bool = True
-    band: int = 16
-    match_disparity: float = 16.0
-    max_scale: int = 4
-    refine_window: float = 1.0
-    refine_max_pixels: int = 2000
-    denoise: bool = True
-    range_cue: str = "silhouette"
-    silhouette_offset: float = 0.035
-    silhouette_tolerance: float = 0.4
-
-    def __post_init__(self) -> None:
-        if self.range_cue not in RANGE_CUES:
-            raise ValueError(
-                f"range_cue: expected one of {', '.join(RANGE_CUES)}, got {self.range_cue!r}"
-            )
-        if self.band < 0 or self.band % 16:
-            raise ValueError(f"band: expected 0 or a positive multiple of 16, got {self.band!r}")
-        if self.max_scale < 1 or self.max_scale & (self.max_scale - 1):
-            raise ValueError(f"max_scale: expected a power of two >= 1, got {self.max_scale!r}")
-        if not self.match_disparity > 0:
-            raise ValueError(f"match_disparity: expected > 0 px, got {self.match_disparity!r}")
-        if not self.refine_window >= 0:
-            raise ValueError(f"refine_window: expected >= 0 px, got {self.refine_window!r}")
-        if self.refine_max_pixels < 0:
-            raise ValueError(f"refine_max_pixels: expected >= 0, got {self.refine_max_pixels!r}")
+    matcher: MatcherConfig = Field(default_factory=MatcherConfig)
+    detector: DetectorName = "color"
+    min_pixels: StrictInt = Field(
+        150, ge=1, description="[pixels] fewest target pixels with a valid disparity"
+    )
+    border_margin: StrictInt = Field(2, ge=0, description="[px] see above")
+    body_width: StrictFloat = Field(
+        0.45, gt=0, le=2.0, description="[m] the target's width (a person's shoulders)"
+    )
+    body_offset: StrictFloat = Field(
+        0.09, ge=0, le=1.0, description="[m] seen surface to the estimated centre"
+    )
+    roi: StrictBool = True
+    band: StrictInt = Field(16, ge=0, le=512, multiple_of=16, description="[px] 0 = full range")
+    match_disparity: StrictFloat = Field(16.0, gt=0, description="[px]")
+    max_scale: Literal[1, 2, 4, 8] = 4
+    refine_window: StrictFloat = Field(
+        1.0, ge=0, description="[px] refine on pixels this near the median disparity; 0 = all"
+    )
+    refine_max_pixels: StrictInt = Field(
+        2000, ge=0, description="[pixels] refine on at most about this many (a grid); 0 = all"
+    )
+    denoise: StrictBool = True
+    range_cue: RangeCue = "silhouette"
+    silhouette_offset: StrictFloat = Field(
+        0.035, ge=0, le=1.0, description="[m] outline depth to the estimated centre"
+    )
+    silhouette_tolerance: StrictFloat = Field(
+        0.4, gt=0, description="[m] largest outline-to-surface depth gap the outline is used at"
+    )
 
 
 def _extent_slices(det: Detection, shape: tuple[int, ...]) -> tuple[slice, slice]:
@@ -209,7 +162,7 @@ def _extent_slices(det: Detection, shape: tuple[int, ...]) -> tuple[slice, slice
     return slice(y0, y1 + 1), slice(x0, x1 + 1)
 
 
-@dataclass(frozen=True)
+@plain_dataclass(frozen=True)
 class Estimate:
     """One frame's result. Positions [m] in the robot frame (REP-103), bearings [rad] positive
     to the left, ``sigma_range`` [m] from the stereo error model; NaN where invalid."""
@@ -243,6 +196,7 @@ class StereoPipeline:
         T_robot_cam: 4×4 footprint-from-left-camera transform (see the module doc).
         cfg: parameters. doffs: cx_right − cx_left [px] of the rectified pair (Middlebury's
             doffs; 0 for a zero-disparity rectification): Z = f·B/(d + doffs).
+        noise: the disparity noise the estimates' σ is computed with.
     """
 
     def __init__(
@@ -252,13 +206,17 @@ class StereoPipeline:
         T_robot_cam: np.ndarray,
         cfg: PipelineConfig | None = None,
         doffs: float = 0.0,
+        noise: DisparityNoise | None = None,
     ) -> None:
         self.cfg = cfg or PipelineConfig()
+        noise = noise or DisparityNoise()
         self.K = np.asarray(K, dtype=float)
         self.f, self.cx, self.cy = self.K[0, 0], self.K[0, 2], self.K[1, 2]
         self.baseline, self.doffs = float(baseline), float(doffs)
         self.T = np.asarray(T_robot_cam, dtype=float)
-        self.error_model = StereoErrorModel(self.f, self.baseline, self.cfg.sigma_d)
+        self.error_model = StereoErrorModel(
+            focal_px=self.f, baseline=self.baseline, sigma_d=noise.sigma_d, sigma_u=noise.sigma_u
+        )
         self.matcher = DisparityMatcher(self.cfg.matcher)
         self.detector = make_detector(self.cfg.detector)
         _ndimage()  # imported now rather than stalling the first frame's refinement (~0.3 s)

@@ -50,7 +50,7 @@ def plot_run(result, out_dir: Path) -> None:
     a1.plot(t, c("e_d_true"), "k-", lw=1, label="true")
     a1.plot(t, c("e_d"), "c-", lw=0.8, alpha=0.8, label="as perceived")
     a1.axhspan(-0.2, 0.2, color="g", alpha=0.08, label="capture band ±0.2 m")
-    capture = result.summary.get("capture_time")
+    capture = result.summary.capture_time
     for a in (a1, a2):
         if capture is not None:
             a.axvline(capture, color="g", ls=":", lw=1)

@@ -29,25 +29,19 @@ Set ``StereoRig.renderer`` to the name :func:`select_renderer` returns so ``K`` 
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
-from dataclasses import dataclass
+from dataclasses import dataclass as plain_dataclass
 from functools import cached_property
-from glob import glob
 from typing import Literal
 
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike
+from pydantic import Field, StrictFloat, StrictInt, model_validator
+from pydantic.dataclasses import dataclass
 
-__all__ = [
-    "StereoFrame",
-    "StereoRig",
-    "pose_matrix",
-    "render_stereo",
-    "select_renderer",
-]
+from stereotrack.sim.params import PARAMS
+
+__all__ = ["CalibrationError", "CameraParams", "StereoFrame", "StereoRig", "pose_matrix"]
 
 # OpenCV optical frame (X right, Y down, Z forward) expressed in the REP-103 robot frame
 # (x forward, y left, z up), before the mount pitch: columns are the camera axes.
@@ -79,51 +73,65 @@ def pose_matrix(pos: ArrayLike, quat: ArrayLike) -> np.ndarray:
     return T
 
 
-@dataclass(frozen=True)
-class StereoRig:
-    """A rectified, distortion-free stereo pair mounted on the robot base.
+RendererChoice = Literal["auto", "tiny", "egl"]
+"""``auto`` uses PyBullet's EGL plugin where a GPU is present, TinyRenderer (CPU) otherwise."""
 
-    Attributes:
-        width, height: image size [px].
-        vfov: vertical field of view [rad]; pixels are square, so f = (H/2)/tan(vfov/2) [px].
-        baseline: B [m]; the left camera is at robot +y = +B/2, the right one at -B/2.
-        mount_forward: camera centres ahead of the axle midpoint (robot +x) [m].
-        mount_height: camera centres above the *floor* [m] (not above the base frame).
-        pitch: REP-103 pitch about robot +y [rad]; positive looks down, so the default -0.15
-            looks slightly up.
-        near, far: OpenGL clip planes [m].
-        renderer: the renderer whose pixel sampling the intrinsics follow, 'tiny' or 'egl'
-            (see the module docstring); it changes only ``cx``, ``cy``.
-    """
 
-    width: int = 320
-    height: int = 240
-    vfov: float = math.radians(45.0)
-    baseline: float = 0.12
-    mount_forward: float = 0.10
-    mount_height: float = 0.60
-    pitch: float = -0.15
-    near: float = 0.05
-    far: float = 30.0
+@dataclass(frozen=True, config=PARAMS)
+class CameraParams:
+    """The stereo pair on the robot (section ``[camera]``): both cameras share one orientation
+    (a rectified pair), the left one at +baseline/2 along the robot's y axis, the right one at
+    −baseline/2. Pixels are square, so f = (height/2)/tan(vfov/2). The mount is given in the
+    robot frame (REP-103): ``mount_forward`` ahead of the axle midpoint, ``mount_height`` above
+    the floor, ``pitch`` about the robot's y axis (positive looks down; the default −0.15 rad
+    looks 8.6° up, to see a person's torso from close by). The frame rate is
+    ``rates.perception``."""
+
+    baseline: StrictFloat = Field(0.12, gt=0, description="[m] B")
+    width: StrictInt = Field(320, ge=16, le=8192, description="[px]")
+    height: StrictInt = Field(240, ge=16, le=8192, description="[px]")
+    vfov: StrictFloat = Field(
+        math.radians(45.0), gt=0, lt=math.pi, description="[rad] vertical field of view"
+    )
+    mount_forward: StrictFloat = Field(0.10, ge=-1.0, le=1.0, description="[m] ahead of the axle")
+    mount_height: StrictFloat = Field(0.60, gt=0, le=3.0, description="[m] above the floor")
+    pitch: StrictFloat = Field(
+        -0.15, ge=-math.pi / 2, le=math.pi / 2, description="[rad] positive looks down"
+    )
+    near: StrictFloat = Field(0.05, gt=0, description="[m] OpenGL near clip plane")
+    far: StrictFloat = Field(30.0, gt=0, description="[m] OpenGL far clip plane")
+    renderer: RendererChoice = "auto"
+
+    @model_validator(mode="after")
+    def _clip_planes(self) -> CameraParams:
+        if not self.near < self.far:
+            raise ValueError(f"near: {self.near} must be < far ({self.far})")
+        return self
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length f [px] (square pixels: fx = fy)."""
+        return (self.height / 2.0) / math.tan(self.vfov / 2.0)
+
+    @property
+    def hfov(self) -> float:
+        """Horizontal field of view [rad]: 2·atan((width/2)/f)."""
+        return 2.0 * math.atan(0.5 * self.width / self.focal_px)
+
+
+@dataclass(frozen=True, config=PARAMS)
+class StereoRig(CameraParams):
+    """A rectified, distortion-free stereo pair mounted on the robot base: the camera
+    parameters with the renderer resolved (``tiny`` or ``egl``, see the module docstring), which
+    fixes where the principal point is."""
+
     renderer: Literal["tiny", "egl"] = "tiny"
-
-    def __post_init__(self) -> None:
-        if self.renderer not in ("tiny", "egl"):
-            raise ValueError(f"renderer must be 'tiny' or 'egl', not {self.renderer!r}")
-        if not (self.width > 0 and self.height > 0):
-            raise ValueError("image size must be positive")
-        if not (0.0 < self.vfov < math.pi):
-            raise ValueError("vfov must be in (0, pi) rad")
-        if not self.baseline > 0:
-            raise ValueError("baseline must be positive")
-        if not (0.0 < self.near < self.far):
-            raise ValueError("clip planes need 0 < near < far")
 
     # ----------------------------------------------------------------- intrinsics
     @property
     def fx(self) -> float:
         """Focal length [px] (square pixels: fx = fy)."""
-        return (self.height / 2.0) / math.tan(self.vfov / 2.0)
+        return self.focal_px
 
     @property
     def fy(self) -> float:
@@ -148,6 +156,8 @@ class StereoRig:
     @cached_property
     def projection_matrix(self) -> list[float]:
         """PyBullet's 16-float OpenGL projection matrix, computed once."""
+        import pybullet as p  # lazily: the rig's geometry is used without the simulator
+
         return list(
             p.computeProjectionMatrixFOV(
                 math.degrees(self.vfov), self.width / self.height, self.near, self.far
@@ -239,7 +249,7 @@ class StereoRig:
         return np.stack([u, v], axis=1)
 
 
-@dataclass
+@plain_dataclass
 class StereoFrame:
     """One rendered stereo pair.
 
@@ -260,28 +270,28 @@ class StereoFrame:
     T_world_left: np.ndarray
 
 
-@dataclass(frozen=True)
-class RightCameraError:
-    """How the *rendered* right camera departs from the nominal rig that perception assumes:
-    a calibration error. ``baseline_scale`` multiplies the baseline (the right camera moves,
-    the left stays); ``yaw``, ``pitch``, ``roll`` [rad] rotate the right camera about its own
-    optical Y (down), X (right) and Z (forward) axes; ``cx_offset`` [px] shifts its principal
-    point (a content shift of +cx_offset px in its image)."""
+@dataclass(frozen=True, config=PARAMS)
+class CalibrationError:
+    """How the *rendered* right camera departs from the nominal rig that perception assumes
+    (in section ``[noise]``): ``calib_baseline_scale`` multiplies the baseline (the right camera
+    moves, the left stays); ``calib_yaw``, ``calib_pitch``, ``calib_roll`` rotate the right
+    camera about its own optical Y (down), X (right) and Z (forward) axes;
+    ``calib_cx_offset`` shifts its principal point (a content shift of that many pixels)."""
 
-    baseline_scale: float = 1.0
-    yaw: float = 0.0
-    pitch: float = 0.0
-    roll: float = 0.0
-    cx_offset: float = 0.0
+    calib_baseline_scale: StrictFloat = Field(1.0, gt=0.5, lt=2.0, description="[-]")
+    calib_yaw: StrictFloat = Field(0.0, ge=-0.2, le=0.2, description="[rad]")
+    calib_pitch: StrictFloat = Field(0.0, ge=-0.2, le=0.2, description="[rad]")
+    calib_roll: StrictFloat = Field(0.0, ge=-0.2, le=0.2, description="[rad]")
+    calib_cx_offset: StrictFloat = Field(0.0, ge=-50, le=50, description="[px]")
 
     def apply(self, T_world_right: np.ndarray, T_world_left: np.ndarray) -> np.ndarray:
         """The rendered right camera's pose, given the nominal poses of both cameras."""
         T = T_world_right.copy()
         left_origin = T_world_left[:3, 3]
-        T[:3, 3] = left_origin + self.baseline_scale * (T_world_right[:3, 3] - left_origin)
-        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        T[:3, 3] = left_origin + self.calib_baseline_scale * (T_world_right[:3, 3] - left_origin)
+        cy, sy = math.cos(self.calib_yaw), math.sin(self.calib_yaw)
+        cp, sp = math.cos(self.calib_pitch), math.sin(self.calib_pitch)
+        cr, sr = math.cos(self.calib_roll), math.sin(self.calib_roll)
         r_yaw = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
         r_pitch = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
         r_roll = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
@@ -292,118 +302,14 @@ class RightCameraError:
         """The right camera's projection matrix, its principal point shifted by cx_offset."""
         proj = list(rig.projection_matrix)
         # x_ndc = m0·x/(−z) − m8 (column-major, eye looks along −z): shift by 2·du/W
-        proj[8] -= 2.0 * self.cx_offset / rig.width
+        proj[8] -= 2.0 * self.calib_cx_offset / rig.width
         return proj
 
     @property
     def is_nominal(self) -> bool:
-        return (self.baseline_scale, self.yaw, self.pitch, self.roll, self.cx_offset) == (
+        return (
+            self.calib_baseline_scale, self.calib_yaw, self.calib_pitch, self.calib_roll,
+            self.calib_cx_offset,
+        ) == (
             1.0, 0.0, 0.0, 0.0, 0.0,
         )  # fmt: skip
-
-
-def _render(
-    client: int,
-    rig: StereoRig,
-    T_world_cam: np.ndarray,
-    renderer: int,
-    want_seg: bool,
-    projection: list[float] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """One ``getCameraImage``: (H×W×3 uint8 RGB, H×W float32 z-buffer, H×W int32 seg or None)."""
-    w, h = rig.width, rig.height
-    _, _, rgba, zbuf, seg = p.getCameraImage(
-        w,
-        h,
-        viewMatrix=rig.view_matrix(T_world_cam),
-        projectionMatrix=projection or rig.projection_matrix,
-        renderer=renderer,
-        flags=0 if want_seg else p.ER_NO_SEGMENTATION_MASK,
-        physicsClientId=client,
-    )
-    # Row-major with row 0 at the top of the image (numpy arrays when PyBullet has numpy,
-    # flat lists otherwise). Without the segmentation flag the seg buffer is uninitialised
-    # memory, not -1: never read it then.
-    rgb = np.ascontiguousarray(np.reshape(np.asarray(rgba, dtype=np.uint8), (h, w, 4))[:, :, :3])
-    depth = np.reshape(np.asarray(zbuf, dtype=np.float32), (h, w))
-    return rgb, depth, (np.reshape(np.asarray(seg), (h, w)) if want_seg else None)
-
-
-def render_stereo(
-    client: int,
-    rig: StereoRig,
-    base_pos: ArrayLike,
-    base_quat: ArrayLike,
-    base_height: float,
-    *,
-    t: float,
-    mask_body: int | None = None,
-    renderer: int = p.ER_TINY_RENDERER,
-    right_error: RightCameraError | None = None,
-) -> StereoFrame:
-    """Render the left and right images of ``rig`` on the robot base at the given pose.
-
-    Args:
-        client: PyBullet physics client id.
-        rig: the stereo rig.
-        base_pos, base_quat: world pose of the base frame [m], quaternion (x, y, z, w).
-        base_height: base frame height over flat floor [m] (= wheel radius).
-        t: timestamp to store [s].
-        mask_body: body unique id whose left-image pixels to return as ``mask``; None skips the
-            segmentation buffer (``ER_NO_SEGMENTATION_MASK``) for both images.
-        renderer: ``p.ER_TINY_RENDERER`` or ``p.ER_BULLET_HARDWARE_OPENGL`` (see
-            :func:`select_renderer`).
-        right_error: render the right camera with this calibration error (perception keeps
-            assuming ``rig``).
-    """
-    T_left, T_right = rig.camera_poses(base_pos, base_quat, base_height)
-    projection = None
-    if right_error is not None and not right_error.is_nominal:
-        T_right = right_error.apply(T_right, T_left)
-        projection = right_error.projection(rig)
-    left, zbuf, seg = _render(client, rig, T_left, renderer, mask_body is not None)
-    right, _, _ = _render(client, rig, T_right, renderer, False, projection)
-    # default flags: the seg buffer holds the body unique id (-1 for background)
-    mask = None if seg is None else (seg == mask_body)
-    return StereoFrame(
-        t=float(t),
-        left=left,
-        right=right,
-        depth=rig.depth_to_metric(zbuf),
-        mask=mask,
-        T_world_left=T_left,
-    )
-
-
-def select_renderer(client: int, preference: str = "auto") -> tuple[int, str, int | None]:
-    """Pick PyBullet's renderer for ``client``: ``(renderer constant, 'tiny' | 'egl', plugin id)``.
-
-    ``preference``:
-
-    - ``'tiny'``: the CPU TinyRenderer, plugin id None.
-    - ``'egl'``: OpenGL through PyBullet's ``eglRenderer`` plugin; RuntimeError if it cannot be
-      loaded.
-    - ``'auto'``: EGL only when a GPU device node (``/dev/nvidia0`` or ``/dev/dri/renderD*``)
-      exists, the plugin is installed and ``p.loadPlugin`` returns >= 0; TinyRenderer otherwise.
-      On this project's CPU-only machines (no such device nodes) 'auto' is always 'tiny'.
-
-    Pass the name on as ``StereoRig(renderer=name)``: the two renderers put the principal point
-    half a pixel apart. Once the EGL plugin is loaded it renders *every* ``getCameraImage`` of
-    that client, whatever ``renderer=`` says, until ``p.unloadPlugin(plugin_id)``. Explicit
-    'egl' does load on a machine without a GPU through Mesa's llvmpipe software OpenGL, which
-    is slower than TinyRenderer at 320×240 and faster at 640×480.
-    """
-    if preference not in ("tiny", "egl", "auto"):
-        raise ValueError(f"renderer must be 'tiny', 'egl' or 'auto', not {preference!r}")
-    if preference == "tiny":
-        return p.ER_TINY_RENDERER, "tiny", None
-    has_gpu = os.path.exists("/dev/nvidia0") or bool(glob("/dev/dri/renderD*"))
-    if has_gpu or preference == "egl":
-        spec = importlib.util.find_spec("eglRenderer")
-        if spec is not None and spec.origin:
-            plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
-            if plugin >= 0:
-                return p.ER_BULLET_HARDWARE_OPENGL, "egl", plugin
-    if preference == "egl":
-        raise RuntimeError("the EGL renderer plugin (pybullet's eglRenderer) could not be loaded")
-    return p.ER_TINY_RENDERER, "tiny", None

@@ -47,6 +47,7 @@ contacts are counted once per new contact (checked every control step).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -61,8 +62,10 @@ import pybullet as p
 import pybullet_data
 
 from stereotrack.control.robot import RobotParams
-from stereotrack.sim.config import CameraConfig, ObstacleConfig, SceneConfig
+from stereotrack.sim.worlds.camera import CalibrationError, CameraParams, StereoRig
 from stereotrack.sim.worlds.protocol import TargetPath
+from stereotrack.sim.worlds.render import render_stereo, select_renderer
+from stereotrack.sim.worlds.scene import ObstacleParams, SceneParams
 from stereotrack.sim.worlds.targets import PolylinePath
 
 if TYPE_CHECKING:
@@ -128,7 +131,7 @@ def clutter_boxes(
     ]
 
 
-def robot_urdf(robot: RobotParams, camera: CameraConfig | None = None) -> str:
+def robot_urdf(robot: RobotParams, camera: CameraParams | None = None) -> str:
     """URDF text of the robot, with chassis mass/inertia chosen so that the effective reduced
     dynamics (wheel spin included) equal eq. 13–14 for ``robot``; see the module docstring."""
     r, rc, m, inertia, d = (
@@ -286,22 +289,22 @@ def _floor_hsv(rng: np.random.Generator, size: int) -> np.ndarray:
 
 
 class PyBulletWorld:
-    """The :class:`~.world.World` interface over a PyBullet simulation.
+    """The :class:`~stereotrack.sim.worlds.protocol.World` interface over a PyBullet simulation.
 
     Args:
         robot: physical parameters (the URDF is generated from them).
         target: the human's path. start: initial robot pose (x, y, θ).
         physics_rate: fixed time step rate [Hz] (default 240, PyBullet's own).
         scene: human, clutter and friction. camera: the stereo rig's configuration.
-        right_error: a camera.RightCameraError the right camera is rendered with (a
-            calibration error that perception does not know about), or None.
+        right_error: a calibration error the right camera is rendered with, which perception
+            does not know about, or None.
         clutter: :class:`ClutterBox` es to add (``scene.clutter``; see :func:`clutter_boxes`),
             textured like the human, visual only.
 
     ``scene.crossing`` (when on) adds one visual-only box, re-placed every physics step
     across the line from the camera (the stereo pair's midpoint on the floor plane,
     ``camera.mount_forward`` ahead of the axle) to the human: see
-    sim.config.CrossingConfig and perception.scene.CrossingSchedule.
+    sim.worlds.scene.CrossingParams.
     """
 
     def __init__(
@@ -310,15 +313,15 @@ class PyBulletWorld:
         target: TargetPath,
         start: tuple[float, float, float] = (0.0, 0.0, 0.0),
         physics_rate: float = 240.0,
-        scene: SceneConfig | None = None,
-        camera: CameraConfig | None = None,
-        right_error=None,
+        scene: SceneParams | None = None,
+        camera: CameraParams | None = None,
+        right_error: CalibrationError | None = None,
         clutter: Sequence[ClutterBox] = (),
     ) -> None:
         self.robot, self.target = robot, target
         self._clutter_spec = list(clutter)
-        self.scene = scene or SceneConfig()
-        self.camera = camera or CameraConfig()
+        self.scene = scene or SceneParams()
+        self.camera = camera or CameraParams()
         self.physics_dt = 1.0 / physics_rate
         self.right_error = right_error
         self._steps = 0
@@ -403,7 +406,11 @@ class PyBulletWorld:
         self._build_human()
         self.obstacles = [self._build_obstacle(o) for o in self.scene.obstacles]
         self._movers = [
-            (body, PolylinePath([o.position, *o.waypoints], o.speed, loop=o.loop), 0.5 * o.size[2])
+            (
+                body,
+                PolylinePath(waypoints=[o.position, *o.waypoints], speed=o.speed, loop=o.loop),
+                0.5 * o.size[2],
+            )
             for body, o in zip(self.obstacles, self.scene.obstacles, strict=True)
             if o.waypoints
         ]
@@ -412,7 +419,7 @@ class PyBulletWorld:
         self.crossing, self._schedule = None, None
         self._crossing_parked = True  # created at PARKED
         if crossing.enabled:
-            self._schedule = crossing.schedule()
+            self._schedule = crossing
             half = [0.5 * CROSSING_THICKNESS, 0.5 * crossing.width, 0.5 * crossing.height]
             vis = p.createVisualShape(
                 p.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.35, 0.4, 1], physicsClientId=c
@@ -504,7 +511,7 @@ class PyBulletWorld:
         self._stride = 1.4 * scale  # m per full gait cycle
         self._swing = 0.35 if h.gait else 0.0  # rad hip amplitude
 
-    def _build_obstacle(self, o: ObstacleConfig) -> int:
+    def _build_obstacle(self, o: ObstacleParams) -> int:
         c = self.client
         height = o.size[2]
         if o.shape == "box":
@@ -679,23 +686,15 @@ class PyBulletWorld:
 
     def _ensure_rig(self):
         """Select the renderer and build the stereo rig (once)."""
-        from stereotrack.sim.worlds.camera import StereoRig, select_renderer
-
         if self._rig is None:
             cam = self.camera
             self._renderer_flag, self.renderer, _ = select_renderer(self.client, cam.renderer)
-            self._rig = StereoRig(
-                width=cam.width, height=cam.height, vfov=cam.vfov, baseline=cam.baseline,
-                mount_forward=cam.mount_forward, mount_height=cam.mount_height,
-                pitch=cam.pitch, near=cam.near, far=cam.far, renderer=self.renderer,
-            )  # fmt: skip
+            self._rig = StereoRig(**{**dataclasses.asdict(cam), "renderer": self.renderer})
         return self._rig
 
     def render_stereo(self):
         """Render the stereo pair at the current state (see :mod:`.camera`). The wall time it
         takes is added to ``render_seconds`` (and ``render_calls`` counts the calls)."""
-        from stereotrack.sim.worlds.camera import render_stereo
-
         t0 = time.perf_counter()
         rig = self._ensure_rig()
         pos, quat = self.base_pose()

@@ -9,12 +9,20 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from collections.abc import Sequence
+from typing import Annotated, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydantic import Field, StrictBool, StrictFloat, model_validator
+from pydantic.dataclasses import dataclass
+
+from stereotrack.sim.params import PARAMS
+
+Point = tuple[StrictFloat, StrictFloat]
+"""[x, y] [m]."""
 
 
+@dataclass(frozen=True, config=PARAMS)
 class CirclePath:
     """Eq. 21 with a settable phase rate: p(t) = c + R·[cos(φ₀ + ωₜt), sin(φ₀ + ωₜt)].
 
@@ -23,15 +31,15 @@ class CirclePath:
     (1 m/s). A negative phase rate walks clockwise.
     """
 
-    def __init__(
-        self,
-        center: Sequence[float] = (1.0, 1.0),
-        radius: float = 3.0,
-        phase_rate: float = 1.0 / 3.0,
-        phase0: float = 0.0,
-    ) -> None:
-        self.cx, self.cy = float(center[0]), float(center[1])
-        self.radius, self.phase_rate, self.phase0 = float(radius), float(phase_rate), float(phase0)
+    path: Literal["circle"] = "circle"
+    center: Point = Field((1.0, 1.0), description="[m] world frame")
+    radius: StrictFloat = Field(3.0, gt=0, description="[m]")
+    phase_rate: StrictFloat = Field(1.0 / 3.0, description="[rad/s] ω_t; negative: clockwise")
+    phase0: StrictFloat = Field(0.0, description="[rad] φ₀")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cx", float(self.center[0]))
+        object.__setattr__(self, "cy", float(self.center[1]))
 
     @property
     def speed(self) -> float:
@@ -54,36 +62,37 @@ class CirclePath:
         return a + math.copysign(math.pi / 2.0, self.phase_rate)
 
 
+@dataclass(frozen=True, config=PARAMS)
 class PolylinePath:
     """Walk through waypoints at a constant speed, pausing at waypoints, optionally looping.
 
-    Args:
-        waypoints: (x, y) [m] points, at least two; the walk starts at the first.
-        speed: walking speed [m/s] > 0.
-        pauses: dwell time [s] at each waypoint (same length as waypoints; the first entry is
-            a wait before setting off), or None for no pauses.
-        loop: after the last waypoint walk back to the first and start over; otherwise stop
-            (and stand) at the last waypoint.
-
-    The path is tabulated as time knots with repeated positions for pauses, so a position is a
-    linear interpolation in time.
+    ``pauses`` holds the dwell time [s] at each waypoint (one per waypoint; the first entry is
+    a wait before setting off), or None for no pauses. With ``loop`` the walker goes back to
+    the first waypoint after the last and starts over; otherwise it stops (and stands) at the
+    last one. The path is tabulated as time knots with repeated positions for pauses, so a
+    position is a linear interpolation in time.
     """
 
-    def __init__(
-        self,
-        waypoints: Sequence[Sequence[float]],
-        speed: float = 1.0,
-        pauses: Sequence[float] | None = None,
-        loop: bool = True,
-    ) -> None:
+    path: Literal["polyline"] = "polyline"
+    waypoints: list[Point] = Field(min_length=2, description="[m] [x, y] points, world frame")
+    speed: StrictFloat = Field(1.0, gt=0, description="[m/s] walking speed")
+    pauses: list[Annotated[StrictFloat, Field(ge=0)]] | None = Field(
+        None, description="[s] dwell time per waypoint"
+    )
+    loop: StrictBool = False
+
+    @model_validator(mode="after")
+    def _pause_count(self) -> PolylinePath:
+        if self.pauses is not None and len(self.pauses) != len(self.waypoints):
+            raise ValueError(
+                f"pauses: {len(self.pauses)} entries for {len(self.waypoints)} waypoints"
+            )
+        return self
+
+    def __post_init__(self) -> None:
+        waypoints, speed, pauses, loop = self.waypoints, self.speed, self.pauses, self.loop
         pts = np.asarray(waypoints, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-            raise ValueError("target.waypoints: need at least two [x, y] points")
-        if not speed > 0:
-            raise ValueError(f"target.speed: must be positive, got {speed!r}")
         pauses = [0.0] * len(pts) if pauses is None else [float(p) for p in pauses]
-        if len(pauses) != len(pts) or any(p < 0 for p in pauses):
-            raise ValueError("target.pauses: need one non-negative dwell time per waypoint")
         route = np.vstack([pts, pts[:1]]) if loop else pts
         dwell = [*pauses, 0.0] if loop else pauses
         times, xs, ys, headings = [0.0], [route[0, 0]], [route[0, 1]], []
@@ -100,11 +109,12 @@ class PolylinePath:
             xs.append(route[i + 1, 0])
             ys.append(route[i + 1, 1])
             headings.append(heading)
-        self.speed, self.loop = float(speed), bool(loop)
-        self._t, self._x, self._y, self._h = times, xs, ys, headings
-        self._ta = np.asarray(times)
-        self._xa, self._ya = np.asarray(xs), np.asarray(ys)
-        self.period = times[-1]
+        tables = {
+            "_t": times, "_x": xs, "_y": ys, "_h": headings, "_ta": np.asarray(times),
+            "_xa": np.asarray(xs), "_ya": np.asarray(ys), "period": times[-1],
+        }  # fmt: skip
+        for name, value in tables.items():  # derived tables of a frozen dataclass
+            object.__setattr__(self, name, value)
 
     def _local(self, t: float) -> float:
         if self.loop:
@@ -143,27 +153,49 @@ class PolylinePath:
         return self._h[i - 1]
 
 
-def rectangle_path(
-    corner: Sequence[float] = (0.0, 0.0),
-    width: float = 4.0,
-    height: float = 3.0,
-    speed: float = 1.0,
-    clockwise: bool = False,
-) -> PolylinePath:
-    """The paper's second case: a rectangle walked from ``corner`` at ``speed`` [m/s], looping.
-
-    Counter-clockwise by default: along +x for ``width`` [m], then +y for ``height`` [m], and back.
+@dataclass(frozen=True, config=PARAMS)
+class RectanglePath:
+    """The paper's second case: a rectangle walked from ``corner`` at ``speed``, looping;
+    counter-clockwise by default (along +x for ``width``, then +y for ``height``, and back).
 
     The paper gives only the start (0, 0) and the speed (its Fig. 8 is lost). The default
     4 m × 3 m is chosen to span about the same area as the circle case (6 m across) and to give
     3–4 s of straight walking per side at 1 m/s — several times the closed loop's settling
     time — so that each 90° corner is a transient of its own that the metrics can see.
     """
-    x0, y0 = float(corner[0]), float(corner[1])
-    pts = [(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height)]
-    if clockwise:
-        pts = [pts[0], *pts[:0:-1]]
-    return PolylinePath(pts, speed=speed, loop=True)
+
+    path: Literal["rectangle"] = "rectangle"
+    corner: Point = Field((0.0, 0.0), description="[m] the start, world frame")
+    width: StrictFloat = Field(4.0, gt=0, description="[m] along x")
+    height: StrictFloat = Field(3.0, gt=0, description="[m] along y")
+    speed: StrictFloat = Field(1.0, gt=0, description="[m/s]")
+    clockwise: StrictBool = False
+
+    def __post_init__(self) -> None:
+        x0, y0 = float(self.corner[0]), float(self.corner[1])
+        pts = [(x0, y0), (x0 + self.width, y0), (x0 + self.width, y0 + self.height),
+               (x0, y0 + self.height)]  # fmt: skip
+        if self.clockwise:
+            pts = [pts[0], *pts[:0:-1]]
+        polyline = PolylinePath(waypoints=pts, speed=self.speed, loop=True)
+        object.__setattr__(self, "_polyline", polyline)
+        object.__setattr__(self, "period", polyline.period)
+
+    def position(self, t: float) -> tuple[float, float]:
+        """Position [m] at time t [s]."""
+        return self._polyline.position(t)
+
+    def positions(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Positions [m] at an array of times [s]."""
+        return self._polyline.positions(t)
+
+    def heading(self, t: float) -> float:
+        """Walking direction [rad] at time t."""
+        return self._polyline.heading(t)
+
+
+TargetPath = CirclePath | RectanglePath | PolylinePath
+"""The path types of ``[target]`` (told apart by their ``path`` key)."""
 
 
 def raised_cosine_plateau(t: ArrayLike, start: float, duration: float, ramp: float) -> np.ndarray:
@@ -177,27 +209,54 @@ def raised_cosine_plateau(t: ArrayLike, start: float, duration: float, ramp: flo
     return 0.5 * (1.0 - np.cos(np.pi * np.minimum(up, down)))
 
 
-class Sidestep:
-    """A path with a lateral excursion: the walker darts ``offset`` [m] sideways and back.
+@dataclass(frozen=True, config=PARAMS)
+class SidestepParams:
+    """The human darts sideways (out of the camera's view) and comes back (section
+    ``[scene.sidestep]``): a scene fault that moves the target itself, so it acts in both
+    worlds (:class:`Sidestep`).
 
-    p(t) = base(t) + offset·h(t)·n, with h from :func:`raised_cosine_plateau` and n the unit
-    left normal (−sin ψ₀, cos ψ₀) of the base path's walking direction ψ₀ at ``start``; n is
-    held fixed for the whole excursion so that a corner walked meanwhile causes no jump. A
-    positive offset steps to the walker's left. The walking direction (``heading``, where the
-    person faces) stays the base path's: a sidestep, not a turn. Outside
-    [start, start + duration] the path is the base path exactly.
-
-    Args:
-        base: any path (position/positions/heading). start [s], duration [s] > 0,
-            ramp [s] with 0 < 2·ramp ≤ duration, offset [m].
+    From ``time`` the person is displaced by ``offset``·h(t) perpendicular to the walking
+    direction at ``time`` (held fixed during the excursion; + = to the walker's left), where h
+    rises from 0 to 1 in a raised-cosine ramp of ``ramp`` seconds, stays at 1, and falls back
+    to 0 in another ``ramp`` so that it is 0 again at ``time + duration``:
+    h = (1 − cos(π·s/ramp))/2 on the ramp up, s the time since ``time``. Position and velocity
+    are continuous; the peak lateral speed is π·|offset|/(2·ramp). ``ramp = duration/2`` is a
+    pure out-and-back bump. ``duration = 0`` or ``offset = 0`` switches it off. Whether
+    perception loses the person is the camera's business.
     """
 
-    def __init__(self, base, start: float, offset: float, duration: float, ramp: float) -> None:
-        if not (duration > 0 and 0 < 2.0 * ramp <= duration * (1 + 1e-9)):
+    time: StrictFloat = Field(0.0, ge=0, description="[s] start of the excursion")
+    offset: StrictFloat = Field(0.0, ge=-20.0, le=20.0, description="[m] lateral, + to the left")
+    duration: StrictFloat = Field(0.0, ge=0, description="[s] out, (stay) and back; 0 = off")
+    ramp: StrictFloat = Field(1.0, gt=0, description="[s] each of the two raised-cosine ramps")
+
+    @property
+    def enabled(self) -> bool:
+        return self.duration > 0 and self.offset != 0
+
+    @model_validator(mode="after")
+    def _ramps_fit(self) -> SidestepParams:
+        if self.duration > 0 and 2.0 * self.ramp > self.duration * (1 + 1e-9):
             raise ValueError(
-                f"sidestep: need duration > 0 and 0 < ramp <= duration/2, got duration "
-                f"{duration!r}, ramp {ramp!r}"
+                f"ramp: two ramps of {self.ramp} s do not fit in duration {self.duration} s "
+                "(need ramp <= duration/2)"
             )
+        return self
+
+
+class Sidestep:
+    """A path with a lateral excursion (:class:`SidestepParams`): p(t) = base(t) + offset·h(t)·n,
+    with h from :func:`raised_cosine_plateau` and n the unit left normal (−sin ψ₀, cos ψ₀) of
+    the base path's walking direction ψ₀ at the start; n is held fixed for the whole excursion
+    so that a corner walked meanwhile causes no jump. The walking direction (``heading``,
+    where the person faces) stays the base path's: a sidestep, not a turn. Outside the
+    excursion the path is the base path exactly.
+    """
+
+    def __init__(self, base, params: SidestepParams) -> None:
+        if not params.enabled:
+            raise ValueError("sidestep: needs duration > 0 and offset != 0")
+        start, offset, duration, ramp = params.time, params.offset, params.duration, params.ramp
         self.base = base
         self.start, self.offset = float(start), float(offset)
         self.duration, self.ramp = float(duration), min(float(ramp), 0.5 * float(duration))

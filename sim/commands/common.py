@@ -1,0 +1,38 @@
+"""What several commands share: output folders that are never overwritten, progress bars."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+from tqdm import tqdm
+
+from stereotrack.sim.errors import UsageError
+
+T = TypeVar("T")
+
+
+def refuse_existing_run(out: Path, option: str = "--out") -> None:
+    """Refuse an output folder that already holds a run (nothing is ever overwritten)."""
+    for name in ("trajectory.csv", "summary.json", "step.csv"):
+        if (out / name).exists():
+            raise UsageError(
+                f"{option} {out}: already holds a run ({name}); choose another folder or remove it"
+            )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{option} {out}: exists and is not a folder")
+
+
+def interactive() -> bool:
+    """Whether progress bars are wanted: stderr is a terminal."""
+    return sys.stderr.isatty()
+
+
+def progress(items: Iterable[T], desc: str, unit: str) -> Iterator[T]:
+    """``items`` with a progress bar on a terminal, as they are otherwise."""
+    if not interactive():
+        yield from items
+        return
+    yield from tqdm(items, unit=unit, desc=desc, leave=False, dynamic_ncols=True)

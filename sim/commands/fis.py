@@ -1,0 +1,21 @@
+"""``stereotrack fis``: print a fuzzy system and plot it."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stereotrack.control.fuzzy import load_fis, shipped_fis_path
+
+
+def main_fis(args: argparse.Namespace) -> int:
+    """Print the sets and rules of a .fis file (or a shipped system); optionally plot them."""
+    path = Path(args.file)
+    ctrl = load_fis(path if path.is_file() else shipped_fis_path(args.file))
+    print(ctrl.describe())
+    if args.plot:
+        from stereotrack.sim.output.plots import plot_fis  # matplotlib is slow to import
+
+        plot_fis(ctrl, args.plot)
+        print(f"wrote {args.plot}")
+    return 0

@@ -1,0 +1,51 @@
+"""``stereotrack disparity`` (one pair → a disparity map) and ``stereotrack process`` (a
+recorded dataset → target estimates)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
+from stereotrack.perception.dataset import Dataset, process_dataset, read_pair
+from stereotrack.perception.dispio import SUPPORTED_SUFFIXES, write_disparity
+from stereotrack.perception.stereo.matcher import DisparityMatcher, matcher_for, to_gray
+from stereotrack.perception.stereo.pipeline import PipelineConfig
+from stereotrack.sim.commands.common import progress
+from stereotrack.sim.errors import UsageError
+
+
+def main_disparity(args: argparse.Namespace) -> int:
+    """One (rectified or rectified-here) pair to a float32 disparity map file."""
+    if args.out.suffix.lower() not in SUPPORTED_SUFFIXES:
+        raise UsageError(f"--out {args.out}: use one of {', '.join(SUPPORTED_SUFFIXES)}")
+    left, right = read_pair(args.left, args.right, f"{args.left} / {args.right}")
+    calib = None
+    if args.calib is not None:
+        calib = load_calibration(args.calib)
+        check_image_size(calib, (left.shape[1], left.shape[0]), str(args.calib))
+        left, right = Rectifier(calib).rectify(left, right)
+    cfg = matcher_for(args.matcher, getattr(calib, "ndisp", None), args.num_disparities)
+    disparity = DisparityMatcher(cfg).compute(to_gray(left), to_gray(right))
+    write_disparity(args.out, disparity)
+    valid = np.isfinite(disparity)
+    print(f"{args.out}: {disparity.shape[1]}x{disparity.shape[0]}, {cfg.num_disparities} "
+          f"disparities ({args.matcher}), {valid.mean():.1%} valid")  # fmt: skip
+    return 0
+
+
+def main_process(args: argparse.Namespace) -> int:
+    """Target estimates for every frame pair of a recorded dataset, to a CSV file."""
+    dataset = Dataset(args.dataset, args.calib)
+    out = args.out or args.dataset / "estimates.csv"
+    matcher = matcher_for(args.matcher, dataset.calib.ndisp)
+    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
+
+    def bar(items):
+        return progress(items, "process", "frame")
+
+    counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=bar)
+    print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
+          f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
+    return 0

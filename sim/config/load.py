@@ -1,0 +1,153 @@
+"""Reading scenarios: TOML files, shipped scenario names, ``--set`` overrides, and validation
+into a :class:`~stereotrack.sim.config.schema.ScenarioConfig` whose errors are one line naming
+the file, the dotted key and the reason (:class:`~stereotrack.sim.errors.ConfigError`)."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pydantic
+
+from stereotrack.sim.config.schema import TARGET_TAGS, ScenarioConfig
+from stereotrack.sim.errors import ConfigError
+
+SCENARIO_DIR = resources.files("stereotrack.data") / "scenarios"
+_FIELD_MESSAGE = re.compile(r"^(?:Value error, )?([a-z_][a-z0-9_]*): (.*)$", re.DOTALL)
+
+
+def _format_loc(loc: tuple) -> str:
+    parts = [str(p) for p in loc]
+    if len(parts) > 1 and parts[0] == "target" and parts[1] in TARGET_TAGS:
+        del parts[1]
+    return ".".join(parts) or "(top level)"
+
+
+def describe(exc: pydantic.ValidationError) -> tuple[str, str]:
+    """The first problem of a validation error as (dotted key, reason). A rule that spans
+    several fields reports ``field: reason``; that field is joined to the key."""
+    errors = exc.errors()
+    first = errors[0]
+    loc = _format_loc(first["loc"])
+    msg = first["msg"]
+    kind = first["type"]
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
+        msg = "unknown key"
+    elif kind == "union_tag_not_found":
+        loc, msg = f"{loc}.path", f"missing; one of {', '.join(TARGET_TAGS)}"
+    elif kind in ("missing", "missing_argument"):
+        msg = "missing"
+    elif kind == "value_error":
+        m = _FIELD_MESSAGE.match(msg)
+        if m:
+            field, msg = m.groups()
+            loc = field if loc == "(top level)" else f"{loc}.{field}"
+        else:
+            msg = msg.removeprefix("Value error, ")
+    elif "input" in first and kind.endswith("_type"):
+        msg = f"{msg}, got {first['input']!r}"
+    if len(errors) > 1:
+        msg += f" (and {len(errors) - 1} more problem(s))"
+    return loc, " ".join(msg.split())
+
+
+def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
+    """Validate a raw mapping (from TOML) into a ScenarioConfig; errors name ``source``."""
+    try:
+        return ScenarioConfig.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        loc, msg = describe(exc)
+        raise ConfigError(f"{source}: {loc}: {msg}") from None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``KEY=VALUE`` (dotted key, TOML value; a bare word is a string) → (key parts, value)."""
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. controller.d_d=1.0")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    parts = key.split(".")
+    if any(not p for p in parts):
+        raise ConfigError(f"--set {item!r}: malformed key {key!r}")
+    return parts, value
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of ``raw`` with ``--set`` items applied (nested dicts created as needed)."""
+    out = _deep_copy(raw)
+    for item in overrides:
+        parts, value = parse_override(item)
+        node = out
+        for p in parts[:-1]:
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {item!r}: {p!r} is a value, not a section")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def _deep_copy(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in d.items()}
+
+
+def scenario_names() -> list[str]:
+    """Names of the shipped scenarios (``data/scenarios/*.toml``), sorted."""
+    return sorted(p.name[:-5] for p in SCENARIO_DIR.iterdir() if p.name.endswith(".toml"))
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """A shipped scenario name or a path to a TOML file → the file's path."""
+    if name_or_path in scenario_names():
+        return Path(str(SCENARIO_DIR / f"{name_or_path}.toml"))
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"{name_or_path}: no such scenario file")
+        return path
+    raise ConfigError(
+        f"{name_or_path}: not a shipped scenario (try: {', '.join(scenario_names())}) "
+        "nor a .toml file"
+    )
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file; a syntax or encoding problem is a one-line ConfigError naming it."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> ScenarioConfig:
+    """Load a shipped scenario or a TOML file, apply ``--set`` overrides, validate.
+
+    Relative ``.fis`` paths are resolved against the scenario file's folder, so the resolved
+    configuration works from any working directory.
+    """
+    path = scenario_path(name_or_path)
+    raw = apply_overrides(read_toml(path), overrides or [])
+    controller = raw.get("controller")
+    if isinstance(controller, dict):
+        for key in ("distance_fis", "angle_fis"):
+            value = controller.get(key)
+            if isinstance(value, str) and not Path(value).is_absolute():
+                candidate = path.parent / value
+                if candidate.is_file():
+                    controller[key] = str(candidate.resolve())
+    return validate(raw, str(path))
+
+
+def scenario_description(name: str) -> str:
+    """The one-line description of a shipped scenario (its ``description`` key)."""
+    return str(read_toml(scenario_path(name)).get("description", ""))

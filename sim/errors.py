@@ -1,0 +1,17 @@
+"""Errors shared by the library and the command line: bad input, reported as one line (the CLI
+exits with status 2 on them), and the exit statuses."""
+
+from __future__ import annotations
+
+EXIT_USAGE = 2
+"""Exit status for bad input (an option, a file, a value)."""
+EXIT_INTERRUPTED = 130
+"""Exit status when Ctrl-C stopped the work (128 + SIGINT)."""
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line."""
+
+
+class ConfigError(ValueError):
+    """A configuration problem, as one line: ``file: dotted.key: reason``."""

@@ -1,0 +1,148 @@
+"""What a run produces, defined once: the trajectory's columns (name, unit, frame, meaning; one
+index map), the streamed ``trajectory.csv`` writer, and the typed run summary that serialises
+to ``summary.json`` and that the sweep, the command line and the tests read by attribute."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+
+@dataclass(frozen=True)
+class Column:
+    """One trajectory column: its name, unit, frame and meaning."""
+
+    name: str
+    unit: str
+    frame: str
+    meaning: str
+    integer: bool = False
+
+
+TRAJECTORY: tuple[Column, ...] = (
+    Column("t", "s", "", "simulated time of the control step"),
+    Column("robot_x", "m", "world", "axle midpoint"),
+    Column("robot_y", "m", "world", "axle midpoint"),
+    Column("robot_theta", "rad", "world", "heading, CCW from +x, not wrapped (model world)"),
+    Column("v", "m/s", "robot", "measured forward speed (wheel encoders, eq. 1)"),
+    Column("omega", "rad/s", "robot", "measured yaw rate (wheel encoders, eq. 2), CCW"),
+    Column("v_ref", "m/s", "robot", "FLC_distance output (eq. 17)"),
+    Column("omega_ref", "rad/s", "robot", "FLC_angle output (eq. 18), CCW"),
+    Column("tau_r", "N·m", "", "right wheel torque (eq. 19–20)"),
+    Column("tau_l", "N·m", "", "left wheel torque (eq. 19–20)"),
+    Column("target_x", "m", "world", "the person's centre"),
+    Column("target_y", "m", "world", "the person's centre"),
+    Column("est_x", "m", "robot", "the perceived person's centre (nan if none yet)"),
+    Column("est_y", "m", "robot", "the perceived person's centre (nan if none yet)"),
+    Column("est_valid", "-", "", "1 if this step's estimate is valid, else 0", integer=True),
+    Column("e_d", "m", "", "distance error the controller saw (eq. 15)"),
+    Column("e_phi", "rad", "", "bearing error the controller saw (eq. 16), positive right"),
+    Column("true_x", "m", "robot", "the person's true centre"),
+    Column("true_y", "m", "robot", "the person's true centre"),
+    Column("e_d_true", "m", "", "true distance error: |axle midpoint − centre| − d_d"),
+    Column("e_phi_true", "rad", "", "true bearing error, positive right"),
+    Column("slip", "m/s", "robot", "lateral velocity of the axle midpoint (eq. 5 residual)"),
+    Column("mode", "-", "", "0 track, 1 hold the last estimate, 2 search", integer=True),
+)
+"""trajectory.csv's columns, in order. est_* hold the last perception update's values between
+updates (perception runs every few control steps)."""
+
+COLUMNS: tuple[str, ...] = tuple(c.name for c in TRAJECTORY)
+COL: dict[str, int] = {name: i for i, name in enumerate(COLUMNS)}
+"""Column name → index in a trajectory row / array."""
+
+MODE_CODES = {"track": 0, "hold": 1, "search": 2}
+"""The ``mode`` column's codes for the follower's modes."""
+
+
+class CsvStream:
+    """trajectory.csv written in blocks as the run goes: a prefix is always a valid CSV.
+
+    Floats are written with 12 significant digits (sub-nanometre for positions of metres;
+    ``repr``'s shortest round-trip form would dominate a model-world run's cost); integer
+    columns as integers. The same run gives the same bytes.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._f: TextIO = open(path, "w", newline="\n", encoding="ascii")
+        self._f.write(",".join(COLUMNS) + "\n")
+        self._row = ",".join("%d" if c.integer else "%.12g" for c in TRAJECTORY) + "\n"
+
+    def write(self, rows: list[tuple]) -> None:
+        """Rows of numbers in :data:`COLUMNS` order."""
+        row = self._row
+        self._f.write("".join([row % r for r in rows]))
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+@dataclass(frozen=True)
+class PerceptionSummary:
+    """Valid estimates against ground truth (at the perception updates)."""
+
+    range_bias: float | None  # [m] mean of estimated − true range
+    range_rmse: float | None  # [m]
+    bearing_rmse_deg: float | None  # [deg]
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """summary.json. Tracking figures are taken after ``capture_time`` (None if never)."""
+
+    rms_distance_error: float | None  # [m] after capture
+    rms_bearing_error_deg: float | None  # [deg] after capture
+    max_distance_error: float | None  # [m] max |e_d_true| after its first entry into the band
+    capture_time: float | None  # [s] first time after which |e_d_true| stays ≤ 0.2 m
+    mean_distance_error: float | None  # [m] after capture, signed (> 0: lagging)
+    std_distance_error: float | None  # [m] after capture: RMS² = mean² + std²
+    valid_fraction: float | None  # [-] of perception updates with a valid estimate
+    lost_events: int  # times a valid estimate turned into none
+    torque_rms: float | None  # [N·m] over both wheels, whole run
+    lateral_slip_max: float | None  # [m/s]
+    collisions: int | None  # robot–human contacts (None: the model world has none)
+    duration: float  # [s] simulated
+    interrupted: bool
+    world: str
+    perception_mode: str
+    renderer: str | None  # "tiny", "egl" or None (no rendering)
+    perception: PerceptionSummary | None  # None for ideal perception
+    seed: int
+    wall_time: float  # [s]
+    d_d: float  # [m]
+
+    def to_json(self) -> dict[str, Any]:
+        """The summary as summary.json's object (keys sorted when written)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RunSummary:
+        """Parse summary.json's object; KeyError/TypeError if it is not one."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        values = {k: data[k] for k in fields}
+        if values["perception"] is not None:
+            values["perception"] = PerceptionSummary(**values["perception"])
+        return cls(**values)
+
+    @classmethod
+    def read(cls, path: Path) -> RunSummary:
+        """Read a summary.json file (OSError, ValueError, KeyError or TypeError if unusable)."""
+        return cls.from_json(json.loads(path.read_text(encoding="utf-8")))
+
+    def write(self, out_dir: Path) -> None:
+        """summary.json (written last, atomically: a complete summary marks a finished run)."""
+        text = json.dumps(self.to_json(), indent=2, sort_keys=True, allow_nan=False) + "\n"
+        tmp = out_dir / "summary.json.tmp"
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(out_dir / "summary.json")
+
+    def flat(self) -> dict[str, Any]:
+        """Every figure under a dotted key (``perception.range_rmse``), for tables."""
+        out = {k: v for k, v in self.to_json().items() if k != "perception"}
+        for f in dataclasses.fields(PerceptionSummary):
+            out[f"perception.{f.name}"] = getattr(self.perception, f.name, None)
+        return out

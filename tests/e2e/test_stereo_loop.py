@@ -1,0 +1,48 @@
+"""Closed loop on what the stereo pair sees (PyBullet world, stereo perception): the follow
+scenarios, and the search-and-reacquire behaviour when the person walks out of view."""
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("name", ["follow_circle", "follow_rectangle"])
+def test_follow_on_stereo(name, tmp_path, run):
+    s, _ = run(name, tmp_path / name, "--duration", 60)
+    assert s.perception_mode == "stereo" and s.world == "pybullet"
+    assert s.capture_time is not None
+    assert s.rms_distance_error <= 0.15
+    assert s.rms_bearing_error_deg <= 3.0
+    assert s.lost_events == 0 and s.collisions == 0
+    assert s.perception.range_rmse is not None
+
+
+def test_out_of_view_search_and_reacquire(tmp_path, run):
+    """The person walks behind a pillar, out of view: the robot holds, then turns toward
+    where the person went (left, counter-clockwise), finds them again and follows."""
+    s, c = run("follow_occluded", tmp_path / "occ")
+    assert s.lost_events >= 1
+    search = c["mode"] == 2
+    assert search.any()
+    assert np.all(c["v_ref"][search] == 0.0) and np.all(c["omega_ref"][search] == 1.5)
+    first_search = np.flatnonzero(search)[0]
+    hold = c["mode"][:first_search] == 1
+    assert hold.any()  # held before searching
+    last_search = np.flatnonzero(search)[-1]
+    after = slice(last_search + 1, None)
+    assert np.mean(c["est_valid"][after]) > 0.95  # reacquired, and kept
+    assert s.capture_time is not None and s.rms_distance_error < 0.15
+    assert s.collisions == 0
+
+
+def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run):
+    """A box crossing between robot and person blanks a few frames (the scene fault does what
+    it claims); hold bridges it and tracking continues. Without the clutter nothing drops."""
+    s, c = run("follow_crossing", tmp_path / "cross")
+    frames = c["est_valid"][::4]
+    assert s.lost_events >= 1 and 0.9 < frames.mean() < 1.0
+    assert s.capture_time is not None and s.rms_distance_error < 0.15
+    assert s.collisions == 0
+    clear, _ = run("follow_crossing", tmp_path / "clear", "--set", "scene.obstacles=[]")
+    assert clear.lost_events == 0 and clear.valid_fraction == 1.0

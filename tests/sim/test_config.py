@@ -1,0 +1,82 @@
+"""Strict scenario validation: unknown keys, wrong types, out-of-range values name file and key."""
+
+import pytest
+
+from stereotrack.sim.config import (
+    ConfigError,
+    ScenarioConfig,
+    apply_overrides,
+    load_scenario,
+    scenario_names,
+    validate,
+)
+
+
+def test_shipped_scenarios_validate():
+    assert {"paper_circle", "paper_rectangle"} <= set(scenario_names())
+    for name in scenario_names():
+        cfg = load_scenario(name)
+        assert cfg.name == name and cfg.description
+
+
+def test_paper_initial_conditions():
+    c = load_scenario("paper_circle")
+    assert (c.start.x, c.start.y, c.start.theta) == (-0.5, 0.0, 0.0)
+    assert (c.controller.d_d, c.controller.phi_d) == (0.0, 0.0)
+    r = load_scenario("paper_rectangle")
+    assert (r.start.x, r.start.y, r.start.theta) == (-0.5, 1.0, 0.0)
+    assert r.target.corner == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("raw", "key", "reason"),
+    [
+        ({"controler": {}}, "controler", "unknown key"),
+        ({"controller": {"d_dd": 1.0}}, "controller.d_dd", "unknown key"),
+        ({"duration": "long"}, "duration", "valid number"),
+        ({"duration": -1.0}, "duration", "greater than 0"),
+        ({"seed": 1.5}, "seed", "valid integer"),
+        ({"robot": {"mass": 0.0}}, "robot.mass", "greater than 0"),
+        ({"target": {"path": "circle", "radius": -3.0}}, "target.radius", "greater than 0"),
+        ({"target": {"path": "spiral"}}, "target", "spiral"),
+        ({"rates": {"physics": 240.0, "control": 100.0}}, "rates.physics", "whole multiple"),
+        ({"world": "mars"}, "world", "'model'"),
+        ({"target": {"radius": 3.0}}, "target.path", "missing"),
+    ],
+)
+def test_bad_values_name_file_and_key(raw, key, reason):
+    with pytest.raises(ConfigError) as info:
+        validate(raw, "my.toml")
+    msg = str(info.value)
+    assert msg.startswith(f"my.toml: {key}: ") and reason in msg and "\n" not in msg
+
+
+def test_resolved_config_round_trips(tmp_path):
+    cfg = load_scenario("paper_rectangle", ["controller.torque_limit=1.5", "seed=7"])
+    path = tmp_path / "config.toml"
+    path.write_text(cfg.to_toml())
+    again = load_scenario(str(path))
+    assert again == cfg and again.controller.torque_limit == 1.5 and again.seed == 7
+
+
+def test_overrides_are_typed_and_nested():
+    raw = apply_overrides(
+        {"target": {"path": "circle"}},
+        ["controller.d_d=1.5", "world=model", "target.center=[2, 3]"],
+    )
+    assert raw == {
+        "controller": {"d_d": 1.5},
+        "world": "model",
+        "target": {"path": "circle", "center": [2, 3]},
+    }
+    assert ScenarioConfig.model_validate(raw).target.center == (2.0, 3.0)
+
+
+def test_malformed_override():
+    with pytest.raises(ConfigError, match="KEY=VALUE"):
+        apply_overrides({}, ["controller.d_d"])
+
+
+def test_unknown_scenario_lists_the_shipped_ones():
+    with pytest.raises(ConfigError, match="paper_circle"):
+        load_scenario("no_such_scenario")

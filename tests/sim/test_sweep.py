@@ -1,0 +1,304 @@
+"""Parameter sweeps: executors agree, resume, failures, bad specs, the report."""
+
+import csv
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from stereotrack.sim.cli import UsageError
+from stereotrack.sim.config import ConfigError
+from stereotrack.sim.sweep.executors import make_executor
+from stereotrack.sim.sweep.run import TIMING, run_sweep, tasks
+from stereotrack.sim.sweep.spec import load_spec, plan
+
+SPEC = """\
+scenario = "follow_circle"
+world = "model"
+perception = "noisy"
+duration = 3.0
+seeds = [0, 1]
+[grid]
+"noise.sigma_d" = [0.25, 1.0]
+"""
+
+
+def write_spec(folder: Path, text: str = SPEC, name: str = "spec.toml") -> Path:
+    path = folder / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def read_results(path: Path, drop=TIMING):
+    """results.csv without its timing columns, as (header, rows)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [i for i, c in enumerate(rows[0]) if c not in drop]
+    return [[r[i] for i in keep] for r in rows]
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sweep")
+    spec = load_spec(write_spec(folder))
+    outcome = run_sweep(spec, folder / "out", workers=2)
+    return spec, folder / "out", outcome
+
+
+def test_local_sweep_runs_every_combination(local_sweep):
+    _, out, outcome = local_sweep
+    assert (outcome.ran, outcome.skipped, outcome.interrupted) == (4, 0, False)
+    rows = read_results(out / "results.csv")
+    header, body = rows[0], rows[1:]
+    assert header[:4] == ["index", "scenario", "seed", "noise.sigma_d"]
+    assert "perception.range_rmse" in header and "wall_time" not in header
+    col = {c: i for i, c in enumerate(header)}
+    assert [(r[col["seed"]], r[col["noise.sigma_d"]]) for r in body] == [
+        ("0", "0.25"), ("1", "0.25"), ("0", "1.0"), ("1", "1.0"),
+    ]  # fmt: skip
+    assert all(r[col["status"]] == "ok" for r in body)
+    for r in body:
+        assert (out / r[col["folder"]] / "summary.json").is_file()
+        assert (out / r[col["folder"]] / "trajectory.csv").is_file()
+    # σ_d = 1 px gives a worse range estimate than 0.25 px; the seeds differ
+    rmse = [float(r[col["perception.range_rmse"]]) for r in body]
+    assert min(rmse[2:]) > max(rmse[:2])
+    assert body[0][col["rms_distance_error"]] != body[1][col["rms_distance_error"]]
+
+
+def test_dask_cluster_gives_the_same_results(local_sweep, tmp_path):
+    pytest.importorskip("distributed")
+    spec, out, _ = local_sweep
+    outcome = run_sweep(spec, tmp_path / "dask", executor="dask", workers=2, report=False)
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "dask" / "results.csv") == read_results(out / "results.csv")
+
+
+def test_same_seeds_same_results_and_timing_is_the_only_difference(local_sweep, tmp_path):
+    spec, out, _ = local_sweep
+    run_sweep(spec, tmp_path / "again", workers=1, report=False)
+    a, b = out / "results.csv", tmp_path / "again" / "results.csv"
+    assert read_results(a) == read_results(b)
+    assert read_results(a, drop=()) != read_results(b, drop=())  # wall_time differs
+    for name in ("0000", "0003"):
+        (run_a,) = out.glob(f"{name}-*")
+        (run_b,) = (tmp_path / "again").glob(f"{name}-*")
+        assert run_a.name == run_b.name
+        assert (run_a / "trajectory.csv").read_bytes() == (run_b / "trajectory.csv").read_bytes()
+
+
+def test_resume_reruns_only_unfinished_runs(tmp_path):
+    spec = load_spec(write_spec(tmp_path))
+    out = tmp_path / "out"
+    run_sweep(spec, out, workers=2, report=False)
+    before = read_results(out / "results.csv")
+    folders = sorted(p for p in out.iterdir() if p.is_dir())
+    mtimes = {p: (p / "summary.json").stat().st_mtime_ns for p in folders}
+    victim = folders[2]
+    (victim / "summary.json").unlink()
+    (victim / "partial.tmp").write_text("left over")
+    outcome = run_sweep(spec, out, workers=2, report=False)
+    assert (outcome.ran, outcome.skipped) == (1, 3)
+    assert not (victim / "partial.tmp").exists()
+    for p in folders:
+        changed = (p / "summary.json").stat().st_mtime_ns != mtimes[p]
+        assert changed == (p == victim), p.name
+    assert read_results(out / "results.csv") == before
+    # an interrupted run's summary does not count as finished
+    summary = folders[0] / "summary.json"
+    summary.write_text(summary.read_text().replace('"interrupted": false', '"interrupted": true'))
+    assert run_sweep(spec, out, workers=1, report=False).ran == 1
+
+
+def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path):
+    bad = tmp_path / "broken.fis"
+    bad.write_text("[System]\nName='broken'\nthis is not a fuzzy system\n")
+    spec = load_spec(
+        write_spec(
+            tmp_path,
+            SPEC.split("[grid]")[0] + f'[grid]\n"controller.distance_fis" = '
+            f'["distance", "{bad}"]\n',
+        )
+    )  # the path exists, so the config is valid; reading the .fis fails at run time
+    outcome = run_sweep(spec, tmp_path / "out", workers=2)
+    status = [(r["index"], r["status"]) for r in outcome.rows]
+    assert status == [(0, "ok"), (1, "ok"), (2, "failed"), (3, "failed")]
+    failed = outcome.rows[2]
+    assert "broken.fis" in failed["error"] and "\n" not in failed["error"]
+    assert failed["rms_distance_error"] is None
+    assert (tmp_path / "out" / failed["folder"] / "error.txt").is_file()
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Failed runs" in report and failed["folder"] in report
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        (SPEC + "\n[extra]\nx = 1\n", "extra: unknown key"),
+        (SPEC.replace("[0.25, 1.0]", "[]"), "grid.noise.sigma_d: empty list"),
+        (SPEC.replace("[0.25, 1.0]", "0.5"), "grid.noise.sigma_d: a list of values"),
+        (SPEC.replace('"follow_circle"', '"no_such_scenario"'), "scenario: "),
+        (SPEC.replace("noise.sigma_d", "noise.sigma_dd"), "grid.noise.sigma_dd = 0.25: "),
+        (SPEC.replace("[0.25, 1.0]", "[0.25, -1.0]"), "grid.noise.sigma_d = -1.0: "),
+        (SPEC.replace("seeds = [0, 1]", "seeds = []"), "seeds: "),
+        (SPEC.replace('world = "model"', 'world = "mars"'), "world: "),
+        (SPEC + '"seed" = [1, 2]\n', "grid.seed: "),
+    ],
+)
+def test_bad_spec_is_one_line_naming_file_and_key(tmp_path, text, key):
+    path = write_spec(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_spec(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {key}"), message
+    assert "\n" not in message
+
+
+def test_combinations_are_validated_before_anything_runs(tmp_path):
+    # each value is valid alone, but control 60 Hz is not a whole multiple of perception 40 Hz
+    text = SPEC.split("[grid]")[0] + (
+        '[grid]\n"rates.control" = [120.0, 60.0]\n"rates.perception" = [30.0, 40.0]\n'
+    )
+    spec = load_spec(write_spec(tmp_path, text.replace("seeds = [0, 1]", "seeds = [0]")))
+    (tmp_path / "out").mkdir()
+    with pytest.raises(
+        ConfigError, match=r"spec.toml: grid \(rates.control=60.0, rates.perception=40.0\): "
+    ):
+        run_sweep(spec, tmp_path / "out")
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_folder_names_are_deterministic(tmp_path):
+    spec = load_spec(write_spec(tmp_path))
+    a, b = plan(spec, tmp_path), plan(spec, tmp_path / "elsewhere")
+    assert [p.folder.name for p in a] == [p.folder.name for p in b]
+    assert a[0].folder.name.startswith("0000-follow_circle-")
+    assert len({p.folder.name for p in a}) == 4
+
+
+def test_report_names_every_key_and_has_real_plots(local_sweep):
+    spec, out, _ = local_sweep
+    report = (out / "report.md").read_text()
+    for key in spec.grid:
+        assert f"`{key}`" in report
+    assert "95 %" in report and "Student t" in report
+    assert report.count("](0") >= 4  # links to the worst runs' folders
+    for name in ("noise_sigma_d.png", "range_error.png"):
+        png = out / "plots" / name
+        assert f"plots/{name}" in report
+        assert png.stat().st_size > 10_000
+        image = matplotlib.image.imread(png)
+        assert np.std(image[..., :3]) > 0.05  # not a blank canvas
+
+
+def test_dask_missing_is_a_usage_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(UsageError, match=r"pip install 'stereotrack\[dask\]'"):
+        make_executor("dask", 1)
+
+
+def test_external_dask_scheduler_gives_the_same_results(local_sweep, tmp_path):
+    """--scheduler ADDRESS: the runs go to a cluster started elsewhere (here a LocalCluster
+    the test starts, reached only through its TCP address)."""
+    distributed = pytest.importorskip("distributed")
+    spec, out, _ = local_sweep
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://")
+        outcome = run_sweep(
+            spec, tmp_path / "ext", executor="dask", scheduler=address, report=False
+        )
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "ext" / "results.csv") == read_results(out / "results.csv")
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_finished_runs_and_resume_finishes(tmp_path):
+    """SIGINT to `stereotrack sweep`: exit 130, every finished run kept (results.csv rows and
+    complete summaries, including the runs that were in flight and finished while the pool
+    wound down), nothing half-written counted; the same command then finishes the sweep,
+    running only what was missing."""
+    import signal
+    import subprocess
+    import time
+
+    spec = write_spec(
+        tmp_path,
+        'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
+        "duration = 20.0\nseeds = [0, 1, 2, 3, 4, 5, 6, 7]\n[grid]\n",
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--workers", "1",
+           "--out", str(out)]  # fmt: skip
+    # started with SIGINT ignored, as under some test runners and for a script's background
+    # jobs: the sweep must still stop on it (Python installs no KeyboardInterrupt handler then)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )  # fmt: skip
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list(out.glob("*/summary.json"))) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    finished = [r for r in rows if r["status"] == "ok"]
+    assert 2 <= len(finished) < 8
+    for r in finished:  # what results.csv calls finished is complete on disk
+        assert (out / r["folder"] / "summary.json").is_file()
+    on_disk = {p.parent.name for p in out.glob("*/summary.json")}
+    assert {r["folder"] for r in finished} == on_disk  # runs that finished while winding down too
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(finished)} already finished" in done.stdout
+    with open(out / "results.csv", newline="") as f:
+        assert [r["status"] for r in csv.DictReader(f)] == ["ok"] * 8
+
+
+def test_batched_and_unbatched_sweeps_agree(local_sweep, tmp_path):
+    spec, out, _ = local_sweep
+    plans = plan(spec, out)
+    assert [len(t) for t in tasks(plans, 2)] == [2, 2]  # model world: two batches of two
+    assert [len(t) for t in tasks(plans, 2, batched=False)] == [1, 1, 1, 1]
+    outcome = run_sweep(spec, tmp_path / "single", workers=2, report=False, batch=False)
+    assert outcome.ran == 4
+    assert read_results(tmp_path / "single" / "results.csv") == read_results(out / "results.csv")
+    for p in plans:
+        for name in ("config.toml", "trajectory.csv"):
+            single = tmp_path / "single" / p.folder.name / name
+            assert single.read_bytes() == (out / p.folder.name / name).read_bytes()
+
+
+def test_report_splits_by_the_other_keys(tmp_path):
+    """With few combinations of the other swept keys, each is a row (and a plot line) of its
+    own and the interval is over seeds only: the cell is the mean of exactly those runs."""
+    text = SPEC.replace("[grid]\n", '[grid]\n"noise.drop_p" = [0.0, 0.2]\n')
+    spec = load_spec(write_spec(tmp_path, text))
+    out = tmp_path / "out"
+    run_sweep(spec, out, workers=1)
+    report = (out / "report.md").read_text()
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    section = report.split("## `noise.sigma_d`")[1].split("## ")[0]
+    for drop in ("0.0", "0.2"):
+        for sigma in ("0.25", "1.0"):
+            runs = [r for r in rows if r["noise.drop_p"] == drop and r["noise.sigma_d"] == sigma]
+            assert len(runs) == 2  # the two seeds
+            mean = np.mean([float(r["valid_fraction"]) for r in runs])
+            line = next(
+                ln for ln in section.splitlines()
+                if f"noise.drop_p={drop} | {sigma} |" in ln
+            )  # fmt: skip
+            cells = line.split(" | ")
+            valid_cell = cells[2 + 4]  # runs, key, then REPORT_METRICS; valid_fraction is 5th
+            assert valid_cell.startswith(f"{mean:.4g}") and "(n=2)" in valid_cell
