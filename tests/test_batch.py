@@ -155,7 +155,7 @@ def test_fuzzy_lanes_equal_the_scalar_call():
     for name in ("distance", "angle"):
         ctrl = load_fis(shipped_fis_path(name))
         lo, hi = ctrl.input_range
-        x = np.concatenate([np.random.default_rng(1).uniform(lo - 1, hi + 1, 5000), ctrl._kx])
+        x = np.concatenate([np.random.default_rng(1).uniform(lo - 1, hi + 1, 5000), ctrl._table.x])
         assert same_bits(ctrl.lanes(x), np.array([ctrl(float(v)) for v in x]))
         with pytest.raises(ValueError, match="NaN"):
             ctrl.lanes(np.array([0.0, math.nan]))

@@ -319,7 +319,7 @@ def test_fast_matches_exact(name):
     ctrl = shipped(name)
     lo, hi = ctrl.input_range
     x = np.random.default_rng(11).uniform(lo, hi, 10_000)
-    knots = ctrl._kx  # the table knots: midpoints are where interpolation error peaks
+    knots = ctrl._table.x  # the table knots: midpoints are where interpolation error peaks
     x = np.concatenate([x, 0.5 * (knots[:-1] + knots[1:]), 0.25 * knots[:-1] + 0.75 * knots[1:]])
     err = np.max(np.abs(ctrl(x) - ctrl.exact(x)))
     assert err <= 1e-4 * span(ctrl.output_range), err
