@@ -12,8 +12,9 @@ import pytest
 
 from stereotrack.control.robot import RobotParams
 from stereotrack.perception.stereo.baseline import NaivePipeline, naive_estimate
-from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, refine_disparity
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig
 from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
+from stereotrack.perception.stereo.refine import refine_disparity
 from stereotrack.sim.worlds.pybullet import PyBulletWorld
 from stereotrack.sim.worlds.targets import PolylinePath
 

@@ -22,12 +22,8 @@ from stereotrack.perception.noise import (
     NoiseStages,
     jpeg_roundtrip,
 )
-from stereotrack.perception.stereo.matcher import (
-    DisparityMatcher,
-    MatcherConfig,
-    refine_disparity,
-    to_gray,
-)
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
+from stereotrack.perception.stereo.refine import refine_disparity
 
 H, W, MARGIN = 240, 320, 100
 D_TRUE = 20.37  # [px]

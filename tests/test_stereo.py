@@ -15,13 +15,8 @@ import cv2
 import numpy as np
 import pytest
 
-from stereotrack.perception.stereo.matcher import (
-    REFINE_FAILED_SIGMA,
-    DisparityMatcher,
-    MatcherConfig,
-    refine_disparity,
-    to_gray,
-)
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
+from stereotrack.perception.stereo.refine import REFINE_FAILED_SIGMA, refine_disparity
 
 H, W = 240, 320
 MARGIN = 100  # texture columns either side of the crop

@@ -36,13 +36,8 @@ import numpy as np
 from stereotrack.perception.model import StereoErrorModel
 from stereotrack.perception.stereo.denoise import denoise_pair
 from stereotrack.perception.stereo.detect import Detection, make_detector
-from stereotrack.perception.stereo.matcher import (
-    DisparityMatcher,
-    MatcherConfig,
-    _ndimage,
-    refine_disparity,
-    to_gray,
-)
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
+from stereotrack.perception.stereo.refine import _ndimage, refine_disparity
 
 REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
 """Why an estimate is invalid ('' when valid)."""
