@@ -1,8 +1,11 @@
-"""Recorded stereo datasets (CONTRACT's layout) and processing them offline.
+"""Recorded stereo datasets and processing them offline: the same estimates as a live run.
+
+A dataset is a folder (what ``stereotrack run --dump-images`` writes; any stereo recording can
+be laid out so):
 
 ```
 DATASET/
-  calib.yaml          stereo calibration (or pass --calib)
+  calib.yaml          stereo calibration (or another format the folder holds, or --calib)
   left/000000.png …   left images (any OpenCV-readable format; sorted by name)
   right/000000.png …  right images, same names
   timestamps.csv      optional: frame,t

@@ -55,7 +55,7 @@ class FieldOfView:
 
 @dataclass(frozen=True)
 class CrossingSchedule:
-    """When the crossing box of ``scene.crossing`` is where (see sim.config.CrossingConfig).
+    """When the crossing box of a scenario's ``scene.crossing`` is where.
 
     Crossing k (k = 0, 1, …) is centred on the line of sight at t_k = first + k·period; the
     box centre's signed offset from the line, along the line's left normal, is

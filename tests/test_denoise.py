@@ -51,7 +51,7 @@ def test_blur_rule():
 @pytest.fixture(scope="module")
 def rendered():
     """The person standing 2 m ahead, rendered by the shipped rig: the box-torso proxy, the one
-    this module's figures were measured on (on the round torso the surface cue's noise bias is
+    the smoothing rule was tuned on (on the round torso the surface cue's noise bias is
     larger, about +10 cm here, and smoothing does not reduce it: the default silhouette range
     cue is what removes it there, see tests/test_silhouette.py)."""
     from stereotrack.control.robot import RobotParams

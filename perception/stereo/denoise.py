@@ -1,16 +1,15 @@
 """Noise-adaptive pre-smoothing of a stereo pair before detection and matching.
 
-Heavy sensor noise does not only scatter the stereo estimate, it *biases* it: on rendered frames
-of the person (the box-torso proxy) standing 1–2 m away, with independent Gaussian noise of
-σ = 96 grey levels per channel, SGBM's disparities over the person come out 0.2–0.6 px low
-(more in the middle of the body than at its edges; the same with the oracle mask, so it is the
-matcher, not the detector),
-and the range is over-estimated: +0.9 cm at 1 m and +2.7 cm at 2 m against the truth, where the
-clean frames give −0.4 and −1.5 cm (colour detector, 6 noise seeds). A follower that trusts
-that range drives closer than d_d. Smoothing both images with a Gaussian of σ_b ≈ 2 px first
-brings it to −0.2 and +0.1 cm and cuts the scatter 2–4×, while on clean images the same
-smoothing would blur texture for nothing. (The default range cue, the outline, is not biased by
-noise in the first place: see perception.pipeline.)
+Heavy sensor noise does not only scatter the stereo estimate, it *biases* it: SGBM's disparities
+over the person come out low (more in the middle of the body than at its edges, and the same
+with the oracle mask, so it is the matcher, not the detector), and the range from the visible
+surface comes out long. A follower that trusts that range drives closer than d_d. Smoothing
+both images with a Gaussian of a couple of pixels first removes most of the bias and cuts the
+scatter, while on clean images the same smoothing would blur texture for nothing. The tests
+check it on rendered frames of the box-torso proxy at σ = 96 grey levels: without smoothing the
+range is more than 2 cm long, with it the bias is at most half that and the scatter smaller.
+(The default range cue, the outline, is not biased by noise in the first place: see
+:mod:`.pipeline`.)
 
 So the smoothing is adaptive: the noise level is estimated from the left image itself and the
 pair is smoothed only when there is noise to remove:
@@ -19,13 +18,14 @@ pair is smoothed only when there is noise to remove:
   operator N = [[1, −2, 1], [−2, 4, −2], [1, −2, 1]] (Immerkær 1996, *Fast noise variance
   estimation*), which cancels locally linear intensity: σ(N ∗ noise) = 6σ_n. Its median
   absolute value (MAD, ×1.4826 for a Gaussian) rather than Immerkær's mean ignores edges and
-  texture, which occupy a minority of pixels: on clean renders it is exactly 0.
+  texture, which occupy a minority of pixels, so clean renders estimate (close to) no noise.
 * σ_b = σ_n / :data:`SIGMA_PER_BLUR` px, capped at :data:`MAX_BLUR`, and nothing below
   :data:`MIN_NOISE` grey levels (where the bias is below the refinement's own error).
 
-Measured on rendered frames (per-channel noise σ → grey σ_n estimate → σ_b): 0 → 0.0 → off;
-4 → 2.2–2.7 → off; 16 → 7.9–9.1 → 0.4 px; 48 → 21.7–24.7 → 1.0–1.1 px; 96 → 40.5–44.0 →
-1.8–2.0 px.
+Where it would fail: the estimate assumes white noise; strongly textured scenes (foliage,
+gravel) where most 3×3 neighbourhoods are not locally linear read as noise and get smoothed,
+and compressed or demosaiced camera noise, which is spatially correlated, reads as less noise
+than it is.
 """
 
 from __future__ import annotations
@@ -50,8 +50,7 @@ _N = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 def estimate_noise(gray: np.ndarray, stride: int | None = None) -> float:
     """Robust estimate of the white-noise σ [grey levels] of a grey image (module doc):
     1.4826·median|N ∗ I| / 6 over the interior, on every ``stride``-th row and column (None:
-    the stride that leaves about 20 000 samples, at least 2 — 0.15 ms at 320×240, 0.25 ms at
-    640×480)."""
+    the stride that leaves about 20 000 samples, at least 2)."""
     g = np.asarray(gray, dtype=np.float32)
     if g.ndim != 2 or min(g.shape) < 3:
         raise ValueError(f"estimate_noise: expected a 2-D image of at least 3×3, got {g.shape}")

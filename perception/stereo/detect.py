@@ -131,7 +131,7 @@ def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     """8-connected components of a uint8 mask: (count with the background, labels, stats), as
     ``cv2.connectedComponentsWithStats``. Run with OpenCV's block-based algorithm (Grana's
     BBDT) and 16-bit labels when they cannot overflow (≤ 65535 components; an 8-connected
-    component needs a 2×2 cell of its own): ~3× faster at 320×240 than the default call. The
+    component needs a 2×2 cell of its own), which is faster than the default call. The
     components and their stats are the same; only the order of the labels may differ."""
     h, w = mask.shape
     ltype = cv2.CV_16U if ((h + 1) // 2) * ((w + 1) // 2) < 65535 else cv2.CV_32S
