@@ -1,6 +1,6 @@
 """Tracking errors of the paper, eq. 15–16, and the one place where the bearing sign converts.
 
-The robot frame is REP-103 (x forward, y left; CONTRACT). The paper's Table 1 angle rules
+The robot frame is REP-103 (x forward, y left). The paper's Table 1 angle rules
 (e_φ NB → ω PB, …) hold for a bearing measured positive to the robot's *right* — the stereo
 camera's +X axis — while ω is positive counter-clockwise. So a target to the right (y < 0) gives
 e_φ > 0, which Table 1 maps to a negative (clockwise) ω: the robot turns toward it.

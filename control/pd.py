@@ -77,9 +77,7 @@ class SpeedController:
         period: control period h [s] over which the torque is held.
     """
 
-    def __init__(
-        self, robot: RobotParams, params: SpeedLoopParams, period: float = 1.0 / 120.0
-    ) -> None:
+    def __init__(self, robot: RobotParams, params: SpeedLoopParams, period: float) -> None:
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"control period must be positive, got {period!r}")
         gains, torque_limit = params, params.torque_limit

@@ -60,7 +60,7 @@ from stereotrack.perception.model import NoisyPerception
 from stereotrack.perception.noise import FrameDrops, Latency
 from stereotrack.sim import build, metrics, runner
 from stereotrack.sim.config import ScenarioConfig, load_scenario
-from stereotrack.sim.results import COLUMNS, CsvStream
+from stereotrack.sim.results import COL, COLUMNS, CsvStream
 from stereotrack.sim.runner import RunResult
 
 __all__ = [
@@ -73,7 +73,7 @@ __all__ = [
     "unsupported_reason",
 ]
 
-_C = {name: i for i, name in enumerate(COLUMNS)}
+_C = COL
 # the engine writes these pairs as one (2, lanes) block of a row
 assert all(_C[b] == _C[a] + 1 for a, b in (("v", "omega"), ("omega", "v_ref"),
            ("v_ref", "omega_ref"), ("tau_r", "tau_l"), ("target_x", "target_y"),

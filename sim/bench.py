@@ -153,7 +153,7 @@ def bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
 
 
 def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
-    from skfuzzy import control as skc
+    from skfuzzy import control as skc  # slow to import: only for this figure
 
     rng = np.random.default_rng(0)
     per: dict[str, tuple[float, float, float]] = {}
@@ -218,8 +218,8 @@ def bench_model_world(duration: float) -> Figure:
 def bench_batch(n_lanes: int, duration: float) -> Figure:
     """The batched model world (sim.batch) against single runs of the same configuration."""
 
-    # the first call in a process pays the first touch of its ~0.5 GB trajectory buffer (slow
-    # on this VM: ~2 ms/MB); the second reuses the freed memory. Both are printed.
+    # the first call in a process pays the first touch of its trajectory buffer (slow on
+    # some virtual machines); the second reuses the freed memory. Both are printed.
     cold = batch_throughput(n_lanes, duration)
     robot_s, wall = batch_throughput(n_lanes, duration)
     cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
@@ -380,7 +380,7 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
 # ------------------------------------------------------------------------------ offline
 def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) -> Path:
     """Render ``n_pairs`` stereo pairs of follow_circle (the person 1 m ahead and walking
-    away, then followed) at ``width``×``height`` into a dataset folder (CONTRACT layout, what
+    away, then followed) at ``width``×``height`` into a recorded-dataset folder (what
     ``run --dump-images`` writes); returns that folder."""
 
     cfg = load_scenario(

@@ -50,6 +50,14 @@ TRAJECTORY: tuple[Column, ...] = (
 """trajectory.csv's columns, in order. est_* hold the last perception update's values between
 updates (perception runs every few control steps)."""
 
+
+def markdown_table(columns: tuple[Column, ...] = TRAJECTORY) -> str:
+    """The columns as the Markdown table docs/formats.md shows (a test keeps the two equal)."""
+    rows = ["| column | unit | frame | meaning |", "|---|---|---|---|"]
+    rows += [f"| `{c.name}` | {c.unit} | {c.frame or '–'} | {c.meaning} |" for c in columns]
+    return "\n".join(rows)
+
+
 COLUMNS: tuple[str, ...] = tuple(c.name for c in TRAJECTORY)
 COL: dict[str, int] = {name: i for i, name in enumerate(COLUMNS)}
 """Column name → index in a trajectory row / array."""

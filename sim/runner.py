@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from stereotrack.control.errors import to_robot_frame, tracking_errors
 from stereotrack.sim import metrics
@@ -171,8 +172,6 @@ def _flush(rows: list[tuple], stream: CsvStream | None) -> np.ndarray:
 def _progress_bar(n_steps: int, enabled: bool):
     if not enabled:
         return None
-    from tqdm import tqdm
-
     return tqdm(total=n_steps, unit="step", desc="run", leave=False, dynamic_ncols=True)
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from stereotrack.control.pd import SpeedController, SpeedLoopParams, closed_loop_time_constants
 from stereotrack.control.robot import RobotParams, body_velocity
+from stereotrack.sim.config.schema import RatesConfig
 from stereotrack.sim.worlds.model import ModelWorld
 from stereotrack.sim.worlds.targets import CirclePath
 
@@ -30,16 +31,19 @@ def step_response(
     duration: float = 2.0,
     robot: RobotParams | None = None,
     gains: SpeedLoopParams | None = None,
-    control_rate: float = 120.0,
-    physics_rate: float = 240.0,
+    control_rate: float | None = None,
+    physics_rate: float | None = None,
 ) -> np.ndarray:
     """Both references stepped at t = 0 from rest; rows of STEP_COLUMNS at the control rate
     (the torque limit is the gains'). Each row holds the state at the start of a control
     period and the torques applied over it.
     """
     robot = robot or RobotParams()
+    rates = RatesConfig()  # the scenario defaults for the rates not given
+    control_rate = control_rate or rates.control
+    physics_rate = physics_rate or rates.physics
     pd = SpeedController(robot, gains or SpeedLoopParams(), period=1.0 / control_rate)
-    world = ModelWorld(robot, CirclePath(), physics_rate=physics_rate)  # no one to follow
+    world = ModelWorld(robot, CirclePath(), (0.0, 0.0, 0.0), physics_rate)  # no one to follow
     substeps = round(physics_rate / control_rate)
     n = round(duration * control_rate) + 1
     rows = np.empty((n, len(STEP_COLUMNS)))

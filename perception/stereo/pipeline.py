@@ -214,7 +214,7 @@ class StereoPipeline:
         )
         self.matcher = DisparityMatcher(self.cfg.matcher)
         self.detector = make_detector(self.cfg.detector)
-        _ndimage()  # imported now rather than stalling the first frame's refinement (~0.3 s)
+        _ndimage()  # imported now rather than stalling the first frame's refinement
         m = self.cfg.matcher
         self._d_min, self._d_max = m.min_disparity + 0.5, m.min_disparity + m.num_disparities - 1
         self._d_pred: float | None = None  # the last valid estimate's disparity [px]

@@ -37,7 +37,7 @@ def _ndimage():
     """scipy.ndimage, imported on first use: its import is slow, and a CLI command that never
     refines should not pay for it. :class:`.pipeline.StereoPipeline` imports it when it is built,
     so that a control loop's first frame does not stall on it."""
-    from scipy import ndimage  # scipy is a dependency
+    from scipy import ndimage  # slow to import: only when refining (see above)
 
     return ndimage
 

@@ -12,6 +12,7 @@ from stereotrack.sim.build import build
 from stereotrack.sim.commands.common import interactive, refuse_existing_run
 from stereotrack.sim.config import load_scenario, scenario_description, scenario_names
 from stereotrack.sim.errors import EXIT_INTERRUPTED, UsageError
+from stereotrack.sim.output.recording import FrameRecorder
 
 DEFAULT_SCENARIO = "follow_circle"
 """What ``stereotrack run`` runs without a SCENARIO: the robot following the circling person
@@ -39,9 +40,6 @@ def main_run(args: argparse.Namespace) -> int:
     parts = build(cfg)  # validates worlds, perception and .fis files before writing
     observers = ()
     if args.dump_images or args.video:
-        # the recorder needs OpenCV's video writer and the image dumper: only when asked
-        from stereotrack.sim.output.recording import FrameRecorder
-
         out.mkdir(parents=True, exist_ok=True)
         recorder = FrameRecorder(
             out,

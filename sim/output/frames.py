@@ -1,4 +1,4 @@
-"""Recorded datasets (CONTRACT "Recorded dataset layout"), overlays and videos, written live.
+"""Recorded datasets (the layout ``process`` reads), overlays and videos, written live.
 
 A :class:`FrameDumper` writes::
 

@@ -1,4 +1,4 @@
-"""Recording stages around a run: ``--dump-images`` (a dataset in CONTRACT's layout) and
+"""Recording stages around a run: ``--dump-images`` (a recorded dataset, what ``process`` reads) and
 ``--video`` (the left camera with an overlay). They observe the loop at every perception update
 and never change what it does."""
 

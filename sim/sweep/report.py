@@ -19,7 +19,7 @@ REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_erro
 
 def t_interval(values: list[float]) -> tuple[float, float, float]:
     """Mean and the 95 % Student-t confidence interval of the mean (nan bounds for n < 2)."""
-    from scipy import stats
+    from scipy import stats  # slow to import: only for the report
 
     a = np.asarray(values, dtype=float)
     mean = float(np.mean(a))
@@ -135,7 +135,7 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
 
 
 def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # slow to import: only when plotting
 
     values = list(dict.fromkeys(v for _, v in groups))
     try:
@@ -183,7 +183,7 @@ def _range_errors(p: RunPlan) -> tuple[np.ndarray, np.ndarray]:
 
 def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: float = 0.25) -> bool:
     """Binned RMS range error per (σ_d, B, f) against the stereo curve; False if no data."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # slow to import: only when plotting
 
     groups: dict[tuple[float, float, float], list[tuple[np.ndarray, np.ndarray]]] = {}
     for p in plans:

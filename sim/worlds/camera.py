@@ -16,13 +16,12 @@ pixel, with the projection matrix left exactly as ``p.computeProjectionMatrixFOV
 - TinyRenderer (``'tiny'``, the CPU renderer) evaluates pixel (i, j) at the *integer* window
   coordinate (i, j) (its rasteriser loops over integer points, bullet3
   ``examples/TinyRenderer/our_gl.cpp``), and PyBullet flips the rows so row 0 is the top. So
-  ``cx = W/2`` and ``cy = H/2 - 1``, half a pixel right of / above the image centre. Measured:
-  the mask centroids of flat square markers facing the camera land on
-  :meth:`StereoRig.project` to ~0.02 px at 320×240 and 640×480 (and at odd sizes), against the
-  0.5 px offsets that ``((W-1)/2, (H-1)/2)`` leaves (``tests/test_camera.py``).
+  ``cx = W/2`` and ``cy = H/2 - 1``, half a pixel right of / above the image centre (the
+  tests check that the mask centroids of flat square markers facing the camera land where
+  :meth:`StereoRig.project` puts them).
 - OpenGL/EGL (``'egl'``) samples pixel centres, which gives the usual ``((W-1)/2, (H-1)/2)``
-  (the OpenGL rule; measured the same way through PyBullet's eglRenderer plugin on Mesa's
-  llvmpipe software OpenGL, which loads even on a machine without a GPU).
+  (the OpenGL rule; PyBullet's eglRenderer plugin on Mesa's llvmpipe software OpenGL loads
+  even on a machine without a GPU).
 
 Set ``StereoRig.renderer`` to the name :func:`select_renderer` returns so ``K`` matches.
 """
@@ -229,7 +228,8 @@ class StereoRig(CameraParams):
 
         ``Z = far·near / (far - (far - near)·d)`` for buffer values d in [0, 1]; d = 1 (nothing
         hit, the far plane) gives ``inf``. Returns float32. TinyRenderer's float32 buffer gives
-        Z to ~0.02 mm at 1–6 m with the default clip planes (measured in the tests).
+        Z to a fraction of a millimetre at 1–6 m with the default clip planes (the tests
+        check it).
         """
         d = np.asarray(zbuffer, dtype=np.float64)
         n, f = self.near, self.far

@@ -29,8 +29,8 @@ class ModelWorld:
         self,
         robot: RobotParams,
         target: TargetPath,
-        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        physics_rate: float = 240.0,
+        start: tuple[float, float, float],
+        physics_rate: float,
     ) -> None:
         self.robot, self.target = robot, target
         self.physics_dt = 1.0 / physics_rate

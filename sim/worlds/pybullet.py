@@ -294,7 +294,7 @@ class PyBulletWorld:
     Args:
         robot: physical parameters (the URDF is generated from them).
         target: the human's path. start: initial robot pose (x, y, θ).
-        physics_rate: fixed time step rate [Hz] (default 240, PyBullet's own).
+        physics_rate: fixed time step rate [Hz] (``rates.physics``; 240 is PyBullet's own).
         scene: human, clutter and friction. camera: the stereo rig's configuration.
         right_error: a calibration error the right camera is rendered with, which perception
             does not know about, or None.
@@ -311,8 +311,8 @@ class PyBulletWorld:
         self,
         robot: RobotParams,
         target: TargetPath,
-        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        physics_rate: float = 240.0,
+        start: tuple[float, float, float],
+        physics_rate: float,
         scene: SceneParams | None = None,
         camera: CameraParams | None = None,
         right_error: CalibrationError | None = None,

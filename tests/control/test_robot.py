@@ -66,7 +66,7 @@ def test_coriolis_does_no_work(v, omega):
 
 
 def test_energy_conserved_at_zero_torque():
-    world = ModelWorld(P, CirclePath(), physics_rate=240.0)
+    world = ModelWorld(P, CirclePath(), (0.0, 0.0, 0.0), 240.0)
     world._v, world._w = 1.3, 2.1  # spin and drive, then coast for 10 s
     e0 = kinetic_energy(1.3, 2.1, P)
     energies = []
@@ -81,7 +81,7 @@ def test_energy_conserved_at_zero_torque():
 
 def test_equal_torques_from_rest_accelerate_linearly():
     tau = 0.07
-    world = ModelWorld(P, CirclePath(), physics_rate=240.0)
+    world = ModelWorld(P, CirclePath(), (0.0, 0.0, 0.0), 240.0)
     world.apply_torques(tau, tau)
     world.step(240 * 3)
     v, omega = world.body_velocity()
@@ -94,7 +94,7 @@ def test_equal_torques_from_rest_accelerate_linearly():
 
 def test_model_world_trajectory_satisfies_eq_5():
     """Finite differences of an integrated trajectory under varying torques obey eq. 5."""
-    world = ModelWorld(P, CirclePath(), physics_rate=1000.0)
+    world = ModelWorld(P, CirclePath(), (0.0, 0.0, 0.0), 1000.0)
     poses = []
     for k in range(3000):
         t = k / 1000

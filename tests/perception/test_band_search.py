@@ -63,7 +63,7 @@ def rendered():
     out = []
     for rng in (1.0, 2.5, 5.0):
         x, y = rng * math.cos(0.1), rng * math.sin(0.1)
-        world = PyBulletWorld(RobotParams(), _standing(x, y), (0, 0, 0))
+        world = PyBulletWorld(RobotParams(), _standing(x, y), (0, 0, 0), 240.0)
         rig = world.rig
         world._last_target = (x, y)
         world._place_human(0.0)

@@ -61,7 +61,7 @@ def rendered():
     cue is what removes it there, see tests/test_silhouette.py)."""
     target = PolylinePath(waypoints=[(2.0, 0.0), (2.0 - 1e-4, 0.0)], speed=1e-9, loop=False)
     box = SceneParams(human=HumanParams(shape="box"))
-    world = PyBulletWorld(RobotParams(), target, (0, 0, 0), scene=box)
+    world = PyBulletWorld(RobotParams(), target, (0, 0, 0), 240.0, scene=box)
     frame, rig = world.render_stereo(), world.rig
     world.close()
     return frame, rig

@@ -26,7 +26,7 @@ def measure(detector):
     rows = []
     for rng in RANGES:
         for frac in ACROSS:
-            world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0))
+            world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0), 240.0)
             rig = world.rig
             half_fov = math.atan(0.5 * rig.width / rig.fx)
             b = frac * half_fov
@@ -100,7 +100,7 @@ def test_default_centre_accuracy(facing_away):
     errors, bearings = [], []
     for rng in RANGES:
         for frac in ACROSS:
-            world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0))
+            world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0), 240.0)
             rig = world.rig
             b = frac * math.atan(0.5 * rig.width / rig.fx)
             x, y = rng * math.cos(b), rng * math.sin(b)

@@ -63,7 +63,8 @@ def rendered(standing):
     measured on) 1.6 m ahead, turned 20° from facing away (seen from behind at an angle, as
     when following): the case where noise biased the surface cue most."""
     box = SceneParams(human=HumanParams(shape="box"))
-    world = PyBulletWorld(RobotParams(), standing(1.6, 0.0, math.radians(20)), (0, 0, 0), scene=box)
+    target = standing(1.6, 0.0, math.radians(20))
+    world = PyBulletWorld(RobotParams(), target, (0, 0, 0), 240.0, scene=box)
     frame, rig = world.render_stereo(), world.rig
     world.close()
     return frame, rig
@@ -146,7 +147,7 @@ def test_a_round_torso_makes_the_outline_independent_of_the_facing(standing):
         for rng in (1.1, 1.6):
             for face in (0, 20, 40, 180):
                 target = standing(rng, 0.0, math.radians(face))
-                world = PyBulletWorld(RobotParams(), target, (0, 0, 0), scene=scene)
+                world = PyBulletWorld(RobotParams(), target, (0, 0, 0), 240.0, scene=scene)
                 frame, rig = world.render_stereo(), world.rig
                 world.close()
                 for cue in errors:

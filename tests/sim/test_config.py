@@ -1,5 +1,7 @@
 """Strict scenario validation: unknown keys, wrong types, out-of-range values name file and key."""
 
+from pathlib import Path
+
 import pytest
 
 from stereotrack.sim.config import (
@@ -10,6 +12,7 @@ from stereotrack.sim.config import (
     scenario_names,
     validate,
 )
+from stereotrack.sim.results import COLUMNS, TRAJECTORY, RunSummary, markdown_table
 
 
 def test_shipped_scenarios_validate():
@@ -80,3 +83,18 @@ def test_malformed_override():
 def test_unknown_scenario_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match="paper_circle"):
         load_scenario("no_such_scenario")
+
+
+def test_the_documented_trajectory_columns_are_the_written_ones():
+    """docs/formats.md's trajectory table is generated from the column definitions."""
+    doc = (Path(__file__).parents[2] / "docs" / "formats.md").read_text(encoding="utf-8")
+    start = doc.index("<!-- trajectory columns")
+    table = doc[doc.index("\n", start) + 1 : doc.index("<!-- end of trajectory columns")]
+    assert table.strip() == markdown_table()
+    assert [c.name for c in TRAJECTORY] == list(COLUMNS)
+
+
+def test_every_summary_field_is_documented():
+    doc = (Path(__file__).parents[2] / "docs" / "formats.md").read_text(encoding="utf-8")
+    for name in RunSummary(**{f: None for f in RunSummary.__dataclass_fields__}).flat():
+        assert f"| `{name}` |" in doc, name

@@ -35,8 +35,8 @@ def drive(world, seconds, rate=240):
 def pyb():
     worlds = []
 
-    def make(*args, **kwargs):
-        w = PyBulletWorld(*args, **kwargs)
+    def make(robot, target, start=(0.0, 0.0, 0.0), physics_rate=240.0, **kwargs):
+        w = PyBulletWorld(robot, target, start, physics_rate, **kwargs)
         worlds.append(w)
         return w
 
@@ -46,7 +46,7 @@ def pyb():
 
 
 def test_agrees_with_the_model_world(pyb):
-    model = drive(ModelWorld(P, FAR, (0.0, 0.0, 0.3)), 4.0)
+    model = drive(ModelWorld(P, FAR, (0.0, 0.0, 0.3), 240.0), 4.0)
     bullet = drive(pyb(P, FAR, (0.0, 0.0, 0.3)), 4.0)
     dist = np.hypot(*(model[:, :2] - bullet[:, :2]).T)
     dtheta = np.degrees(np.abs(np.unwrap(model[:, 2]) - np.unwrap(bullet[:, 2])))
