@@ -22,31 +22,42 @@ class Column:
     integer: bool = False
 
 
-TRAJECTORY: tuple[Column, ...] = (
-    Column("t", "s", "", "simulated time of the control step"),
-    Column("robot_x", "m", "world", "axle midpoint"),
-    Column("robot_y", "m", "world", "axle midpoint"),
-    Column("robot_theta", "rad", "world", "heading, CCW from +x, not wrapped (model world)"),
-    Column("v", "m/s", "robot", "measured forward speed (wheel encoders, eq. 1)"),
-    Column("omega", "rad/s", "robot", "measured yaw rate (wheel encoders, eq. 2), CCW"),
-    Column("v_ref", "m/s", "robot", "FLC_distance output (eq. 17)"),
-    Column("omega_ref", "rad/s", "robot", "FLC_angle output (eq. 18), CCW"),
-    Column("tau_r", "N·m", "", "right wheel torque (eq. 19–20)"),
-    Column("tau_l", "N·m", "", "left wheel torque (eq. 19–20)"),
-    Column("target_x", "m", "world", "the person's centre"),
-    Column("target_y", "m", "world", "the person's centre"),
-    Column("est_x", "m", "robot", "the perceived person's centre (nan if none yet)"),
-    Column("est_y", "m", "robot", "the perceived person's centre (nan if none yet)"),
-    Column("est_valid", "-", "", "1 if this step's estimate is valid, else 0", integer=True),
-    Column("e_d", "m", "", "distance error the controller saw (eq. 15)"),
-    Column("e_phi", "rad", "", "bearing error the controller saw (eq. 16), positive right"),
-    Column("true_x", "m", "robot", "the person's true centre"),
-    Column("true_y", "m", "robot", "the person's true centre"),
-    Column("e_d_true", "m", "", "true distance error: |axle midpoint − centre| − d_d"),
-    Column("e_phi_true", "rad", "", "true bearing error, positive right"),
-    Column("slip", "m/s", "robot", "lateral velocity of the axle midpoint (eq. 5 residual)"),
-    Column("mode", "-", "", "0 track, 1 hold the last estimate, 2 search", integer=True),
-)
+_TRAJECTORY_TABLE = """
+t           | s     |       | simulated time of the control step
+robot_x     | m     | world | axle midpoint
+robot_y     | m     | world | axle midpoint
+robot_theta | rad   | world | heading, CCW from +x, not wrapped (model world)
+v           | m/s   | robot | measured forward speed (wheel encoders, eq. 1)
+omega       | rad/s | robot | measured yaw rate (wheel encoders, eq. 2), CCW
+v_ref       | m/s   | robot | FLC_distance output (eq. 17)
+omega_ref   | rad/s | robot | FLC_angle output (eq. 18), CCW
+tau_r       | N·m   |       | right wheel torque (eq. 19–20)
+tau_l       | N·m   |       | left wheel torque (eq. 19–20)
+target_x    | m     | world | the person's centre
+target_y    | m     | world | the person's centre
+est_x       | m     | robot | the perceived person's centre (nan if none yet)
+est_y       | m     | robot | the perceived person's centre (nan if none yet)
+est_valid   | -     |       | 1 if this step's estimate is valid, else 0 (integer)
+e_d         | m     |       | distance error the controller saw (eq. 15)
+e_phi       | rad   |       | bearing error the controller saw (eq. 16), positive right
+true_x      | m     | robot | the person's true centre
+true_y      | m     | robot | the person's true centre
+e_d_true    | m     |       | true distance error: |axle midpoint − centre| − d_d
+e_phi_true  | rad   |       | true bearing error, positive right
+slip        | m/s   | robot | lateral velocity of the axle midpoint (eq. 5 residual)
+mode        | -     |       | 0 track, 1 hold the last estimate, 2 search (integer)
+"""
+
+
+def _parse(table: str) -> tuple[Column, ...]:
+    cols = []
+    for line in table.strip().splitlines():
+        name, unit, frame, meaning = (part.strip() for part in line.split("|", 3))
+        cols.append(Column(name, unit, frame, meaning, integer=meaning.endswith("(integer)")))
+    return tuple(cols)
+
+
+TRAJECTORY: tuple[Column, ...] = _parse(_TRAJECTORY_TABLE)
 """trajectory.csv's columns, in order. est_* hold the last perception update's values between
 updates (perception runs every few control steps)."""
 
@@ -54,7 +65,10 @@ updates (perception runs every few control steps)."""
 def markdown_table(columns: tuple[Column, ...] = TRAJECTORY) -> str:
     """The columns as the Markdown table docs/formats.md shows (a test keeps the two equal)."""
     rows = ["| column | unit | frame | meaning |", "|---|---|---|---|"]
-    rows += [f"| `{c.name}` | {c.unit} | {c.frame or '–'} | {c.meaning} |" for c in columns]
+    rows += [
+        f"| `{c.name}` | {c.unit} | {c.frame or '–'} | {c.meaning.replace('|', chr(92) + '|')} |"
+        for c in columns
+    ]
     return "\n".join(rows)
 
 

@@ -1,5 +1,7 @@
 """Strict scenario validation: unknown keys, wrong types, out-of-range values name file and key."""
 
+import dataclasses
+import inspect
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,13 @@ from stereotrack.sim.config import (
     load_scenario,
     scenario_names,
     validate,
+)
+from stereotrack.sim.config.schema import (
+    ControllerConfig,
+    FilterConfig,
+    NoiseConfig,
+    RatesConfig,
+    StartConfig,
 )
 from stereotrack.sim.results import COLUMNS, TRAJECTORY, RunSummary, markdown_table
 
@@ -98,3 +107,28 @@ def test_every_summary_field_is_documented():
     doc = (Path(__file__).parents[2] / "docs" / "formats.md").read_text(encoding="utf-8")
     for name in RunSummary(**{f: None for f in RunSummary.__dataclass_fields__}).flat():
         assert f"| `{name}` |" in doc, name
+
+
+def test_the_schema_repeats_no_parameter_of_the_classes_it_composes():
+    """The scenario schema declares only what belongs to the run itself; every domain
+    parameter (its default, unit, rule) is declared once, by the class of the module that uses
+    it, and no parameter is declared by two of the classes a section is composed of."""
+    own = {
+        cls: set(inspect.get_annotations(cls))
+        for cls in (StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig)
+    }
+    assert own == {
+        StartConfig: {"x", "y", "theta"},
+        RatesConfig: {"physics", "control", "perception"},
+        ControllerConfig: {"distance_fis", "angle_fis"},
+        NoiseConfig: {"model_fov"},
+        FilterConfig: {"enabled"},
+    }
+    for cls in (ControllerConfig, NoiseConfig, FilterConfig):
+        declared = [n for base in cls.__mro__ for n in inspect.get_annotations(base)]
+        assert len(declared) == len(set(declared)), cls
+    local = {StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig}
+    for name, field in ScenarioConfig.model_fields.items():
+        kind = field.annotation
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind) and kind not in local:
+            assert kind.__module__ != "stereotrack.sim.config.schema", name
