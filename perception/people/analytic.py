@@ -1,0 +1,252 @@
+"""Analytic multi-person perception for the model world: people as points → detections.
+
+The world hands over every person's true position in the robot frame (REP-103) and an id each
+frame; :class:`AnalyticPeople` turns them into the :class:`~.track.Observation` list a person
+detector would give: everyone inside the camera's horizontal field of view and range, not
+hidden behind someone nearer on the same bearing, seen through the stereo error model (noise on
+the disparity and the image column, triangulated back, as
+:class:`~stereotrack.perception.model.NoisyPerception` does) with the covariance that model
+predicts. The model-world camera sits at the axle midpoint looking along the robot's x axis.
+
+Appearance is synthetic: each person wears :class:`Clothing` (a hue, saturation and value for
+the upper and the lower body); each frame a few hundred pixels are drawn around those colours,
+with a per-frame brightness change, and binned exactly as image pixels are
+(:func:`~.appearance.hsv_histogram`). A distractor wears the target's clothes with probability
+``appearance_confusion``, otherwise clothes at least ``distinct`` away from the target's, so
+identity failures can be swept without rendering.
+
+All randomness comes from the generator handed in (two children: clothes, per-frame noise).
+Every person passed in draws the same numbers each frame whether or not it is seen, so hiding
+one person does not change what the others look like.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass as std_dataclass
+
+import numpy as np
+from pydantic import ConfigDict, Field, StrictBool, StrictFloat, StrictInt
+from pydantic.dataclasses import dataclass
+from scipy.special import ndtri
+
+from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.people.appearance import (
+    AppearanceParams,
+    Descriptor,
+    distance,
+    hsv_histogram,
+)
+from stereotrack.perception.people.track import Observation
+
+_PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+PersonTruth = tuple[int, float, float]
+"""(id, x [m], y [m]): a person's true footprint in the robot frame."""
+
+
+@dataclass(frozen=True, config=_PARAMS)
+class AnalyticPeopleParams:
+    """Analytic person detection (section ``[people]``): what is seen, its noise beyond the
+    stereo error model, and how people look."""
+
+    range_max: StrictFloat = Field(6.0, gt=0, description="[m] people farther away are not seen")
+    occlusion: StrictBool = Field(True, description="[-] a nearer person hides one behind")
+    body_radius: StrictFloat = Field(
+        0.25, gt=0, description="[m] half the width of a person, as an occluder"
+    )
+    footprint_sigma: StrictFloat = Field(
+        0.03, ge=0, description="[m] jitter of the footprint a detector finds on a body"
+    )
+    miss_p: StrictFloat = Field(
+        0.0, ge=0, lt=1, description="[-] probability that a visible person is not detected"
+    )
+    appearance_confusion: StrictFloat = Field(
+        0.0, ge=0, le=1, description="[-] probability that a distractor dresses as the target"
+    )
+    distinct: StrictFloat = Field(
+        0.6, ge=0, lt=1, description="[-] least appearance distance of other clothes"
+    )
+    pixels: StrictInt = Field(300, ge=1, description="[px] pixels per body part per frame")
+    hue_sigma: StrictFloat = Field(
+        0.02, ge=0, description="[turns] hue spread of a garment's pixels"
+    )
+    sat_sigma: StrictFloat = Field(0.05, ge=0, description="[-] saturation spread of the pixels")
+    value_sigma: StrictFloat = Field(0.1, ge=0, description="[-] log-value spread of the pixels")
+    light_sigma: StrictFloat = Field(
+        0.1, ge=0, description="[-] per-frame log-brightness change of a person (light, pose)"
+    )
+
+
+@std_dataclass(frozen=True)
+class Clothing:
+    """What a person wears: (hue [turns, 0…1), saturation [0…1], value [0…1]) of the upper
+    and the lower body."""
+
+    upper: tuple[float, float, float]
+    lower: tuple[float, float, float]
+
+
+class AnalyticPeople:
+    """People as points → person detections (see the module docstring).
+
+    Args:
+        params: the detection model. model: the stereo error model (f, B, σ_d, σ_u).
+        hfov: horizontal field of view [rad], 0 < hfov < π. rng: this stage's generator.
+        target_id: the person the robot is to follow (distractors are dressed against it).
+        appearance: the descriptor bins (the tracker's).
+    """
+
+    name = "analytic_people"
+
+    def __init__(
+        self,
+        params: AnalyticPeopleParams,
+        model: StereoErrorModel,
+        hfov: float,
+        rng: np.random.Generator,
+        target_id: int,
+        appearance: AppearanceParams | None = None,
+    ) -> None:
+        if not 0 < hfov < math.pi:
+            raise ValueError(f"hfov must be in (0, π) rad, got {hfov!r}")
+        self.params, self.model, self.hfov = params, model, float(hfov)
+        self.appearance = appearance or AppearanceParams()
+        self._quadrature = dataclasses.replace(self.appearance, min_pixels=1)
+        self.target_id = target_id
+        self._clothes_rng, self._noise_rng = rng.spawn(2)
+        self._clothes: dict[int, Clothing] = {}
+        self._fb = model.focal_px * model.baseline
+        self.last_visible: frozenset[int] = frozenset()
+        self._clothes[target_id] = self._random_clothing()
+
+    # ----------------------------------------------------------------- clothing
+    def dress(self, person_id: int, clothing: Clothing) -> None:
+        """Put these clothes on a person (from the next frame on)."""
+        self._clothes[person_id] = clothing
+
+    def clothing(self, person_id: int) -> Clothing:
+        """A person's clothes, drawn the first time the person is asked about."""
+        if person_id not in self._clothes:
+            self._clothes[person_id] = self._distractor_clothing()
+        return self._clothes[person_id]
+
+    def _random_clothing(self) -> Clothing:
+        rng = self._clothes_rng
+
+        def garment(p_grey: float) -> tuple[float, float, float]:
+            if rng.random() < p_grey:
+                return (
+                    float(rng.random()),
+                    float(rng.uniform(0.0, 0.12)),
+                    float(rng.uniform(0.05, 0.95)),
+                )
+            return (
+                float(rng.random()),
+                float(rng.uniform(0.35, 0.95)),
+                float(rng.uniform(0.35, 0.95)),
+            )
+
+        return Clothing(garment(0.2), garment(0.5))
+
+    def _distractor_clothing(self) -> Clothing:
+        target = self._clothes[self.target_id]
+        if self._clothes_rng.random() < self.params.appearance_confusion:
+            return target
+        ref = self.expected(target)
+        best, best_d = None, -1.0
+        for _ in range(100):
+            c = self._random_clothing()
+            d = distance(self.expected(c), ref, self.appearance)
+            if d >= self.params.distinct:
+                return c
+            if d > best_d:
+                best, best_d = c, d
+        return best  # type: ignore[return-value]
+
+    def expected(self, clothing: Clothing) -> Descriptor:
+        """The noise-free descriptor of these clothes (deterministic quadrature of the pixel
+        spread at nominal light)."""
+        q = ndtri((np.arange(24) + 0.5) / 24)
+        qh, qv = np.meshgrid(q, q)
+        p = self.params
+        parts = []
+        for h, s, v in (clothing.upper, clothing.lower):
+            hues = np.mod(h + p.hue_sigma * qh.ravel(), 1.0)
+            sats = np.full(hues.size, s)
+            vals = np.clip(v * np.exp(p.value_sigma * qv.ravel()), 0.0, 1.0)
+            parts.append(hsv_histogram(hues, sats, vals, self._quadrature))
+        return Descriptor(parts[0], parts[1])
+
+    # ----------------------------------------------------------------- geometry
+    def visible(self, people: Iterable[PersonTruth]) -> dict[int, bool]:
+        """Whether each person is seen: in front of the camera, within hfov/2 of its axis and
+        ``range_max``, and (with ``occlusion``) not behind a nearer person whose body covers
+        its bearing (angular half width atan(body_radius/range))."""
+        people = list(people)
+        half, p = 0.5 * self.hfov, self.params
+        geo = []
+        for pid, x, y in people:
+            r, b = math.hypot(x, y), math.atan2(y, x)
+            geo.append((pid, r, b, x > 0 and abs(b) <= half and r <= p.range_max))
+        out = {}
+        for pid, r, b, seen in geo:
+            if seen and p.occlusion:
+                for other, r2, b2, _ in geo:
+                    if other == pid or not r2 < r:
+                        continue
+                    gap = abs(math.remainder(b - b2, math.tau))
+                    if gap < math.atan(p.body_radius / max(r2, 1e-9)):
+                        seen = False
+                        break
+            out[pid] = seen
+        return out
+
+    # ----------------------------------------------------------------- detection
+    def __call__(self, people: Iterable[PersonTruth]) -> list[Observation]:
+        """This frame's detections of ``people`` ((id, x, y) true, robot frame), ordered left
+        to right in the image. ``last_visible`` holds the ids that could be seen."""
+        people = sorted((int(i), float(x), float(y)) for i, x, y in people)
+        seen = self.visible(people)
+        self.last_visible = frozenset(pid for pid, ok in seen.items() if ok)
+        p, rng = self.params, self._noise_rng
+        f, sd, su = self.model.focal_px, self.model.sigma_d, self.model.sigma_u
+        out = []
+        for pid, x, y in people:
+            n_d, n_u, n_x, n_y, light = rng.standard_normal(5)
+            miss = rng.random() < p.miss_p
+            desc = self._descriptor(self.clothing(pid), float(light))
+            if not seen[pid] or miss:
+                continue
+            disparity = self._fb / x + sd * float(n_d)
+            if disparity <= 0.0:
+                continue
+            z = self._fb / disparity
+            u = -f * y / x + su * float(n_u)
+            zx = z + p.footprint_sigma * float(n_x)
+            zy = -u * z / f + p.footprint_sigma * float(n_y)
+            j00, j10, j11 = -z * z / self._fb, -z * zy / self._fb, -z / f
+            fs2 = p.footprint_sigma**2
+            cov = (
+                j00 * j00 * sd * sd + fs2,
+                j00 * j10 * sd * sd,
+                (j10 * j10 * sd * sd + j11 * j11 * su * su) + fs2,
+            )
+            out.append((-zy / zx, Observation(zx, zy, cov, desc)))
+        out.sort(key=lambda item: item[0])
+        return [ob for _, ob in out]
+
+    def _descriptor(self, clothing: Clothing, light: float) -> Descriptor:
+        """One frame's synthetic descriptor: ``pixels`` draws per part."""
+        p, rng, n = self.params, self._noise_rng, self.params.pixels
+        gain = math.exp(p.light_sigma * light)
+        parts = []
+        for h, s, v in (clothing.upper, clothing.lower):
+            noise = rng.standard_normal((3, n))
+            hues = np.mod(h + p.hue_sigma * noise[0], 1.0)
+            sats = np.clip(s + p.sat_sigma * noise[1], 0.0, 1.0)
+            vals = np.clip(v * gain * np.exp(p.value_sigma * noise[2]), 0.0, 1.0)
+            parts.append(hsv_histogram(hues, sats, vals, self.appearance))
+        return Descriptor(parts[0], parts[1])

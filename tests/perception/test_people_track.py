@@ -1,0 +1,644 @@
+"""Tracking people and keeping the followed one's identity (perception.people).
+
+Scripted scenes on the analytic multi-person perception with known ground truth: people walk
+between keyframes (world frame), the robot's pose is scripted, and the identity metrics are
+computed from the true positions (identity_metrics). Unit truths are written out by hand: the
+Mahalanobis distance of a 2×2 case, the Kalman gain of equal variances, an assignment where the
+greedy choice is not the optimal one, brute-force enumeration of assignments, the stereo error
+model's σ_Z = Z²σ_d/(f·B), OpenCV's own histogram comparison.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pytest
+
+from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.people.analytic import (
+    AnalyticPeople,
+    AnalyticPeopleParams,
+    Clothing,
+)
+from stereotrack.perception.people.appearance import (
+    AppearanceModel,
+    AppearanceParams,
+    Descriptor,
+    bhattacharyya,
+    describe,
+    distance,
+)
+from stereotrack.perception.people.track import (
+    IdentityParams,
+    MultiTracker,
+    Observation,
+    PeopleFrame,
+    PeopleTracker,
+    Track,
+    TrackerParams,
+    associate,
+    identity_metrics,
+    mahalanobis2,
+)
+
+RATE = 30.0  # [Hz] camera frames
+# the simulator's default camera: 320×240, vertical field of view 45°, baseline 0.12 m
+FOCAL = 0.5 * 240 / math.tan(math.radians(22.5))
+CAMERA = StereoErrorModel(focal_px=FOCAL, baseline=0.12)
+HFOV = 2.0 * math.atan(160 / FOCAL)
+RED = Clothing(upper=(0.0, 0.8, 0.7), lower=(0.62, 0.6, 0.3))
+GREEN = Clothing(upper=(0.33, 0.7, 0.6), lower=(0.08, 0.5, 0.5))
+BLUE = Clothing(upper=(0.6, 0.8, 0.7), lower=(0.0, 0.05, 0.2))
+
+
+# --------------------------------------------------------------------------- scripted scenes
+@dataclass
+class Walk:
+    """A person moving linearly between keyframes (t [s], x [m], y [m]) in the world frame;
+    present from the first keyframe to the last."""
+
+    keys: list[tuple[float, float, float]]
+
+    def at(self, t: float) -> tuple[float, float] | None:
+        ts = [k[0] for k in self.keys]
+        if t < ts[0] - 1e-9 or t > ts[-1] + 1e-9:
+            return None
+        return (
+            float(np.interp(t, ts, [k[1] for k in self.keys])),
+            float(np.interp(t, ts, [k[2] for k in self.keys])),
+        )
+
+
+def still(x: float, y: float, t_end: float = 1e3) -> Walk:
+    return Walk([(0.0, x, y), (t_end, x, y)])
+
+
+@dataclass
+class Scene:
+    t: np.ndarray
+    est: np.ndarray  # (n, 3) followed x, y, valid (robot frame)
+    target: np.ndarray  # (n, 2) true target, robot frame
+    others: np.ndarray  # (n, k, 2) true distractors, robot frame (NaN when absent)
+    visible: np.ndarray  # (n,) the target could be seen
+    frames: list[PeopleFrame]
+    truth: list[dict[int, tuple[float, float]]]  # per frame: id -> robot-frame position
+
+    def metrics(self) -> dict:
+        return identity_metrics(self.t, self.est, self.target, self.others, self.visible)
+
+    def after(self, t0: float) -> np.ndarray:
+        return self.t >= t0 - 1e-9
+
+
+def to_robot(p: tuple[float, float], pose: tuple[float, float, float]) -> tuple[float, float]:
+    dx, dy = p[0] - pose[0], p[1] - pose[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def simulate(
+    walks: dict[int, Walk],
+    duration: float,
+    *,
+    seed: int = 0,
+    robot=None,
+    people: AnalyticPeopleParams | None = None,
+    clothes: dict[int, Clothing] | None = None,
+    events: tuple = (),
+    tracker: TrackerParams | None = None,
+    identity: IdentityParams | None = None,
+) -> Scene:
+    """Run the analytic perception and the tracker on a scripted scene; person 0 is the
+    target. ``events``: (t [s], callable(perception)) applied before that frame."""
+    perceive = AnalyticPeople(
+        people or AnalyticPeopleParams(), CAMERA, HFOV, np.random.default_rng(seed), target_id=0
+    )
+    for pid, c in (clothes or {}).items():
+        perceive.dress(pid, c)
+    pt = PeopleTracker(tracker, identity)
+    others = sorted(p for p in walks if p != 0)
+    n = round(duration * RATE)
+    out = {
+        "t": np.arange(n) / RATE,
+        "est": np.zeros((n, 3)),
+        "target": np.full((n, 2), np.nan),
+        "others": np.full((n, len(others), 2), np.nan),
+        "visible": np.zeros(n, dtype=bool),
+    }
+    frames, truth = [], []
+    for k in range(n):
+        t = k / RATE
+        for te, apply in events:
+            if k == round(te * RATE):
+                apply(perceive)
+        pose = robot(t) if robot else (0.0, 0.0, 0.0)
+        here = {}
+        for pid, w in walks.items():
+            p = w.at(t)
+            if p is not None:
+                here[pid] = to_robot(p, pose)
+        frame = pt.update(t, perceive([(pid, *xy) for pid, xy in here.items()]), pose)
+        frames.append(frame)
+        truth.append(here)
+        out["est"][k] = frame.target.est()
+        if 0 in here:
+            out["target"][k] = here[0]
+        for i, pid in enumerate(others):
+            if pid in here:
+                out["others"][k, i] = here[pid]
+        out["visible"][k] = 0 in perceive.last_visible
+    return Scene(frames=frames, truth=truth, **out)
+
+
+def assert_kept(scene: Scene, max_reacquire: float = 1.0) -> dict:
+    m = scene.metrics()
+    assert m["acquire_time"] is not None and m["acquire_time"] <= 0.5, m
+    assert m["wrong_follow_time"] == 0.0, m
+    assert m["identity_switches"] == 0, m
+    assert m["not_reacquired"] == 0, m
+    assert all(r <= max_reacquire for r in m["reacquire_times"]), m
+    return m
+
+
+def test_two_people_crossing_between_robot_and_target():
+    walks = {
+        0: Walk([(0, 2.4, 0.2), (12, 2.4, -0.2)]),
+        1: Walk([(2, 1.4, -2.0), (6, 1.4, 2.0)]),  # hides the target near t = 4
+        2: Walk([(4, 1.9, 2.0), (8, 1.9, -2.0)]),  # and near t = 6
+    }
+    s = simulate(walks, 12.0, seed=1)
+    assert (~s.visible[s.after(1)]).sum() >= 10  # the target was hidden, twice
+    m = assert_kept(s)
+    assert m["followed_time"] >= 0.95 * m["visible_time"]
+
+
+def test_walking_alongside_the_target_for_ten_seconds_with_the_robot_moving():
+    def robot(t):  # drives on behind the pair, yawing: its motion is not the people's
+        return (0.3 * t, 0.0, 0.25 * math.sin(0.5 * t))
+
+    walks = {
+        0: Walk([(0, 2.3, 0.3), (16, 2.3 + 0.3 * 16, 0.3)]),
+        1: Walk(
+            [(0, 3.5, -2.2), (2, 3.1, -0.4), (12, 6.1, -0.4), (14, 7.5, -2.5)]
+        ),  # alongside, 0.7 m to the right, from t = 2 to 12
+    }
+    s = simulate(walks, 16.0, seed=2, robot=robot)
+    together = s.after(2) & ~s.after(12)
+    assert np.nanmax(np.hypot(*(s.target - s.others[:, 0]).T)[together]) < 0.75
+    m = assert_kept(s)
+    assert m["followed_time"] >= 0.95 * m["visible_time"]
+    # everyone's velocity is the ground's, not the robot's: the distractor walks at 0.3 m/s
+    # in x (world) while alongside; the robot's yaw rotates it into the robot frame
+    fr = s.frames[round(8 * RATE)]
+    th = 0.25 * math.sin(0.5 * 8)
+    v_robot = (0.3 * math.cos(th), -0.3 * math.sin(th))
+    for tr in fr.tracks:
+        assert (tr.vx, tr.vy) == pytest.approx(v_robot, abs=0.15)
+
+
+def test_look_alike_crossing_is_not_followed():
+    walks = {
+        0: Walk([(0, 2.4, 0.2), (12, 2.4, -0.2)]),
+        1: Walk([(2, 1.4, -2.0), (6, 1.4, 2.0)]),
+        2: Walk([(4, 1.9, 2.0), (8, 1.9, -2.0)]),
+    }
+    people = AnalyticPeopleParams(appearance_confusion=1.0)
+    s = simulate(walks, 12.0, seed=3, people=people)
+    m = assert_kept(s)
+    assert m["followed_time"] >= 0.9 * m["visible_time"]
+
+
+def test_look_alike_where_the_target_could_not_be_is_never_taken():
+    # the target leaves on the left; a look-alike walks in on the right while it is away
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (6, 2.3, 2.4), (8, 2.3, 0.0), (12, 2.3, 0.0)]),
+        1: Walk([(1.5, 2.0, -1.6), (3, 2.0, -0.5), (12, 2.0, -0.5)]),
+    }  # in view from t ≈ 2.2, 2.5 m from where the target left the view 1 s before
+    people = AnalyticPeopleParams(appearance_confusion=1.0)
+    s = simulate(walks, 12.0, seed=4, people=people)
+    away = s.after(2.0) & ~s.after(6.5)
+    assert not s.visible[away].any()
+    assert not s.est[away, 2].any()  # held, not following the look-alike
+    assert_kept(s)
+
+
+def test_look_alikes_that_cannot_be_told_apart_are_held_not_followed():
+    # the target leaves on the left; 5 s later, as it comes back, a look-alike comes into
+    # view on the right (both at t ≈ 6): either could be the target, so nobody is followed
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (5, 2.3, 2.4), (7, 2.3, 0.3), (12, 2.3, 0.3)]),
+        1: Walk([(5, 2.0, -1.8), (7, 2.0, -0.4), (12, 2.0, -0.4)]),
+    }
+    people = AnalyticPeopleParams(appearance_confusion=1.0)
+    s = simulate(walks, 12.0, seed=5, people=people)
+    m = s.metrics()
+    assert m["wrong_follow_time"] == 0.0 and m["identity_switches"] == 0, m
+    late = s.after(8)
+    assert not s.est[late, 2].any()
+    assert all(f.ambiguous for f in np.array(s.frames)[late])
+
+
+def test_target_leaves_the_view_and_comes_back_nearest_person_is_not_taken():
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (5, 2.3, 2.4), (7, 2.3, 0.2), (12, 2.3, 0.2)]),
+        1: still(2.0, -0.6),  # another person, nearer the axis once the target has gone
+        2: still(3.0, -1.2),  # a doorpost-like static detection
+        3: Walk([(3, 2.2, 2.4), (4, 2.2, 1.5), (9, 2.2, -2.5)]),  # in where the target left
+    }
+    clothes = {1: GREEN, 2: BLUE, 3: GREEN}
+    s = simulate(walks, 12.0, seed=6, clothes={0: RED, **clothes})
+    assert (~s.visible[s.after(2) & ~s.after(5)]).all()
+    m = assert_kept(s)
+    assert len(m["reacquire_times"]) >= 1
+
+
+def test_target_stops_while_the_distractor_walks_on():
+    walks = {
+        0: Walk([(0, 2.0, 0.15), (4, 4.4, 0.15), (12, 4.4, 0.15)]),
+        1: Walk([(0, 2.0, -0.45), (9, 7.4, -0.45)]),
+    }
+    s = simulate(walks, 12.0, seed=7)
+    assert_kept(s)
+    fr = s.frames[round(10 * RATE)]
+    (tgt,) = [tr for tr in fr.tracks if tr.is_target]
+    assert math.hypot(tgt.vx, tgt.vy) < 0.2 and tgt.x == pytest.approx(4.4, abs=0.3)
+
+
+def test_changed_clothes_are_still_followed_by_motion():
+    # at t = 5 the target's shirt and trousers take the hues of the person 1 m to its right
+    walks = {
+        0: Walk([(0, 2.3, 0.3), (10, 2.3, -0.2)]),
+        1: Walk([(0, 2.6, -0.7), (10, 2.6, -1.2)]),
+    }
+    changed = Clothing(upper=GREEN.upper, lower=GREEN.lower)
+    s = simulate(
+        walks,
+        10.0,
+        seed=8,
+        clothes={0: RED, 1: GREEN},
+        events=((5.0, lambda p: p.dress(0, changed)),),
+    )
+    m = assert_kept(s)
+    on = s.after(1)
+    assert s.est[on, 2].all()
+    ids = {f.target.track_id for f in np.array(s.frames)[on]}
+    assert len(ids) == 1  # one track throughout
+    assert m["followed_time"] >= 0.98 * m["visible_time"] - 1.0
+
+
+def test_static_people_stay_static_while_the_robot_turns():
+    def robot(t):
+        return (0.2 * t, 0.1 * t, 0.4 * math.sin(0.8 * t))
+
+    walks = {0: still(2.3, 0.2), 1: still(3.5, -0.9)}
+    s = simulate(walks, 8.0, seed=9, robot=robot)
+    v, apparent = [], []
+    for k in range(60, len(s.t)):
+        for tr in s.frames[k].tracks:
+            v.append((tr.vx, tr.vy))
+            nearest = min(s.truth[k], key=lambda p: math.dist(s.truth[k][p], (tr.x, tr.y)))
+            assert math.dist(s.truth[k][nearest], (tr.x, tr.y)) < 0.2
+            # how fast that person moves across the robot's own frame
+            apparent.append(np.subtract(s.truth[k][nearest], s.truth[k - 1][nearest]) * RATE)
+    v = np.array(v)
+    assert np.sqrt(np.mean(np.sum(np.square(apparent), axis=1))) > 0.3
+    assert np.sqrt(np.mean(np.sum(v**2, axis=1))) < 0.15  # the stereo noise's, at 3.5 m
+    assert np.abs(np.mean(v, axis=0)).max() < 0.03
+    assert_kept(s)
+
+
+def test_first_target_is_the_one_nearest_the_optical_axis_within_range():
+    walks = {
+        0: still(2.2, 0.1),  # 2.6° off the axis
+        1: still(1.2, -0.3),  # nearer, but 14° off
+        2: still(4.0, 0.0),  # on the axis, beyond 2.5 m
+    }
+    s = simulate(walks, 1.0, seed=10)
+    assert s.metrics()["acquire_time"] <= 0.2
+
+
+def test_same_seed_same_output():
+    walks = {
+        0: Walk([(0, 2.4, 0.2), (6, 2.4, -0.2)]),
+        1: Walk([(1, 1.4, -2.0), (5, 1.4, 2.0)]),
+    }
+    people = AnalyticPeopleParams(appearance_confusion=0.5, miss_p=0.1)
+    a = simulate(walks, 6.0, seed=11, people=people)
+    b = simulate(walks, 6.0, seed=11, people=people)
+    c = simulate(walks, 6.0, seed=12, people=people)
+    assert repr(a.frames) == repr(b.frames)
+    assert repr(a.frames) != repr(c.frames)
+
+
+# --------------------------------------------------------------------------- unit truths
+def test_mahalanobis_by_hand():
+    assert mahalanobis2(np.zeros(2), np.diag([4.0, 1.0]), np.array([2.0, 1.0])) == pytest.approx(
+        2.0
+    )
+    # [[2, 1], [1, 2]]⁻¹ = [[2, −1], [−1, 2]]/3, so (1, 1) gives (2 − 2 + 2)/3
+    cov = np.array([[2.0, 1.0], [1.0, 2.0]])
+    assert mahalanobis2(np.zeros(2), cov, np.array([1.0, 1.0])) == pytest.approx(2 / 3)
+    assert mahalanobis2(np.zeros(2), np.zeros((2, 2)), np.ones(2)) == math.inf
+
+
+def _tracker(**kw) -> MultiTracker:
+    return MultiTracker(TrackerParams(**kw), AppearanceParams())
+
+
+def test_gate_and_kalman_correction_by_hand():
+    # a track at the origin with position variance 0.01 m²; a detection with 0.01 m² at
+    # the same time: S = 0.02·I, so the gate d² ≤ 9.21 is |x| ≤ √(0.1842) = 0.4292 m,
+    # and the gain is P·S⁻¹ = ½
+    R = 0.01 * np.eye(2)
+    for x, inside in ((0.42, True), (0.44, False)):
+        mt = _tracker()
+        mt.step(0.0, [(np.zeros(2), R, None)])
+        (tr,) = mt.tracks
+        matched = mt.step(0.0, [(np.array([x, 0.0]), R, None)])
+        assert (matched.get(tr.id) == 0) is inside
+        assert len(mt.tracks) == (1 if inside else 2)
+        if inside:
+            assert tr.x[:2] == pytest.approx([x / 2, 0.0])
+            assert tr.P[0, 0] == pytest.approx(0.005)
+
+
+def test_prediction_covariance_by_hand():
+    p = TrackerParams(accel_sigma=2.0, init_speed_sigma=1.0)
+    tr = Track(0, 0.0, np.zeros(2), 0.01 * np.eye(2), None, p, AppearanceParams())
+    tr.predict(0.5, p.accel_sigma**2)
+    dt, q = 0.5, 4.0
+    # P_xx = σ_p² + σ_v²·dt² + q·dt⁴/4, P_xv = σ_v²·dt + q·dt³/2, P_vv = σ_v² + q·dt²
+    assert tr.P[0, 0] == pytest.approx(0.01 + dt**2 + q * dt**4 / 4)
+    assert tr.P[0, 2] == pytest.approx(dt + q * dt**3 / 2)
+    assert tr.P[2, 2] == pytest.approx(1.0 + q * dt**2)
+
+
+def test_assignment_is_optimal_not_greedy():
+    # tracks at x = 0 and x = 1, detections at 0.6 and 1.7, unit covariance: the greedy
+    # nearest pair (1 ↔ 0.6, d² = 0.16) would leave 0 ↔ 1.7 (2.89); the optimum is
+    # 0 ↔ 0.6 (0.36) and 1 ↔ 1.7 (0.49)
+    cost = np.array([[0.36, 2.89], [0.16, 0.49]])
+    assert sorted(associate(cost)) == [(0, 0), (1, 1)]
+    mt = _tracker(gate=100.0, appearance_weight=0.0)
+    mt.step(0.0, [(np.array([0.0, 0.0]), 0.5 * np.eye(2), None),
+                  (np.array([1.0, 0.0]), 0.5 * np.eye(2), None)])  # fmt: skip
+    a, b = mt.tracks
+    for tr in mt.tracks:
+        tr.P[:2, :2] = 0.5 * np.eye(2)
+    got = mt.step(0.0, [(np.array([1.7, 0.0]), 0.5 * np.eye(2), None),
+                        (np.array([0.6, 0.0]), 0.5 * np.eye(2), None)])  # fmt: skip
+    assert got[a.id] == 1 and got[b.id] == 0
+
+
+def test_assignment_matches_brute_force():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, m = (int(v) for v in rng.integers(1, 5, size=2))
+        cost = rng.random((n, m))
+        cost[rng.random((n, m)) < 0.3] = math.inf
+        got = associate(cost)
+        best = None
+        for perm in itertools.permutations(range(max(n, m)), max(n, m)):
+            pairs = [
+                (i, perm[i]) for i in range(n) if perm[i] < m and math.isfinite(cost[i, perm[i]])
+            ]
+            key = (-len(pairs), sum(cost[i, j] for i, j in pairs))
+            if best is None or key < best:
+                best = key
+        assert (-len(got), sum(cost[i, j] for i, j in got)) == pytest.approx(best)
+        assert len({j for _, j in got}) == len(got)
+    assert associate(np.full((2, 2), math.inf)) == []
+    assert associate(np.zeros((0, 3))) == []
+
+
+def _solid(clothing: Clothing, params: AppearanceParams, n: int = 200) -> Descriptor:
+    rng = np.random.default_rng(1)
+    people = AnalyticPeople(AnalyticPeopleParams(pixels=n), CAMERA, HFOV, rng, 0, params)
+    people.dress(0, clothing)
+    (ob,) = people([(0, 2.0, 0.0)])
+    return ob.appearance
+
+
+def test_appearance_veto_unless_motion_is_sure():
+    params = AppearanceParams()
+    red, blue = _solid(RED, params), _solid(BLUE, params)
+    R = 0.01 * np.eye(2)
+    for gap, matched in ((1 / RATE, True), (0.5, False)):
+        mt = _tracker()
+        for k in range(10):
+            mt.step(k / RATE, [(np.zeros(2), R, red)])
+        (tr,) = mt.tracks
+        t = 9 / RATE + gap
+        got = mt.step(t, [(np.array([0.05, 0.0]), R, blue)])
+        assert (tr.id in got and got[tr.id] == 0) is matched
+    # seen a moment ago, but a second detection shares its gate: appearance decides
+    mt = _tracker()
+    for k in range(10):
+        mt.step(k / RATE, [(np.zeros(2), R, red)])
+    (tr,) = mt.tracks
+    got = mt.step(10 / RATE, [(np.array([0.05, 0.0]), R, blue), (np.array([-0.05, 0.0]), R, red)])
+    assert got[tr.id] == 1
+
+
+def test_observation_checks_and_ray_covariance():
+    with pytest.raises(ValueError, match="finite"):
+        Observation(math.nan, 0.0, (1.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match="covariance"):
+        Observation(1.0, 0.0, (1.0, 2.0, 1.0))
+    ob = Observation.along_ray(3.0, 4.0, sigma_range=0.5, sigma_lateral=0.1)
+    cov = np.array([[ob.cov[0], ob.cov[1]], [ob.cov[1], ob.cov[2]]])
+    ray = np.array([0.6, 0.8])
+    assert ray @ cov @ ray == pytest.approx(0.25)
+    assert np.array([-0.8, 0.6]) @ cov @ np.array([-0.8, 0.6]) == pytest.approx(0.01)
+    pt = PeopleTracker()
+    pt.update(1.0, [])
+    with pytest.raises(ValueError, match="before"):
+        pt.update(0.5, [])
+    with pytest.raises(ValueError, match="coast_valid"):
+        PeopleTracker(TrackerParams(max_coast=0.2), IdentityParams(coast_valid=0.5))
+
+
+def test_parameters_are_strict():
+    with pytest.raises(ValueError):
+        TrackerParams(gate=math.nan)
+    with pytest.raises(ValueError):
+        TrackerParams(min_hits=2.0)
+    with pytest.raises(ValueError):
+        IdentityParams(reid_bogus=1.0)
+    with pytest.raises(ValueError):
+        AnalyticPeopleParams(appearance_confusion=1.5)
+
+
+# --------------------------------------------------------------------------- metrics
+def test_identity_metrics_by_hand():
+    t = np.arange(10) * 0.1
+    target = np.zeros((10, 2))
+    other = np.full((10, 1, 2), 1.0)
+    est = np.zeros((10, 3))
+    est[:, 2] = 1
+    est[3:5, :2] = 0.9  # frames 3, 4 follow the distractor: 0.2 s, two switches
+    est[6:8, 2] = 0  # frames 6, 7 nothing
+    vis = np.ones(10, dtype=bool)
+    vis[5:7] = False  # visible again at frame 7, followed at frame 8: 0.1 s
+    m = identity_metrics(t, est, target, other, vis)
+    assert m["wrong_follow_time"] == pytest.approx(0.2)
+    assert m["identity_switches"] == 2
+    assert m["reacquire_times"] == pytest.approx([0.1])
+    assert m["acquire_time"] == 0.0 and m["not_reacquired"] == 0
+    assert m["followed_time"] == pytest.approx(0.6)
+
+
+# --------------------------------------------------------------------------- analytic perception
+def test_field_of_view_range_and_occlusion():
+    people = AnalyticPeople(
+        AnalyticPeopleParams(range_max=5.0), CAMERA, HFOV, np.random.default_rng(0), 0
+    )
+    half = 0.5 * HFOV
+    truth = [
+        (0, 3.0, 0.0),  # behind 1: 1's half width at 1.5 m is atan(0.25/1.5) = 9.5°
+        (1, 1.5, 0.1),  # 3.8° off 0's bearing
+        (2, 2.0, 2.0 * math.tan(half) - 0.01),  # just inside the field of view
+        (3, 2.0, 2.0 * math.tan(half) + 0.01),  # just outside
+        (4, 5.5, 0.0),  # too far
+        (5, -1.0, 0.0),  # behind the camera
+        (6, 3.0, -0.8),  # 15° right of the axis: 1 does not cover it
+    ]
+    assert people.visible(truth) == {
+        0: False,
+        1: True,
+        2: True,
+        3: False,
+        4: False,
+        5: False,
+        6: True,
+    }
+    obs = people(truth)
+    assert people.last_visible == {1, 2, 6}
+    assert [round(o.y, 0) for o in obs] == [1.0, 0.0, -1.0]  # left to right in the image
+    blind = AnalyticPeople(
+        AnalyticPeopleParams(occlusion=False), CAMERA, HFOV, np.random.default_rng(0), 0
+    )
+    assert blind.visible(truth)[0]
+
+
+def test_detection_noise_is_the_stereo_error_model():
+    people = AnalyticPeople(
+        AnalyticPeopleParams(footprint_sigma=0.0), CAMERA, HFOV, np.random.default_rng(0), 0
+    )
+    obs = [o for _ in range(4000) for o in people([(0, 4.0, 0.5)])]
+    z = np.array([[o.x, o.y] for o in obs])
+    sigma_z = 4.0**2 * CAMERA.sigma_d / (CAMERA.focal_px * CAMERA.baseline)
+    assert np.std(z[:, 0]) == pytest.approx(sigma_z, rel=0.08)
+    c = np.mean([o.cov for o in obs], axis=0)  # each evaluated where it was measured
+    predicted = np.array([[c[0], c[1]], [c[1], c[2]]])
+    empirical = np.cov(z.T)
+    assert predicted == pytest.approx(empirical, rel=0.15, abs=2e-6)
+
+
+def test_appearance_confusion_is_the_probability_of_dressing_as_the_target():
+    ap = AppearanceParams()
+    for p in (0.0, 1.0):
+        people = AnalyticPeople(
+            AnalyticPeopleParams(appearance_confusion=p),
+            CAMERA,
+            HFOV,
+            np.random.default_rng(1),
+            0,
+            ap,
+        )
+        target = people.expected(people.clothing(0))
+        for pid in range(1, 30):
+            d = distance(people.expected(people.clothing(pid)), target, ap)
+            assert (d == 0.0) if p == 1.0 else (d >= 0.6)
+    people = AnalyticPeople(
+        AnalyticPeopleParams(appearance_confusion=0.3),
+        CAMERA,
+        HFOV,
+        np.random.default_rng(2),
+        0,
+        ap,
+    )
+    same = [people.clothing(pid) == people.clothing(0) for pid in range(1, 401)]
+    # binomial(400, 0.3): mean 120, σ 9.2
+    assert abs(sum(same) - 120) < 4 * 9.2
+
+
+def test_a_hidden_person_does_not_change_what_others_look_like():
+    def run(person_2):
+        people = AnalyticPeople(AnalyticPeopleParams(), CAMERA, HFOV, np.random.default_rng(5), 0)
+        frames = [people([(0, 3.0, 0.0), (1, 2.0, -0.5), (2, *person_2)]) for _ in range(5)]
+        return [[o for o in obs if o.y > -0.8] for obs in frames]  # persons 0 and 1
+
+    assert repr(run((2.5, -1.2))) == repr(run((-1.0, 0.0)))  # in view, behind the robot
+
+
+# --------------------------------------------------------------------------- descriptors
+def _person_image(shirt_rgb, trousers_rgb, background_rgb, print_rgb=None, gain=1.0):
+    """A 120×80 image: background, a shirt (rows 20–60, cols 25–55) with an optional print
+    on it, trousers (rows 60–110); the masks of the shirt and the trousers."""
+    img = np.empty((120, 80, 3), dtype=np.float64)
+    img[:] = background_rgb
+    img[20:60, 25:55] = shirt_rgb
+    if print_rgb is not None:
+        img[28:44, 32:48] = print_rgb  # a logo on the front
+        img[48:52, 25:55] = print_rgb  # and a stripe
+    img[60:110, 25:55] = trousers_rgb
+    rng = np.random.default_rng(0)
+    img = np.clip(img * gain + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    upper = np.zeros((120, 80), dtype=bool)
+    upper[20:60, 25:55] = True
+    lower = np.zeros((120, 80), dtype=bool)
+    lower[60:110, 25:55] = True
+    return img, upper, lower
+
+
+def test_descriptors_from_images():
+    ap = AppearanceParams()
+    red, navy = (200, 30, 30), (30, 30, 90)
+    back = describe(*_person_image(red, navy, (40, 160, 40)), ap)
+    front = describe(*_person_image(red, navy, (40, 160, 40), print_rgb=(240, 240, 240)), ap)
+    dim = describe(*_person_image(red, navy, (40, 160, 40), gain=0.55), ap)
+    elsewhere = describe(*_person_image(red, navy, (200, 200, 30)), ap)
+    green = describe(*_person_image((30, 170, 40), navy, (40, 160, 40)), ap)
+    assert distance(back, elsewhere, ap) < 0.05  # the background is masked out
+    assert distance(back, dim, ap) < 0.2  # half the light
+    assert distance(back, front, ap) < 0.35  # the front's print
+    assert bhattacharyya(back.upper, green.upper) > 0.9  # another shirt
+    assert distance(back, green, ap) > 0.45  # the same trousers
+    assert distance(back, green, ap) > 2 * distance(back, front, ap)
+    for part in (back.upper, back.lower):
+        assert part.sum() == pytest.approx(1.0)
+    none = describe(back_img := _person_image(red, navy, (0, 0, 0))[0], None, None, ap)
+    assert none.empty and math.isnan(distance(none, back, ap))
+    with pytest.raises(ValueError, match="upper_mask"):
+        describe(back_img, np.zeros((3, 3), dtype=bool), None, ap)
+
+
+def test_bhattacharyya_is_opencvs():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        p, q = rng.random(68), rng.random(68)
+        p, q = p / p.sum(), q / q.sum()
+        ref = cv2.compareHist(p.astype(np.float32), q.astype(np.float32), cv2.HISTCMP_BHATTACHARYYA)
+        assert bhattacharyya(p, q) == pytest.approx(ref, abs=1e-5)
+    h = np.array([0.5, 0.5, 0.0])
+    assert bhattacharyya(h, np.array([0.0, 0.5, 0.5])) == pytest.approx(math.sqrt(0.5))
+
+
+def test_appearance_model_averages_then_forgets():
+    ap = AppearanceParams(memory=2.0)
+    a = Descriptor(np.array([1.0] + [0.0] * (ap.size - 1)), None)
+    b = Descriptor(np.array([0.0, 1.0] + [0.0] * (ap.size - 2)), None)
+    model = AppearanceModel(ap)
+    model.update(0.0, a)
+    model.update(0.01, b)  # 1/(n + 1) = ½ beats 1 − exp(−0.005)
+    assert model.upper[:2] == pytest.approx([0.5, 0.5])
+    model.update(0.02, b)  # ⅓
+    assert model.upper[:2] == pytest.approx([1 / 3, 2 / 3])
+    model.update(10.0, a)  # a gap of 5 time constants counts as one: α = 1 − e⁻¹
+    w = math.exp(-1.0)
+    assert model.upper[:2] == pytest.approx([w / 3 + (1 - w), w * 2 / 3])
