@@ -9,15 +9,15 @@ the disparity and the image column, triangulated back, as
 predicts. The model-world camera sits at the axle midpoint looking along the robot's x axis.
 
 Appearance is synthetic: each person wears :class:`Clothing` (a hue, saturation and value for
-the upper and the lower body); each frame a few hundred pixels are drawn around those colours,
-with a per-frame brightness change, and binned exactly as image pixels are
-(:func:`~.appearance.hsv_histogram`). A distractor wears the target's clothes with probability
-``appearance_confusion``, otherwise clothes at least ``distinct`` away from the target's, so
-identity failures can be swept without rendering.
+the upper and the lower body); its pixels spread around those colours and are binned exactly
+as image pixels are (:func:`~.appearance.hsv_histogram`), and each frame ``pixels`` of them are
+drawn (multinomial counts) at that frame's brightness. A distractor wears the target's clothes
+with probability ``appearance_confusion``, otherwise clothes at least ``distinct`` away from
+the target's, so identity failures can be swept without rendering.
 
-All randomness comes from the generator handed in (two children: clothes, per-frame noise).
-Every person passed in draws the same numbers each frame whether or not it is seen, so hiding
-one person does not change what the others look like.
+All randomness comes from the generator handed in: one child dresses people, the other spawns
+each person's own noise stream when it is first seen, so hiding or adding one person does not
+change the noise of the others.
 """
 
 from __future__ import annotations
@@ -42,6 +42,9 @@ from stereotrack.perception.people.appearance import (
 from stereotrack.perception.people.track import Observation
 
 _PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+_Q = ndtri((np.arange(12) + 0.5) / 12)  # quadrature nodes of a standard normal
+_LIGHT_STEP = 0.02  # [-] log-brightness resolution of the synthetic histograms
 
 PersonTruth = tuple[int, float, float]
 """(id, x [m], y [m]): a person's true footprint in the robot frame."""
@@ -117,6 +120,8 @@ class AnalyticPeople:
         self._quadrature = dataclasses.replace(self.appearance, min_pixels=1)
         self.target_id = target_id
         self._clothes_rng, self._noise_rng = rng.spawn(2)
+        self._people_rng: dict[int, np.random.Generator] = {}
+        self._expected: dict[tuple[Clothing, float], Descriptor] = {}
         self._clothes: dict[int, Clothing] = {}
         self._fb = model.focal_px * model.baseline
         self.last_visible: frozenset[int] = frozenset()
@@ -166,19 +171,21 @@ class AnalyticPeople:
                 best, best_d = c, d
         return best  # type: ignore[return-value]
 
-    def expected(self, clothing: Clothing) -> Descriptor:
-        """The noise-free descriptor of these clothes (deterministic quadrature of the pixel
-        spread at nominal light)."""
-        q = ndtri((np.arange(24) + 0.5) / 24)
-        qh, qv = np.meshgrid(q, q)
-        p = self.params
-        parts = []
-        for h, s, v in (clothing.upper, clothing.lower):
-            hues = np.mod(h + p.hue_sigma * qh.ravel(), 1.0)
-            sats = np.full(hues.size, s)
-            vals = np.clip(v * np.exp(p.value_sigma * qv.ravel()), 0.0, 1.0)
-            parts.append(hsv_histogram(hues, sats, vals, self._quadrature))
-        return Descriptor(parts[0], parts[1])
+    def expected(self, clothing: Clothing, light: float = 0.0) -> Descriptor:
+        """The noise-free descriptor of these clothes at log-brightness ``light`` (a
+        deterministic quadrature of the pixels' hue, saturation and value spread)."""
+        key = (clothing, light)
+        if key not in self._expected:
+            p = self.params
+            qh, qs, qv = (a.ravel() for a in np.meshgrid(_Q, _Q, _Q, indexing="ij"))
+            parts = []
+            for h, s, v in (clothing.upper, clothing.lower):
+                hues = np.mod(h + p.hue_sigma * qh, 1.0)
+                sats = np.clip(s + p.sat_sigma * qs, 0.0, 1.0)
+                vals = np.clip(v * math.exp(light) * np.exp(p.value_sigma * qv), 0.0, 1.0)
+                parts.append(hsv_histogram(hues, sats, vals, self._quadrature))
+            self._expected[key] = Descriptor(parts[0], parts[1])
+        return self._expected[key]
 
     # ----------------------------------------------------------------- geometry
     def visible(self, people: Iterable[PersonTruth]) -> dict[int, bool]:
@@ -211,15 +218,18 @@ class AnalyticPeople:
         people = sorted((int(i), float(x), float(y)) for i, x, y in people)
         seen = self.visible(people)
         self.last_visible = frozenset(pid for pid, ok in seen.items() if ok)
-        p, rng = self.params, self._noise_rng
+        p = self.params
         f, sd, su = self.model.focal_px, self.model.sigma_d, self.model.sigma_u
+        fs2 = p.footprint_sigma**2
         out = []
         for pid, x, y in people:
-            n_d, n_u, n_x, n_y, light = rng.standard_normal(5)
-            miss = rng.random() < p.miss_p
-            desc = self._descriptor(self.clothing(pid), float(light))
-            if not seen[pid] or miss:
+            if not seen[pid]:
                 continue
+            rng = self._rng(pid)
+            n_d, n_u, n_x, n_y, light = rng.standard_normal(5)
+            if p.miss_p > 0 and rng.random() < p.miss_p:
+                continue
+            desc = self._descriptor(rng, self.clothing(pid), float(light))
             disparity = self._fb / x + sd * float(n_d)
             if disparity <= 0.0:
                 continue
@@ -228,7 +238,6 @@ class AnalyticPeople:
             zx = z + p.footprint_sigma * float(n_x)
             zy = -u * z / f + p.footprint_sigma * float(n_y)
             j00, j10, j11 = -z * z / self._fb, -z * zy / self._fb, -z / f
-            fs2 = p.footprint_sigma**2
             cov = (
                 j00 * j00 * sd * sd + fs2,
                 j00 * j10 * sd * sd,
@@ -238,15 +247,23 @@ class AnalyticPeople:
         out.sort(key=lambda item: item[0])
         return [ob for _, ob in out]
 
-    def _descriptor(self, clothing: Clothing, light: float) -> Descriptor:
-        """One frame's synthetic descriptor: ``pixels`` draws per part."""
-        p, rng, n = self.params, self._noise_rng, self.params.pixels
-        gain = math.exp(p.light_sigma * light)
-        parts = []
-        for h, s, v in (clothing.upper, clothing.lower):
-            noise = rng.standard_normal((3, n))
-            hues = np.mod(h + p.hue_sigma * noise[0], 1.0)
-            sats = np.clip(s + p.sat_sigma * noise[1], 0.0, 1.0)
-            vals = np.clip(v * gain * np.exp(p.value_sigma * noise[2]), 0.0, 1.0)
-            parts.append(hsv_histogram(hues, sats, vals, self.appearance))
-        return Descriptor(parts[0], parts[1])
+    def _rng(self, person_id: int) -> np.random.Generator:
+        """The person's own noise stream (spawned when the person is first seen)."""
+        rng = self._people_rng.get(person_id)
+        if rng is None:
+            (rng,) = self._noise_rng.spawn(1)
+            self._people_rng[person_id] = rng
+        return rng
+
+    def _descriptor(self, rng: np.random.Generator, clothing: Clothing, light: float) -> Descriptor:
+        """One frame's synthetic descriptor: per part, ``pixels`` pixels drawn from the
+        garment's expected histogram at this frame's brightness (multinomial counts)."""
+        n = self.params.pixels
+        if n < self.appearance.min_pixels:
+            return Descriptor(None, None)
+        level = _LIGHT_STEP * round(self.params.light_sigma * light / _LIGHT_STEP)
+        ref = self.expected(clothing, level)
+        return Descriptor(
+            rng.multinomial(n, ref.upper) / n,  # type: ignore[arg-type]
+            rng.multinomial(n, ref.lower) / n,  # type: ignore[arg-type]
+        )

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass as std_dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -75,6 +76,11 @@ class Descriptor:
     @property
     def empty(self) -> bool:
         return self.upper is None and self.lower is None
+
+    @cached_property
+    def roots(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """√ of each part's histogram (what the Bhattacharyya coefficient multiplies)."""
+        return tuple(None if h is None else np.sqrt(h) for h in (self.upper, self.lower))
 
 
 def _soft_votes(x: np.ndarray, n: int, circular: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,12 +163,10 @@ def distance(a: Descriptor, b: Descriptor, params: AppearanceParams) -> float:
     """Weighted Bhattacharyya distance over the parts both descriptors have; NaN when they
     share none (appearance unknown: never read as a match)."""
     total = weight = 0.0
-    for pa, pb, w in (
-        (a.upper, b.upper, params.upper_weight),
-        (a.lower, b.lower, 1.0 - params.upper_weight),
-    ):
-        if pa is not None and pb is not None:
-            total += w * bhattacharyya(pa, pb)
+    (au, al), (bu, bl) = a.roots, b.roots
+    for ra, rb, w in ((au, bu, params.upper_weight), (al, bl, 1.0 - params.upper_weight)):
+        if ra is not None and rb is not None:
+            total += w * math.sqrt(max(0.0, 1.0 - float(np.dot(ra, rb))))
             weight += w
     return total / weight if weight > 0 else math.nan
 
@@ -182,16 +186,21 @@ class AppearanceModel:
         self.samples = 0  # descriptors that had at least one part
         self._n = [0, 0]
         self._t = [-math.inf, -math.inf]
+        self._descriptor: Descriptor | None = None
 
     @property
     def descriptor(self) -> Descriptor:
-        return Descriptor(upper=self.upper, lower=self.lower)
+        """The model's mean as a descriptor."""
+        if self._descriptor is None:
+            self._descriptor = Descriptor(upper=self.upper, lower=self.lower)
+        return self._descriptor
 
     def update(self, t: float, d: Descriptor | None) -> None:
         """Fold in the descriptor seen at time t [s] (None or empty: nothing happens)."""
         if d is None or d.empty:
             return
         self.samples += 1
+        self._descriptor = None
         for i, new in enumerate((d.upper, d.lower)):
             if new is None:
                 continue

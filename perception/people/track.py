@@ -23,11 +23,12 @@ Two layers:
   nearly on the optical axis within ``select_range``. It is followed through its track. Once
   the track has not been seen for ``coast_valid`` the target is lost: only tracks born after
   the target was last seen can be it (anyone seen at the same time as the target is someone
-  else), and only if they were never outside the region the target could have reached since
-  (a gate growing with the time since the loss) and their appearance matches the target's
-  model. One such candidate is taken; two that cannot be told apart are both marked
-  contested and never taken, and the target is reported as not seen, so the follower holds
-  and searches instead of following someone else. Nobody is ever taken for being near.
+  else), only if they were never outside the region the target could have reached since (a
+  disk about its last position growing at walking speed) and only if their appearance
+  matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
+  taken and inherits the target's appearance model; two that cannot be told apart are both
+  marked contested and never taken, and the target is reported as not seen, so the follower
+  holds and searches instead of following someone else. Nobody is taken for being near.
 
 Where this fails: a look-alike who appears where the target could be while the target stays
 away is taken for it (nothing in the data can tell them apart); a person whose clothes change
@@ -40,7 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass as std_dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import ConfigDict, Field, StrictFloat, StrictInt
@@ -224,14 +225,24 @@ class PeopleFrame:
 
 
 # --------------------------------------------------------------------------- tracks
-def mahalanobis2(mean: np.ndarray, cov: np.ndarray, z: np.ndarray) -> float:
-    """(z − mean)ᵀ cov⁻¹ (z − mean) for 2-vectors and a 2×2 covariance (∞ if singular)."""
-    dx, dy = float(z[0] - mean[0]), float(z[1] - mean[1])
-    a, b, c, d = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1])
-    det = a * d - b * c
+Cov2 = tuple[float, float, float]
+"""A 2×2 covariance as (σ_xx, σ_xy, σ_yy) [m²]."""
+
+
+def _maha(dx: float, dy: float, a: float, b: float, d: float) -> float:
+    det = a * d - b * b
     if not det > 0:
         return math.inf
-    return (d * dx * dx - (b + c) * dx * dy + a * dy * dy) / det
+    return (d * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / det
+
+
+def mahalanobis2(mean: np.ndarray, cov: np.ndarray, z: np.ndarray) -> float:
+    """(z − mean)ᵀ cov⁻¹ (z − mean) for 2-vectors and a symmetric 2×2 covariance (∞ if it
+    is singular)."""
+    return _maha(
+        float(z[0] - mean[0]), float(z[1] - mean[1]),
+        float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1]),
+    )  # fmt: skip
 
 
 def associate(cost: np.ndarray) -> list[tuple[int, int]]:
@@ -243,61 +254,107 @@ def associate(cost: np.ndarray) -> list[tuple[int, int]]:
     allowed = np.isfinite(cost)
     if not allowed.any():
         return []
+    if 1 in cost.shape:  # one row or one column: the least allowed entry
+        k = int(np.argmin(np.where(allowed, cost, np.inf).ravel()))
+        return [(k, 0)] if cost.shape[1] == 1 else [(0, k)]
     big = 1.0 + cost.shape[0] * cost.shape[1] * (float(np.max(np.abs(cost[allowed]))) + 1.0)
     rows, cols = linear_sum_assignment(np.where(allowed, cost, big))
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if allowed[r, c]]
 
 
 class Track:
-    """One person: state [x, y, ẋ, ẏ] (odometry frame) and covariance, its appearance model,
-    and its history (``born``: time of the first detection, ``last_seen``: of the latest)."""
+    """One person: state [x, y, ẋ, ẏ] (odometry frame) and its covariance (:attr:`x`,
+    :attr:`P`), its appearance model, and its history (``born``: time of the first detection,
+    ``last_seen``: of the latest). The filter runs on Python floats: its matrices are 4×4 and
+    it runs for every person in every frame."""
 
     def __init__(
         self,
         track_id: int,
         t: float,
-        z: np.ndarray,
-        R: np.ndarray,
+        z: Sequence[float],
+        R: Any,
         descriptor: Descriptor | None,
         params: TrackerParams,
         appearance: AppearanceParams,
     ) -> None:
         self.id = track_id
-        self.x = np.array([z[0], z[1], 0.0, 0.0])
-        self.P = np.zeros((4, 4))
-        self.P[:2, :2] = R
-        self.P[2, 2] = self.P[3, 3] = params.init_speed_sigma**2
+        self._x = [*_xy(z), 0.0, 0.0]
+        v = params.init_speed_sigma**2
+        a, b, c = _cov2(R)
+        self._P = [[a, b, 0.0, 0.0], [b, c, 0.0, 0.0], [0.0, 0.0, v, 0.0], [0.0, 0.0, 0.0, v]]
         self.t = self.born = self.last_seen = t
         self.hits = 1
         self.confirmed = params.min_hits <= 1
         self.appearance = AppearanceModel(appearance)
         self.appearance.update(t, descriptor)
-        self.x_seen, self.P_seen = self.x.copy(), self.P.copy()
+        self.seen_pos, self.seen_cov = self.pos, self.pos_cov  # as last corrected
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [x, y, ẋ, ẏ] [m, m, m/s, m/s] at time :attr:`t` (a copy)."""
+        return np.array(self._x)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The state's covariance (a copy)."""
+        return np.array(self._P)
+
+    @property
+    def pos(self) -> tuple[float, float]:
+        return self._x[0], self._x[1]
+
+    @property
+    def vel(self) -> tuple[float, float]:
+        return self._x[2], self._x[3]
+
+    @property
+    def pos_cov(self) -> Cov2:
+        P = self._P
+        return P[0][0], P[0][1], P[1][1]
 
     def predict(self, t: float, q: float) -> None:
-        """Move the state to time t [s] (white acceleration of variance q [m²/s⁴])."""
+        """Move the state to time t [s] (white acceleration of variance q [m²/s⁴]):
+        x ← F·x, P ← F·P·Fᵀ + Q with F = [[I, dt·I], [0, I]]."""
         dt = t - self.t
         if dt <= 0:
             return
-        F = np.eye(4)
-        F[0, 2] = F[1, 3] = dt
+        x, P = self._x, self._P
+        x[0] += dt * x[2]
+        x[1] += dt * x[3]
+        FP = [[P[i][k] + dt * P[i + 2][k] for k in range(4)] for i in (0, 1)] + [P[2][:], P[3][:]]
+        for row in FP:
+            row[0] += dt * row[2]
+            row[1] += dt * row[3]
         g2, g3, g4 = dt * dt * q, 0.5 * dt**3 * q, 0.25 * dt**4 * q
-        Q = np.array([[g4, 0, g3, 0], [0, g4, 0, g3], [g3, 0, g2, 0], [0, g3, 0, g2]])
-        self.x = F @ self.x
-        self.P = F @ self.P @ F.T + Q
+        for i, j, g in ((0, 0, g4), (1, 1, g4), (0, 2, g3), (1, 3, g3), (2, 0, g3), (3, 1, g3),
+                        (2, 2, g2), (3, 3, g2)):  # fmt: skip
+            FP[i][j] += g
+        self._P = FP
         self.t = t
 
-    def correct(self, t: float, z: np.ndarray, R: np.ndarray, d: Descriptor | None) -> None:
-        """Fold in a detection (z, R) at the state's time t [s]."""
-        S = self.P[:2, :2] + R
-        K = self.P[:, :2] @ np.linalg.inv(S)
-        self.x = self.x + K @ (z - self.x[:2])
-        P = self.P - K @ self.P[:2, :]
-        self.P = 0.5 * (P + P.T)
+    def correct(self, t: float, z: Sequence[float], R: Any, d: Descriptor | None) -> None:
+        """Fold in a detection (z, R) at the state's time t [s] (Kalman update, H = [I 0]);
+        R a 2×2 array or (σ_xx, σ_xy, σ_yy)."""
+        x, P, z, R = self._x, self._P, _xy(z), _cov2(R)
+        a, b, c = P[0][0] + R[0], P[0][1] + R[1], P[1][1] + R[2]
+        det = a * c - b * b
+        i00, i01, i11 = c / det, -b / det, a / det  # S⁻¹
+        K = [(P[k][0] * i00 + P[k][1] * i01, P[k][0] * i01 + P[k][1] * i11) for k in range(4)]
+        ex, ey = z[0] - x[0], z[1] - x[1]
+        for k in range(4):
+            x[k] += K[k][0] * ex + K[k][1] * ey
+        new = [
+            [P[i][j] - (K[i][0] * P[0][j] + K[i][1] * P[1][j]) for j in range(4)] for i in range(4)
+        ]
+        for i in range(4):
+            for j in range(i):
+                new[i][j] = new[j][i] = 0.5 * (new[i][j] + new[j][i])
+        self._P = new
         self.last_seen = t
         self.hits += 1
         self.appearance.update(t, d)
-        self.x_seen, self.P_seen = self.x.copy(), self.P.copy()
+        self.seen_pos, self.seen_cov = self.pos, self.pos_cov
 
 
 class MultiTracker:
@@ -319,58 +376,72 @@ class MultiTracker:
         self.tracks = [tr for tr in self.tracks if tr.id != track_id]
 
     def step(
-        self, t: float, detections: Sequence[tuple[np.ndarray, np.ndarray, Descriptor | None]]
+        self, t: float, detections: Sequence[tuple[Sequence[float], Any, Descriptor | None]]
     ) -> dict[int, int]:
         """Advance to time t [s] with this frame's detections (z, R, descriptor) in the
-        odometry frame; returns {track id: detection index} of the matches made."""
+        odometry frame (z = (x, y) [m]; R a 2×2 array or (σ_xx, σ_xy, σ_yy) [m²]); returns
+        {track id: detection index} of the matches made, new tracks included."""
         p = self.params
-        for tr in self.tracks:
+        dets = [(_xy(z), _cov2(R), desc) for z, R, desc in detections]
+        tracks = self.tracks
+        for tr in tracks:
             tr.predict(t, self._q)
-        n, m = len(self.tracks), len(detections)
-        d2 = np.full((n, m), math.inf)
-        app = np.full((n, m), math.nan)
-        for i, tr in enumerate(self.tracks):
-            mean, Pxy = tr.x[:2], tr.P[:2, :2]
-            for j, (z, R, desc) in enumerate(detections):
-                d2[i, j] = mahalanobis2(mean, Pxy + R, z)
-                app[i, j] = tr.appearance.distance(desc)
-        in_gate = d2 <= p.gate
-        cost = np.where(in_gate, d2 / p.gate, math.inf)
-        known = np.isfinite(app)
-        cost = cost + p.appearance_weight * np.where(known, app, p.appearance_unknown)
-        for i, tr in enumerate(self.tracks):
+        n, m = len(tracks), len(dets)
+        cost = [[math.inf] * m for _ in range(n)]
+        app = [[math.nan] * m for _ in range(n)]
+        gated: list[list[int]] = [[] for _ in range(n)]
+        holders = [0] * m  # how many tracks gate each detection
+        for i, tr in enumerate(tracks):
+            (mx, my), (a, b, c) = tr.pos, tr.pos_cov
+            for j, ((zx, zy), (ra, rb, rc), desc) in enumerate(dets):
+                g = _maha(zx - mx, zy - my, a + ra, b + rb, c + rc)
+                if g <= p.gate:
+                    gated[i].append(j)
+                    holders[j] += 1
+                    app[i][j] = d = tr.appearance.distance(desc)
+                    unknown = d != d  # NaN
+                    cost[i][j] = g / p.gate + p.appearance_weight * (
+                        p.appearance_unknown if unknown else d
+                    )
+        for i, tr in enumerate(tracks):
             if not tr.confirmed or tr.appearance.samples < p.appearance_min_samples:
                 continue
             recent = t - tr.last_seen <= p.motion_trust_time
-            for j in range(m):
-                if in_gate[i, j] and known[i, j] and app[i, j] > p.appearance_gate:
-                    sure = recent and in_gate[i].sum() == 1 and in_gate[:, j].sum() == 1
+            for j in gated[i]:
+                if app[i][j] > p.appearance_gate:  # False for NaN: unknown never refuses
+                    sure = recent and len(gated[i]) == 1 and holders[j] == 1
                     if not sure:
-                        cost[i, j] = math.inf
+                        cost[i][j] = math.inf
         matches: dict[int, int] = {}
         free = list(range(m))
         for stage in (True, False):  # confirmed tracks first, then tentative ones
-            rows = [i for i, tr in enumerate(self.tracks) if tr.confirmed is stage]
+            rows = [i for i in range(n) if tracks[i].confirmed is stage and gated[i]]
             if not rows or not free:
                 continue
-            for r, c in associate(cost[np.ix_(rows, free)]):
-                i, j = rows[r], free[c]
-                matches[i] = j
-            free = [j for j in free if j not in matches.values()]
+            if len(rows) == 1 or len(free) == 1:  # the least allowed entry, without numpy
+                best = min(((cost[i][j], i, j) for i in rows for j in free), default=None)
+                if best is not None and best[0] < math.inf:
+                    matches[best[1]] = best[2]
+            else:
+                sub = np.array([[cost[i][j] for j in free] for i in rows])
+                for r, c in associate(sub):
+                    matches[rows[r]] = free[c]
+            taken = set(matches.values())
+            free = [j for j in free if j not in taken]
         for i, j in matches.items():
-            tr = self.tracks[i]
-            z, R, desc = detections[j]
+            tr = tracks[i]
+            z, R, desc = dets[j]
             tr.correct(t, z, R, desc)
             if tr.hits >= p.min_hits:
                 tr.confirmed = True
-        out = {self.tracks[i].id: j for i, j in matches.items()}
+        out = {tracks[i].id: j for i, j in matches.items()}
         self.tracks = [
             tr
-            for tr in self.tracks
+            for tr in tracks
             if t - tr.last_seen <= (p.max_coast if tr.confirmed else p.tentative_coast)
         ]
         for j in free:
-            z, R, desc = detections[j]
+            z, R, desc = dets[j]
             self.tracks.append(
                 Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
             )
@@ -379,14 +450,29 @@ class MultiTracker:
         return out
 
 
+def _xy(z: Sequence[float]) -> tuple[float, float]:
+    return float(z[0]), float(z[1])
+
+
+def _cov2(R: Any) -> Cov2:
+    if isinstance(R, tuple) and len(R) == 3:
+        return float(R[0]), float(R[1]), float(R[2])
+    R = np.asarray(R, dtype=float)
+    return float(R[0, 0]), float(0.5 * (R[0, 1] + R[1, 0])), float(R[1, 1])
+
+
+def _max_eig(a: float, b: float, c: float) -> float:
+    """The larger eigenvalue of [[a, b], [b, c]]."""
+    return 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+
+
 # --------------------------------------------------------------------------- identity
 class _Lost:
     """What is remembered of a lost target: its state when last seen and its appearance."""
 
     def __init__(self, tr: Track) -> None:
         self.t0 = tr.last_seen
-        self.p0 = tr.x_seen[:2].copy()
-        self.P0 = tr.P_seen[:2, :2].copy()
+        self.p0, self.P0 = tr.seen_pos, tr.seen_cov
         self.appearance = tr.appearance.copy()
         self.excluded: set[int] = set()  # seen where the target could not have been
         self.contested: set[int] = set()  # could not be told from another candidate
@@ -447,27 +533,31 @@ class PeopleTracker:
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
             raise ValueError(f"update: pose must be finite, got {pose}")
         c, s = math.cos(th), math.sin(th)
-        rot = np.array([[c, -s], [s, c]])
-        floor = self.tracker_params.meas_sigma**2 * np.eye(2)
+        floor = self.tracker_params.meas_sigma**2
         dets = []
-        for ob in observations:
-            z = np.array([px + c * ob.x - s * ob.y, py + s * ob.x + c * ob.y])
+        for ob in observations:  # into the odometry frame: z ← p + Rot·z, C ← Rot·C·Rotᵀ
+            z = (px + c * ob.x - s * ob.y, py + s * ob.x + c * ob.y)
             xx, xy, yy = ob.cov
-            R = rot @ np.array([[xx, xy], [xy, yy]]) @ rot.T + floor
+            R = (
+                c * c * xx - 2 * c * s * xy + s * s * yy + floor,
+                c * s * (xx - yy) + (c * c - s * s) * xy,
+                s * s * xx + 2 * c * s * xy + c * c * yy + floor,
+            )
             dets.append((z, R, ob.appearance))
         self.tracker.step(t, dets)
         state = self._identify(t, (px, py, c, s))
         target = NOT_SEEN
         if state in ("tracking", "coasting"):
             tr = self._target
-            x, y = _to_robot(tr.x[0], tr.x[1], px, py, c, s)
+            x, y = _to_robot(*tr.pos, px, py, c, s)
             target = TargetEstimate(x, y, True, tr.id)
         reports = []
         for k in self.tracker.tracks:
             if not k.confirmed:
                 continue
-            x, y = _to_robot(k.x[0], k.x[1], px, py, c, s)
-            vx, vy = c * k.x[2] + s * k.x[3], -s * k.x[2] + c * k.x[3]
+            x, y = _to_robot(*k.pos, px, py, c, s)
+            (ux, uy) = k.vel
+            vx, vy = c * ux + s * uy, -s * ux + c * uy
             age = t - k.last_seen
             reports.append(
                 TrackReport(k.id, x, y, float(vx), float(vy), age, k.id == target.track_id)
@@ -495,7 +585,7 @@ class PeopleTracker:
         for tr in self.tracker.tracks:
             if not (tr.confirmed and tr.last_seen == t):
                 continue
-            x, y = _to_robot(tr.x[0], tr.x[1], *frame)
+            x, y = _to_robot(*tr.pos, *frame)
             if x > 0 and math.hypot(x, y) <= self.identity.select_range:
                 ranked.append((abs(math.atan2(y, x)), tr.id, tr))
         ranked.sort(key=lambda r: (r[0], r[1]))
@@ -513,8 +603,9 @@ class PeopleTracker:
         for tr in self.tracker.tracks:
             if tr is old or tr.born <= lost.t0 or tr.id in lost.excluded:
                 continue
-            sigma2 = float(np.linalg.eigvalsh(lost.P0 + tr.P[:2, :2])[-1])
-            gap = math.hypot(tr.x[0] - lost.p0[0], tr.x[1] - lost.p0[1])
+            (a, b, c), (ta, tb, tc) = lost.P0, tr.pos_cov
+            sigma2 = _max_eig(a + ta, b + tb, c + tc)
+            gap = math.dist(tr.pos, lost.p0)
             if gap > reach + math.sqrt(ip.reid_gate * sigma2):
                 lost.excluded.add(tr.id)  # seen where the target could not have been
                 continue

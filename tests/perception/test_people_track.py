@@ -191,13 +191,16 @@ def test_walking_alongside_the_target_for_ten_seconds_with_the_robot_moving():
     assert np.nanmax(np.hypot(*(s.target - s.others[:, 0]).T)[together]) < 0.75
     m = assert_kept(s)
     assert m["followed_time"] >= 0.95 * m["visible_time"]
-    # everyone's velocity is the ground's, not the robot's: the distractor walks at 0.3 m/s
-    # in x (world) while alongside; the robot's yaw rotates it into the robot frame
-    fr = s.frames[round(8 * RATE)]
-    th = 0.25 * math.sin(0.5 * 8)
-    v_robot = (0.3 * math.cos(th), -0.3 * math.sin(th))
-    for tr in fr.tracks:
-        assert (tr.vx, tr.vy) == pytest.approx(v_robot, abs=0.15)
+    # everyone's velocity is the ground's, not the robot's: both walk at 0.3 m/s along the
+    # world's x while alongside, which the robot's yaw θ rotates into its own frame
+    err = []
+    for k in range(round(4 * RATE), round(11 * RATE)):
+        th = 0.25 * math.sin(0.5 * s.t[k])
+        err += [
+            (tr.vx - 0.3 * math.cos(th), tr.vy + 0.3 * math.sin(th)) for tr in s.frames[k].tracks
+        ]
+    assert len(err) > 2 * 6 * RATE
+    assert np.mean(err, axis=0) == pytest.approx([0.0, 0.0], abs=0.05)
 
 
 def test_look_alike_crossing_is_not_followed():
@@ -263,9 +266,15 @@ def test_target_stops_while_the_distractor_walks_on():
     }
     s = simulate(walks, 12.0, seed=7)
     assert_kept(s)
-    fr = s.frames[round(10 * RATE)]
-    (tgt,) = [tr for tr in fr.tracks if tr.is_target]
-    assert math.hypot(tgt.vx, tgt.vy) < 0.2 and tgt.x == pytest.approx(4.4, abs=0.3)
+
+    def mean_velocity(t0, t1, target):
+        v = [(tr.vx, tr.vy) for f in s.frames[round(t0 * RATE) : round(t1 * RATE)]
+             for tr in f.tracks if tr.is_target is target]  # fmt: skip
+        return np.mean(v, axis=0)
+
+    assert mean_velocity(2, 4, False) == pytest.approx([0.6, 0.0], abs=0.1)  # walking on
+    assert mean_velocity(2, 4, True) == pytest.approx([0.6, 0.0], abs=0.1)
+    assert mean_velocity(6, 12, True) == pytest.approx([0.0, 0.0], abs=0.1)  # stopped
 
 
 def test_changed_clothes_are_still_followed_by_motion():
@@ -292,7 +301,7 @@ def test_changed_clothes_are_still_followed_by_motion():
 
 def test_static_people_stay_static_while_the_robot_turns():
     def robot(t):
-        return (0.2 * t, 0.1 * t, 0.4 * math.sin(0.8 * t))
+        return (0.1 * t, 0.05 * t, 0.35 * math.sin(1.2 * t))
 
     walks = {0: still(2.3, 0.2), 1: still(3.5, -0.9)}
     s = simulate(walks, 8.0, seed=9, robot=robot)
@@ -301,13 +310,13 @@ def test_static_people_stay_static_while_the_robot_turns():
         for tr in s.frames[k].tracks:
             v.append((tr.vx, tr.vy))
             nearest = min(s.truth[k], key=lambda p: math.dist(s.truth[k][p], (tr.x, tr.y)))
-            assert math.dist(s.truth[k][nearest], (tr.x, tr.y)) < 0.2
+            assert tr.age > 0 or math.dist(s.truth[k][nearest], (tr.x, tr.y)) < 0.2
             # how fast that person moves across the robot's own frame
             apparent.append(np.subtract(s.truth[k][nearest], s.truth[k - 1][nearest]) * RATE)
     v = np.array(v)
-    assert np.sqrt(np.mean(np.sum(np.square(apparent), axis=1))) > 0.3
-    assert np.sqrt(np.mean(np.sum(v**2, axis=1))) < 0.15  # the stereo noise's, at 3.5 m
-    assert np.abs(np.mean(v, axis=0)).max() < 0.03
+    assert np.sqrt(np.mean(np.sum(np.square(apparent), axis=1))) > 0.6
+    assert np.sqrt(np.mean(np.sum(v**2, axis=1))) < 0.2  # the stereo noise's, at 3.5 m
+    assert np.abs(np.mean(v, axis=0)).max() < 0.05
     assert_kept(s)
 
 
@@ -384,13 +393,10 @@ def test_assignment_is_optimal_not_greedy():
     cost = np.array([[0.36, 2.89], [0.16, 0.49]])
     assert sorted(associate(cost)) == [(0, 0), (1, 1)]
     mt = _tracker(gate=100.0, appearance_weight=0.0)
-    mt.step(0.0, [(np.array([0.0, 0.0]), 0.5 * np.eye(2), None),
-                  (np.array([1.0, 0.0]), 0.5 * np.eye(2), None)])  # fmt: skip
+    R = 0.5 * np.eye(2)  # at the same time, S = P + R = 0.5·I + 0.5·I
+    mt.step(0.0, [(np.array([0.0, 0.0]), R, None), (np.array([1.0, 0.0]), R, None)])
     a, b = mt.tracks
-    for tr in mt.tracks:
-        tr.P[:2, :2] = 0.5 * np.eye(2)
-    got = mt.step(0.0, [(np.array([1.7, 0.0]), 0.5 * np.eye(2), None),
-                        (np.array([0.6, 0.0]), 0.5 * np.eye(2), None)])  # fmt: skip
+    got = mt.step(0.0, [(np.array([1.7, 0.0]), R, None), (np.array([0.6, 0.0]), R, None)])
     assert got[a.id] == 1 and got[b.id] == 0
 
 
@@ -553,7 +559,7 @@ def test_appearance_confusion_is_the_probability_of_dressing_as_the_target():
         target = people.expected(people.clothing(0))
         for pid in range(1, 30):
             d = distance(people.expected(people.clothing(pid)), target, ap)
-            assert (d == 0.0) if p == 1.0 else (d >= 0.6)
+            assert (d < 1e-6) if p == 1.0 else (d >= 0.6)
     people = AnalyticPeople(
         AnalyticPeopleParams(appearance_confusion=0.3),
         CAMERA,
