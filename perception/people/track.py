@@ -11,7 +11,8 @@ Two layers:
   odometry frame, fixed to the ground, so the robot's own turning does not look like people
   moving. Each frame the tracks are predicted, detections are gated by squared Mahalanobis
   distance and assigned with :func:`scipy.optimize.linear_sum_assignment` on a cost
-  ``d²/gate + appearance_weight·(appearance distance)``, confirmed tracks before tentative ones.
+  ``d²/gate + appearance_weight·(appearance distance)`` (plus ``tentative_penalty`` for a track
+  not yet confirmed, so it wins only what it predicts clearly better).
   A detection that looks wrong for a track (appearance distance above ``appearance_gate``) is
   refused, unless motion alone is sure: the track was seen a moment ago, the detection is the
   only one in its gate and no other track's gate holds it. So a person whose clothes look
@@ -28,12 +29,21 @@ Two layers:
   matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
   taken and inherits the target's appearance model; two that cannot be told apart are both
   marked contested and never taken, and the target is reported as not seen, so the follower
-  holds and searches instead of following someone else. Nobody is taken for being near.
+  holds and searches instead of following someone else. Someone who looks like the target
+  and was seen at the same time as it (within ``lookalike_memory``) may come back as a new
+  track too: a candidate is then taken only once it has been seen at the same time as each
+  such look-alike, or if the target's own motion, carried on for a short while, explains it
+  (born within ``lookalike_window`` of the loss, inside the prediction's gate). Nobody is
+  taken for being near.
 
-Where this fails: a look-alike who appears where the target could be while the target stays
-away is taken for it (nothing in the data can tell them apart); a person whose clothes change
-while out of view is not recognised; a detector that misses the target for longer than
-``max_coast`` while another person stands where it was hands the decision to appearance.
+Where this fails: a look-alike never seen next to the target who appears where the target
+could be while the target stays away is taken for it (nothing in the data tells them apart);
+with look-alikes about, a target away for longer than ``lookalike_window`` is found again only
+once it has been seen at the same time as every one of them, which never happens for one
+that left the view (it comes back as a new track): the robot holds and searches. A person
+whose clothes change while out of view is not recognised. A detector that misses the target
+for longer than ``max_coast`` while another person stands where it was hands the decision to
+appearance.
 """
 
 from __future__ import annotations
@@ -85,6 +95,9 @@ class TrackerParams:
     max_coast: StrictFloat = Field(
         1.0, ge=0, description="[s] a confirmed track lives this long unseen"
     )
+    tentative_penalty: StrictFloat = Field(
+        0.2, ge=0, description="[-] added to the cost of a match with a tentative track"
+    )
     appearance_weight: StrictFloat = Field(
         1.0, ge=0, description="[-] weight of the appearance distance (0…1) in the cost"
     )
@@ -135,6 +148,18 @@ class IdentityParams:
     )
     reid_dwell: StrictFloat = Field(
         0.3, ge=0, description="[s] a candidate must match this long, uncontested, to be taken"
+    )
+    occlusion_window: StrictFloat = Field(
+        1.0, ge=0, description="[s] after a loss, whoever appears in front of the target is not it"
+    )
+    body_radius: StrictFloat = Field(
+        0.25, gt=0, description="[m] half the width of a person, for who hides whom"
+    )
+    lookalike_memory: StrictFloat = Field(
+        30.0, ge=0, description="[s] how long a look-alike seen with the target is remembered"
+    )
+    lookalike_window: StrictFloat = Field(
+        1.0, ge=0, description="[s] a candidate born this soon may be the target moving on"
     )
 
 
@@ -288,7 +313,7 @@ class Track:
         self.confirmed = params.min_hits <= 1
         self.appearance = AppearanceModel(appearance)
         self.appearance.update(t, descriptor)
-        self.seen_pos, self.seen_cov = self.pos, self.pos_cov  # as last corrected
+        self.seen_state = (self.t, self._x[:], [row[:] for row in self._P])  # last corrected
 
     @property
     def x(self) -> np.ndarray:
@@ -354,7 +379,7 @@ class Track:
         self.last_seen = t
         self.hits += 1
         self.appearance.update(t, d)
-        self.seen_pos, self.seen_cov = self.pos, self.pos_cov
+        self.seen_state = (t, x[:], [row[:] for row in new])
 
 
 class MultiTracker:
@@ -400,8 +425,10 @@ class MultiTracker:
                     holders[j] += 1
                     app[i][j] = d = tr.appearance.distance(desc)
                     unknown = d != d  # NaN
-                    cost[i][j] = g / p.gate + p.appearance_weight * (
-                        p.appearance_unknown if unknown else d
+                    cost[i][j] = (
+                        g / p.gate
+                        + p.appearance_weight * (p.appearance_unknown if unknown else d)
+                        + (0.0 if tr.confirmed else p.tentative_penalty)
                     )
         for i, tr in enumerate(tracks):
             if not tr.confirmed or tr.appearance.samples < p.appearance_min_samples:
@@ -413,21 +440,16 @@ class MultiTracker:
                     if not sure:
                         cost[i][j] = math.inf
         matches: dict[int, int] = {}
-        free = list(range(m))
-        for stage in (True, False):  # confirmed tracks first, then tentative ones
-            rows = [i for i in range(n) if tracks[i].confirmed is stage and gated[i]]
-            if not rows or not free:
-                continue
-            if len(rows) == 1 or len(free) == 1:  # the least allowed entry, without numpy
-                best = min(((cost[i][j], i, j) for i in rows for j in free), default=None)
-                if best is not None and best[0] < math.inf:
-                    matches[best[1]] = best[2]
-            else:
-                sub = np.array([[cost[i][j] for j in free] for i in rows])
-                for r, c in associate(sub):
-                    matches[rows[r]] = free[c]
-            taken = set(matches.values())
-            free = [j for j in free if j not in taken]
+        rows = [i for i in range(n) if gated[i]]
+        if len(rows) == 1 or m == 1:  # the least allowed entry, without numpy
+            best = min(((cost[i][j], i, j) for i in rows for j in range(m)), default=None)
+            if best is not None and best[0] < math.inf:
+                matches[best[1]] = best[2]
+        elif rows:
+            for r, j in associate(np.array([cost[i] for i in rows])):
+                matches[rows[r]] = j
+        taken = set(matches.values())
+        free = [j for j in range(m) if j not in taken]
         for i, j in matches.items():
             tr = tracks[i]
             z, R, desc = dets[j]
@@ -470,9 +492,15 @@ def _max_eig(a: float, b: float, c: float) -> float:
 class _Lost:
     """What is remembered of a lost target: its state when last seen and its appearance."""
 
-    def __init__(self, tr: Track) -> None:
+    def __init__(self, tr: Track, lookalikes: list[Track], q: float) -> None:
         self.t0 = tr.last_seen
-        self.p0, self.P0 = tr.seen_pos, tr.seen_cov
+        self.lookalikes = lookalikes  # seen with the target lately, looking like it
+        self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
+        t, x, P = tr.seen_state
+        self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])
+        self.motion = Track.__new__(Track)  # its last motion, carried on
+        self.motion.t, self.motion._x, self.motion._P = t, x[:], [row[:] for row in P]
+        self.q = q
         self.appearance = tr.appearance.copy()
         self.excluded: set[int] = set()  # seen where the target could not have been
         self.contested: set[int] = set()  # could not be told from another candidate
@@ -500,6 +528,7 @@ class PeopleTracker:
         self._target: Track | None = None  # the target's track (kept after its deletion)
         self._lost: _Lost | None = None
         self._ambiguous = False
+        self._lookalikes: dict[int, tuple[Track, float]] = {}  # seen with the target, when
         self._t = -math.inf
 
     @property
@@ -513,10 +542,12 @@ class PeopleTracker:
         if tr is None or not tr.confirmed:
             raise ValueError(f"select: no confirmed track {track_id}")
         self._target, self._lost, self._ambiguous = tr, None, False
+        self._lookalikes = {}
 
     def reset(self) -> None:
         """Forget the target: the next frames choose one as at the start."""
         self._target, self._lost, self._ambiguous = None, None, False
+        self._lookalikes = {}
 
     def update(
         self,
@@ -573,12 +604,30 @@ class PeopleTracker:
         alive = any(k is tr for k in self.tracker.tracks)
         if alive and tr.last_seen == t:
             self._lost, self._ambiguous = None, False
+            self._watch_lookalikes(t, tr)
             return "tracking"
         if self._lost is None:  # first frame unseen: remember the target as last seen
-            self._lost = _Lost(tr)
+            memory = self.identity.lookalike_memory
+            recent = [k for k, seen in self._lookalikes.values() if tr.last_seen - seen <= memory]
+            self._lost = _Lost(tr, recent, self.tracker_params.accel_sigma**2)
         if alive and t - tr.last_seen <= self.identity.coast_valid:
             return "coasting"
-        return "tracking" if self._reidentify(t) else "lost"
+        return "tracking" if self._reidentify(t, frame[:2]) else "lost"
+
+    def _watch_lookalikes(self, t: float, target: Track) -> None:
+        """Remember who, seen together with the target, looks like it: the target's
+        appearance cannot tell it from them."""
+        ip, model = self.identity, target.appearance
+        for tr in self.tracker.tracks:
+            if tr is target or not tr.confirmed or tr.last_seen != t:
+                continue
+            if tr.appearance.samples < ip.reid_min_samples:
+                continue
+            if model.distance(tr.appearance.descriptor) <= ip.reid_appearance:
+                self._lookalikes[tr.id] = (tr, t)
+        if len(self._lookalikes) > 16:  # keep the most recent
+            recent = sorted(self._lookalikes.items(), key=lambda kv: kv[1][1])[-16:]
+            self._lookalikes = dict(recent)
 
     def _choose_first(self, t: float, frame: tuple[float, float, float, float]) -> None:
         ranked = []
@@ -593,15 +642,41 @@ class PeopleTracker:
         if ranked and (len(ranked) == 1 or ranked[1][0] - ranked[0][0] >= margin):
             self._target = ranked[0][2]
 
-    def _reidentify(self, t: float) -> bool:
-        """Look for the lost target among the tracks born since it was last seen."""
+    def _maybe_lookalike(self, t: float, tr: Track) -> bool:
+        """Whether a candidate could be one of the look-alikes seen with the target: it was
+        never seen at the same time as each of them, and it is not explained by the target's
+        own motion carried on for a short while (born within ``lookalike_window`` of the
+        loss, inside the gate of the target's prediction)."""
+        lost, ip = self._lost, self.identity
+        assert lost is not None
+        distinct = lost.distinct.setdefault(tr.id, set())
+        if tr.last_seen == t:
+            distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
+        if all(k.id in distinct for k in lost.lookalikes):
+            return False
+        (mx, my), (ma, mb, mc) = lost.motion.pos, lost.motion.pos_cov
+        (zx, zy), (ta, tb, tc) = tr.pos, tr.pos_cov
+        late = tr.born > lost.t0 + ip.lookalike_window
+        return late or _maha(zx - mx, zy - my, ma + ta, mb + tb, mc + tc) > ip.reid_gate
+
+    def _reidentify(self, t: float, camera: tuple[float, float]) -> bool:
+        """Look for the lost target among the tracks born since it was last seen; ``camera``
+        is the robot's position (odometry frame)."""
         lost, ip, old = self._lost, self.identity, self._target
         assert lost is not None and old is not None
         reach = ip.reid_speed * (t - lost.t0)
+        lost.motion.predict(t, lost.q)
+        soon = t - lost.t0 <= ip.occlusion_window
         plausible: list[tuple[float, int, Track]] = []
         pending = False
         for tr in self.tracker.tracks:
             if tr is old or tr.born <= lost.t0 or tr.id in lost.excluded:
+                continue
+            if self._maybe_lookalike(t, tr):
+                pending = True  # it may be the target, or a look-alike seen before
+                continue
+            if soon and _hides(tr.pos, lost.motion.pos, camera, ip.body_radius):
+                lost.excluded.add(tr.id)  # stands in front of where the target went on
                 continue
             (a, b, c), (ta, tb, tc) = lost.P0, tr.pos_cov
             sigma2 = _max_eig(a + ta, b + tb, c + tc)
@@ -635,6 +710,27 @@ class PeopleTracker:
         self.tracker.remove(old.id)
         self._target, self._lost, self._ambiguous = new, None, False
         return True
+
+
+def _hides(
+    front: tuple[float, float],
+    back: tuple[float, float],
+    camera: tuple[float, float],
+    body_radius: float,
+) -> bool:
+    """Whether a person at ``front`` is nearer the camera than one at ``back`` and their
+    bodies (half width ``body_radius``) overlap in the image."""
+    fx, fy, bx, by = (
+        front[0] - camera[0],
+        front[1] - camera[1],
+        back[0] - camera[0],
+        back[1] - camera[1],
+    )
+    rf, rb = math.hypot(fx, fy), math.hypot(bx, by)
+    if not (0 < rf < rb):
+        return False
+    gap = abs(math.remainder(math.atan2(fy, fx) - math.atan2(by, bx), math.tau))
+    return gap < math.atan(body_radius / rf) + math.atan(body_radius / rb)
 
 
 def _to_robot(x: float, y: float, px: float, py: float, c: float, s: float) -> tuple[float, float]:
