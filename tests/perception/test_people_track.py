@@ -245,6 +245,69 @@ def test_look_alikes_that_cannot_be_told_apart_are_held_not_followed():
     assert all(f.ambiguous for f in np.array(s.frames)[late])
 
 
+def test_look_alike_stopping_in_front_of_the_target_is_not_taken():
+    # the target stands near the right edge of the view; a look-alike walks in from the right
+    # already hiding it (its track is born just after the target was last seen) and stands in
+    # front of it for 3 s: it stands where the target is hidden, so it is not the target
+    walks = {
+        0: still(2.3, -0.9),
+        1: Walk(
+            [(0, 1.5, -1.6), (1.2, 1.5, -0.59), (4.5, 1.5, -0.59), (6.5, 1.5, 1.0), (8, 1.5, 1.0)]
+        ),
+    }
+    people = AnalyticPeopleParams(appearance_confusion=1.0)
+    s = simulate(walks, 8.0, seed=14, people=people)
+    assert (~s.visible & s.after(1.0) & ~s.after(4.5)).sum() >= 3 * RATE
+    assert_kept(s)
+
+
+def test_a_fresh_track_keeps_the_detection_it_predicts_best():
+    # a confirmed track at the origin (position variance 0.01 m² after two detections of
+    # 0.02 m²) and a tentative one at x = 0.3 m (0.02 m²), both gating a detection at
+    # x = 0.3 m: d² = 0.09/0.03 = 3 to the first, 0 to the second; with the tentative penalty
+    # 0.2 the second costs 0.2 against 3/9.21 = 0.326: it wins (confirmed-first would not)
+    R = 0.02 * np.eye(2)
+    mt = _tracker(min_hits=2, appearance_weight=0.0)
+    mt.step(0.0, [(np.zeros(2), R, None), (np.array([0.3, 0.0]), R, None)])
+    a, b = mt.tracks
+    mt.step(0.0, [(np.zeros(2), R, None)])  # a's second hit: confirmed
+    assert a.confirmed and not b.confirmed
+    assert a.P[0, 0] == pytest.approx(0.01) and b.P[0, 0] == pytest.approx(0.02)
+    got = mt.step(0.0, [(np.array([0.3, 0.0]), R, None)])
+    assert got == {b.id: 0}
+
+
+def test_without_appearance_motion_bridges_occlusions_but_nobody_is_taken_after_a_loss():
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (5, 2.3, 2.4), (7, 2.3, 0.2), (12, 2.3, 0.2)]),
+        1: Walk([(0, 1.4, -2.0), (3, 1.4, 2.0)]),  # crosses in front at t ≈ 1.5
+        2: still(2.0, -0.6),
+    }
+    s = simulate(walks, 12.0, seed=15, people=AnalyticPeopleParams(pixels=1))  # no descriptor
+    m = s.metrics()
+    assert m["wrong_follow_time"] == 0.0 and m["identity_switches"] == 0, m
+    assert not s.est[s.after(3), 2].any()  # out of view from t ≈ 1.1, never taken back
+
+
+def test_select_and_reset():
+    walks = {0: still(2.0, 0.0), 1: still(2.2, -0.8)}
+    perceive = AnalyticPeople(AnalyticPeopleParams(), CAMERA, HFOV, np.random.default_rng(0), 0)
+    pt = PeopleTracker()
+    for k in range(5):
+        frame = pt.update(k / RATE, perceive([(p, *w.at(0)) for p, w in walks.items()]))
+    chosen = frame.target.track_id
+    (other,) = [tr.id for tr in frame.tracks if tr.id != chosen]
+    assert frame.target.y == pytest.approx(0.0, abs=0.1)
+    pt.select(other)
+    frame = pt.update(5 / RATE, perceive([(p, *w.at(0)) for p, w in walks.items()]))
+    assert frame.target.track_id == other and frame.target.y == pytest.approx(-0.8, abs=0.1)
+    with pytest.raises(ValueError, match="no confirmed track"):
+        pt.select(99)
+    pt.reset()
+    frame = pt.update(6 / RATE, perceive([(p, *w.at(0)) for p, w in walks.items()]))
+    assert frame.target.track_id == chosen  # chosen again as at the start
+
+
 def test_target_leaves_the_view_and_comes_back_nearest_person_is_not_taken():
     walks = {
         0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (5, 2.3, 2.4), (7, 2.3, 0.2), (12, 2.3, 0.2)]),
