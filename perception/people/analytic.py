@@ -91,6 +91,14 @@ class Clothing:
     upper: tuple[float, float, float]
     lower: tuple[float, float, float]
 
+    def __post_init__(self) -> None:
+        for name in ("upper", "lower"):
+            h, s, v = getattr(self, name)
+            if not (math.isfinite(h) and 0 <= s <= 1 and 0 <= v <= 1):
+                raise ValueError(
+                    f"clothing.{name}: expected (hue, sat, value) in [0, 1], got {(h, s, v)}"
+                )
+
 
 class AnalyticPeople:
     """People as points → person detections (see the module docstring).

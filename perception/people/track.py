@@ -54,7 +54,7 @@ from dataclasses import dataclass as std_dataclass
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field, StrictFloat, StrictInt
+from pydantic import ConfigDict, Field, StrictFloat, StrictInt, model_validator
 from pydantic.dataclasses import dataclass
 from scipy.optimize import linear_sum_assignment
 
@@ -113,6 +113,12 @@ class TrackerParams:
     motion_trust_time: StrictFloat = Field(
         0.2, ge=0, description="[s] a track seen this recently may match by motion alone"
     )
+
+    @model_validator(mode="after")
+    def _ages(self) -> TrackerParams:
+        if self.tentative_coast > self.max_coast:
+            raise ValueError("tentative_coast: must not exceed max_coast")
+        return self
 
 
 @dataclass(frozen=True, config=_PARAMS)
@@ -339,24 +345,10 @@ class Track:
         return P[0][0], P[0][1], P[1][1]
 
     def predict(self, t: float, q: float) -> None:
-        """Move the state to time t [s] (white acceleration of variance q [m²/s⁴]):
-        x ← F·x, P ← F·P·Fᵀ + Q with F = [[I, dt·I], [0, I]]."""
-        dt = t - self.t
-        if dt <= 0:
-            return
-        x, P = self._x, self._P
-        x[0] += dt * x[2]
-        x[1] += dt * x[3]
-        FP = [[P[i][k] + dt * P[i + 2][k] for k in range(4)] for i in (0, 1)] + [P[2][:], P[3][:]]
-        for row in FP:
-            row[0] += dt * row[2]
-            row[1] += dt * row[3]
-        g2, g3, g4 = dt * dt * q, 0.5 * dt**3 * q, 0.25 * dt**4 * q
-        for i, j, g in ((0, 0, g4), (1, 1, g4), (0, 2, g3), (1, 3, g3), (2, 0, g3), (3, 1, g3),
-                        (2, 2, g2), (3, 3, g2)):  # fmt: skip
-            FP[i][j] += g
-        self._P = FP
-        self.t = t
+        """Move the state to time t [s] (white acceleration of variance q [m²/s⁴])."""
+        if t > self.t:
+            self._P = _cv_predict(self._x, self._P, t - self.t, q)
+            self.t = t
 
     def correct(self, t: float, z: Sequence[float], R: Any, d: Descriptor | None) -> None:
         """Fold in a detection (z, R) at the state's time t [s] (Kalman update, H = [I 0]);
@@ -472,6 +464,22 @@ class MultiTracker:
         return out
 
 
+def _cv_predict(x: list[float], P: list[list[float]], dt: float, q: float) -> list[list[float]]:
+    """The constant-velocity prediction over dt [s]: x ← F·x (in place) and the returned
+    F·P·Fᵀ + Q, F = [[I, dt·I], [0, I]], Q white acceleration of variance q [m²/s⁴]."""
+    x[0] += dt * x[2]
+    x[1] += dt * x[3]
+    FP = [[P[i][k] + dt * P[i + 2][k] for k in range(4)] for i in (0, 1)] + [P[2][:], P[3][:]]
+    for row in FP:
+        row[0] += dt * row[2]
+        row[1] += dt * row[3]
+    g2, g3, g4 = dt * dt * q, 0.5 * dt**3 * q, 0.25 * dt**4 * q
+    for i, j, g in ((0, 0, g4), (1, 1, g4), (0, 2, g3), (1, 3, g3), (2, 0, g3), (3, 1, g3),
+                    (2, 2, g2), (3, 3, g2)):  # fmt: skip
+        FP[i][j] += g
+    return FP
+
+
 def _xy(z: Sequence[float]) -> tuple[float, float]:
     return float(z[0]), float(z[1])
 
@@ -498,13 +506,17 @@ class _Lost:
         self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
         t, x, P = tr.seen_state
         self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])
-        self.motion = Track.__new__(Track)  # its last motion, carried on
-        self.motion.t, self.motion._x, self.motion._P = t, x[:], [row[:] for row in P]
-        self.q = q
+        self.t, self.x, self.P, self.q = t, x[:], [row[:] for row in P], q  # its motion, carried on
         self.appearance = tr.appearance.copy()
         self.excluded: set[int] = set()  # seen where the target could not have been
         self.contested: set[int] = set()  # could not be told from another candidate
         self.since: dict[int, float] = {}  # when each candidate began to match
+
+    def predict(self, t: float) -> None:
+        """Carry the target's last motion on to time t [s]."""
+        if t > self.t:
+            self.P = _cv_predict(self.x, self.P, t - self.t, self.q)
+            self.t = t
 
 
 class PeopleTracker:
@@ -654,8 +666,9 @@ class PeopleTracker:
             distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
         if all(k.id in distinct for k in lost.lookalikes):
             return False
-        (mx, my), (ma, mb, mc) = lost.motion.pos, lost.motion.pos_cov
+        (mx, my, *_), P = lost.x, lost.P
         (zx, zy), (ta, tb, tc) = tr.pos, tr.pos_cov
+        ma, mb, mc = P[0][0], P[0][1], P[1][1]
         late = tr.born > lost.t0 + ip.lookalike_window
         return late or _maha(zx - mx, zy - my, ma + ta, mb + tb, mc + tc) > ip.reid_gate
 
@@ -665,7 +678,7 @@ class PeopleTracker:
         lost, ip, old = self._lost, self.identity, self._target
         assert lost is not None and old is not None
         reach = ip.reid_speed * (t - lost.t0)
-        lost.motion.predict(t, lost.q)
+        lost.predict(t)
         soon = t - lost.t0 <= ip.occlusion_window
         plausible: list[tuple[float, int, Track]] = []
         pending = False
@@ -675,7 +688,7 @@ class PeopleTracker:
             if self._maybe_lookalike(t, tr):
                 pending = True  # it may be the target, or a look-alike seen before
                 continue
-            if soon and _hides(tr.pos, lost.motion.pos, camera, ip.body_radius):
+            if soon and _hides(tr.pos, (lost.x[0], lost.x[1]), camera, ip.body_radius):
                 lost.excluded.add(tr.id)  # stands in front of where the target went on
                 continue
             (a, b, c), (ta, tb, tc) = lost.P0, tr.pos_cov

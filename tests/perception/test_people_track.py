@@ -540,6 +540,10 @@ def test_parameters_are_strict():
         IdentityParams(reid_bogus=1.0)
     with pytest.raises(ValueError):
         AnalyticPeopleParams(appearance_confusion=1.5)
+    with pytest.raises(ValueError, match="tentative_coast"):
+        TrackerParams(tentative_coast=2.0)
+    with pytest.raises(ValueError, match="clothing.lower"):
+        Clothing(upper=(0.0, 0.5, 0.5), lower=(0.0, 1.5, 0.5))
 
 
 # --------------------------------------------------------------------------- metrics
