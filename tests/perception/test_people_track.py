@@ -542,7 +542,7 @@ def test_parameters_are_strict():
         AnalyticPeopleParams(appearance_confusion=1.5)
     with pytest.raises(ValueError, match="tentative_coast"):
         TrackerParams(tentative_coast=2.0)
-    with pytest.raises(ValueError, match="clothing.lower"):
+    with pytest.raises(ValueError, match=r"clothing\.lower"):
         Clothing(upper=(0.0, 0.5, 0.5), lower=(0.0, 1.5, 0.5))
 
 
