@@ -162,8 +162,16 @@ looking along x (its X axis to the robot's right, Y down)."""
 
 def pipeline_for(rectifier: Rectifier, calib: StereoCalibration, cfg: PipelineConfig):
     """A pipeline on a calibration's rectified geometry, through its recorded mount pose
-    (``T_robot_cam``, footprint frame) or :data:`CAMERA_AT_ORIGIN`."""
+    (``T_robot_cam``, footprint frame) or :data:`CAMERA_AT_ORIGIN`.
+
+    The pipeline triangulates in the *rectified* left frame, which ``stereoRectify`` turned by
+    R1 from the left camera's own (``X_rect = R1·X_cam``): the mount pose is composed with
+    R1ᵀ, so that a real calibration (R1 ≠ I) puts the estimates where the camera sees them."""
     T = calib.T_robot_cam if calib.T_robot_cam is not None else CAMERA_AT_ORIGIN
+    if not np.array_equal(calib.R1, np.eye(3)):
+        unrotate = np.eye(4)
+        unrotate[:3, :3] = np.asarray(calib.R1).T
+        T = T @ unrotate
     K = np.array([[rectifier.focal_px, 0, rectifier.cx], [0, rectifier.focal_px, rectifier.cy],
                   [0, 0, 1.0]])  # fmt: skip
     return StereoPipeline(K, rectifier.baseline, T, cfg, doffs=rectifier.doffs)

@@ -135,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
 
+    _add_calibrate_parser(sub)
+
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
@@ -340,6 +342,83 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return main_bench(args)
 
 
+# --------------------------------------------------------------------- calibrate
+def _add_calibrate_parser(sub) -> None:
+    from typing import get_args
+
+    from stereotrack.perception.calib.chessboard import DetectorName, DistortionModel
+
+    p = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")
+    p.add_argument("left", help="folder or glob of the left camera's chessboard images")
+    p.add_argument("right", help="folder or glob of the right camera's images")
+    p.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    p.add_argument(
+        "--square", required=True, type=_positive, metavar="METRES", help="square side [m]"
+    )
+    p.add_argument("--detector", choices=get_args(DetectorName), default="auto")
+    p.add_argument("--distortion", choices=get_args(DistortionModel), default="plumb_bob")
+    p.add_argument("--k-coefficients", type=int, default=2, help="radial terms estimated")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("calib.yaml"),
+        help="OpenCV YAML; ROS camera_info left.yaml, right.yaml go beside it",
+    )
+    p.add_argument(
+        "--plot", action="store_true", help="also write calib_errors.png, calib_rectified.png"
+    )
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from stereotrack.perception.calib.chessboard import (
+        ChessboardParams,
+        calibrate_stereo,
+        pair_images,
+        parse_board,
+        write_calibration,
+    )
+
+    try:
+        cols, rows = parse_board(args.board)
+        params = ChessboardParams(
+            cols=cols,
+            rows=rows,
+            square=float(args.square),
+            detector=args.detector,
+            distortion=args.distortion,
+            k_coefficients=args.k_coefficients,
+        )
+    except ValueError as exc:
+        raise UsageError(f"calibrate: {_one_line(exc)}") from None
+    pairs, unmatched = pair_images(args.left, args.right)
+    progress = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        def progress(items):
+            return tqdm(items, unit="pair", desc="corners", leave=False)
+
+    result = calibrate_stereo(pairs, params, unmatched=unmatched, progress=progress)
+    written = write_calibration(result, args.out)
+    if args.plot:
+        from stereotrack.sim.output.calib_plots import plot_calibration
+
+        written += plot_calibration(result, args.out.parent)
+    print(result.report())
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _one_line(exc: Exception) -> str:
+    text = str(exc)
+    if hasattr(exc, "errors"):  # pydantic: the first error, as "field: message"
+        err = exc.errors()[0]
+        loc = ".".join(str(part) for part in err.get("loc", ()))
+        msg = str(err.get("msg", text)).removeprefix("Value error, ")
+        text = f"{loc}: {msg}" if loc else msg
+    return " ".join(text.split())
+
+
 COMMANDS = {
     "bench": cmd_bench,
     "run": cmd_run,
@@ -349,6 +428,7 @@ COMMANDS = {
     "disparity": cmd_disparity,
     "process": cmd_process,
     "sweep": cmd_sweep,
+    "calibrate": cmd_calibrate,
 }
 
 

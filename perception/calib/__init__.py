@@ -410,11 +410,14 @@ class StereoCalibration:
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
     # ----------------------------------------------------------------- files
-    def write_opencv_yaml(self, path: str | os.PathLike) -> None:
+    def write_opencv_yaml(
+        self, path: str | os.PathLike, extra: dict[str, int | float] | None = None
+    ) -> None:
         """Write an OpenCV FileStorage YAML file (as the ``cv2.stereoCalibrate`` samples do).
 
         Nodes: ``M1 D1 M2 D2 R T R1 R2 P1 P2 Q image_width image_height``, plus ``ndisp`` and
-        ``T_robot_cam`` (4x4, metres) when set. T is written in METRES (Middlebury's
+        ``T_robot_cam`` (4x4, metres) when set, then the scalars of ``extra`` (e.g. a
+        calibration's ``rms``; readers ignore them). T is written in METRES (Middlebury's
         ``baseline`` is in millimetres; this file is not).
         """
         path = Path(path)
@@ -438,6 +441,8 @@ class StereoCalibration:
             if self.T_robot_cam is not None:
                 fs.writeComment("T_robot_cam: X_robot = T_robot_cam (X_left_camera, 1), metres")
                 fs.write("T_robot_cam", np.asarray(self.T_robot_cam))
+            for key, value in (extra or {}).items():
+                fs.write(key, value)
         finally:
             fs.release()
 
