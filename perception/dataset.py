@@ -6,7 +6,8 @@ DATASET/
   left/000000.png …   left images (any OpenCV-readable format; sorted by name)
   right/000000.png …  right images, same names
   timestamps.csv      optional: frame,t
-  ground_truth.csv    optional: frame,t,target_x,target_y (robot frame, metres)
+  ground_truth.csv    optional: frame,t,true_x,true_y (the target in the robot frame, metres;
+                      datasets written before the rename say target_x,target_y)
   mask/000000.png …   optional: the target's ground-truth mask (non-zero = target), which
                       the ``oracle`` detector needs; simulated datasets have it
 ```
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,6 +82,18 @@ def _read_table(path: Path, columns: tuple[str, ...]) -> dict[int, tuple[float, 
     return out
 
 
+def _truth_columns(root: Path) -> tuple[str, ...]:
+    """ground_truth.csv's columns: ``true_x, true_y`` (the robot-frame names trajectory.csv
+    uses); datasets written before the rename call them ``target_x, target_y``."""
+    path = root / "ground_truth.csv"
+    if path.is_file():
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+        if "true_x" not in header and "target_x" in header:
+            return ("frame", "t", "target_x", "target_y")
+    return ("frame", "t", "true_x", "true_y")
+
+
 def read_pair(left_path: Path, right_path: Path, label: str) -> tuple[np.ndarray, np.ndarray]:
     """Two images as RGB uint8 of one size; DatasetError naming the file (or ``label``)."""
     images = []
@@ -117,9 +130,7 @@ class Dataset:
         self.calib: StereoCalibration = load_calibration(calib_path)
         self.timestamps = {k: v[0] for k, v in _read_table(
             self.root / "timestamps.csv", ("frame", "t")).items()}  # fmt: skip
-        self.ground_truth = _read_table(
-            self.root / "ground_truth.csv", ("frame", "t", "target_x", "target_y")
-        )
+        self.ground_truth = _read_table(self.root / "ground_truth.csv", _truth_columns(self.root))
 
     def __len__(self) -> int:
         return len(self.pairs)
@@ -177,6 +188,79 @@ def pipeline_for(rectifier: Rectifier, calib: StereoCalibration, cfg: PipelineCo
     return StereoPipeline(K, rectifier.baseline, T, cfg, doffs=rectifier.doffs)
 
 
+@dataclass(frozen=True)
+class FrameJob:
+    """One frame to process: its number and time cell, how to load its pair (raising
+    DatasetError for a bad frame), its ground-truth mask loader (oracle detector) and truth
+    (x, y) in the robot frame [m] (None: unknown), and extra cells for ``extra_columns``."""
+
+    frame: int
+    t: str
+    load: Callable[[], tuple[np.ndarray, np.ndarray]]
+    mask: Callable[[], np.ndarray | None] | None = None
+    truth: tuple[float, float] | None = None
+    extra: tuple[str, ...] = ()
+
+
+def process_frames(
+    jobs: Iterable[FrameJob],
+    calib: StereoCalibration,
+    cfg: PipelineConfig,
+    out_csv: Path,
+    *,
+    has_gt: bool,
+    extra_columns: tuple[str, ...] = (),
+    strict: bool = False,
+) -> dict[str, int]:
+    """Estimate the target in every frame pair (rectified with ``calib``); stream one row per
+    job to ``out_csv``: :data:`OUTPUT_COLUMNS`, then ``err_x, err_y`` when ``has_gt``, then
+    ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``."""
+    rectifier = Rectifier(calib)
+    pipeline = pipeline_for(rectifier, calib, cfg)
+    columns = OUTPUT_COLUMNS + (("err_x", "err_y") if has_gt else ()) + extra_columns
+    counts = {"frames": 0, "valid": 0, "bad": 0}
+    with open(out_csv, "w", newline="\n", encoding="utf-8") as f:
+        f.write(",".join(columns) + "\n")
+        for job in jobs:
+            counts["frames"] += 1
+            try:
+                left, right = job.load()
+                truth_mask = None
+                if cfg.detector == "oracle":
+                    truth_mask = job.mask() if job.mask is not None else None
+                    if truth_mask is None:
+                        raise DatasetError(f"frame {job.frame}: no ground-truth mask")
+            except DatasetError as exc:
+                if strict:
+                    raise
+                counts["bad"] += 1
+                pipeline.reset()
+                reason = str(exc).replace(",", ";")
+                cells = [str(job.frame), job.t, *["nan"] * 4, "0", reason, "0",
+                         *["nan"] * 4, ""]  # fmt: skip
+                cells += ["nan", "nan"] if has_gt else []
+                f.write(",".join([*cells, *job.extra]) + "\n")
+                f.flush()
+                continue
+            left, right = rectifier.rectify(left, right)
+            est = pipeline.process(left, right, truth_mask)
+            counts["valid"] += int(est.valid)
+            cells = [
+                str(job.frame), job.t, _g(est.x), _g(est.y), _g(est.range), _g(est.bearing),
+                str(int(est.valid)), est.reason, str(est.n_pixels), _g(est.sigma_range),
+                _g(est.surface_x), _g(est.surface_y), _g(est.disparity), est.detector,
+            ]  # fmt: skip
+            if has_gt:
+                gt = job.truth
+                if gt is None:
+                    cells += ["nan", "nan"]
+                else:
+                    cells += [_g(est.x - gt[0]), _g(est.y - gt[1])]
+            f.write(",".join([*cells, *job.extra]) + "\n")
+            f.flush()
+    return counts
+
+
 def process_dataset(
     dataset: Dataset,
     cfg: PipelineConfig,
@@ -195,51 +279,23 @@ def process_dataset(
             "written by run --dump-images have them)"
         )
     _check_calibration_size(dataset)
-    rectifier = Rectifier(dataset.calib)
-    pipeline = pipeline_for(rectifier, dataset.calib, cfg)
-    has_gt = bool(dataset.ground_truth)
-    columns = OUTPUT_COLUMNS + (("err_x", "err_y") if has_gt else ())
-    counts = {"frames": 0, "valid": 0, "bad": 0}
     pairs = dataset.pairs if progress is None else progress(dataset.pairs)
-    with open(out_csv, "w", newline="\n", encoding="utf-8") as f:
-        f.write(",".join(columns) + "\n")
+
+    def jobs() -> Iterator[FrameJob]:
         for pair in pairs:
             frame = dataset.frame_index(pair)
-            t = dataset.timestamps.get(frame, math.nan)
-            counts["frames"] += 1
-            try:
-                left, right = dataset.load(pair)
-                truth_mask = dataset.mask(pair) if cfg.detector == "oracle" else None
-                if cfg.detector == "oracle" and truth_mask is None:
-                    raise DatasetError(f"frame {pair.name}: no ground-truth mask")
-            except DatasetError as exc:
-                if strict:
-                    raise
-                counts["bad"] += 1
-                pipeline.reset()
-                reason = str(exc).replace(",", ";")
-                cells = [str(frame), _g(t), *["nan"] * 4, "0", reason, "0",
-                         *["nan"] * 4, ""]  # fmt: skip
-                f.write(",".join(cells + (["nan", "nan"] if has_gt else [])) + "\n")
-                f.flush()
-                continue
-            left, right = rectifier.rectify(left, right)
-            est = pipeline.process(left, right, truth_mask)
-            counts["valid"] += int(est.valid)
-            cells = [
-                str(frame), _g(t), _g(est.x), _g(est.y), _g(est.range), _g(est.bearing),
-                str(int(est.valid)), est.reason, str(est.n_pixels), _g(est.sigma_range),
-                _g(est.surface_x), _g(est.surface_y), _g(est.disparity), est.detector,
-            ]  # fmt: skip
-            if has_gt:
-                gt = dataset.ground_truth.get(frame)
-                if gt is None:
-                    cells += ["nan", "nan"]
-                else:
-                    cells += [_g(est.x - gt[1]), _g(est.y - gt[2])]
-            f.write(",".join(cells) + "\n")
-            f.flush()
-    return counts
+            gt = dataset.ground_truth.get(frame)
+            yield FrameJob(
+                frame=frame,
+                t=_g(dataset.timestamps.get(frame, math.nan)),
+                load=lambda pair=pair: dataset.load(pair),
+                mask=lambda pair=pair: dataset.mask(pair),
+                truth=None if gt is None else (gt[1], gt[2]),
+            )
+
+    return process_frames(
+        jobs(), dataset.calib, cfg, out_csv, has_gt=bool(dataset.ground_truth), strict=strict
+    )
 
 
 def _check_calibration_size(dataset: Dataset) -> None:

@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detector", choices=("color", "depth", "oracle"), default="color")
     p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
+    _add_bag_arguments(p)
 
     p = sub.add_parser("sweep", help="a parameter sweep: many runs, results.csv, report.md")
     p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
@@ -294,12 +295,16 @@ def cmd_disparity(args: argparse.Namespace) -> int:
 
 
 def cmd_process(args: argparse.Namespace) -> int:
+    from stereotrack.perception.bag import is_bag
     from stereotrack.perception.dataset import Dataset, process_dataset
     from stereotrack.perception.stereo.pipeline import PipelineConfig
 
+    if is_bag(args.dataset):
+        return cmd_process_bag(args)
+
     dataset = Dataset(args.dataset, args.calib)
     out = args.out or args.dataset / "estimates.csv"
-    matcher = _matcher_config(args.matcher, dataset.calib, None)
+    matcher = _matcher_config(args.matcher, dataset.calib, args.num_disparities)
     cfg = PipelineConfig(matcher=matcher, detector=args.detector)
     progress = None
     if sys.stderr.isatty():
@@ -311,6 +316,50 @@ def cmd_process(args: argparse.Namespace) -> int:
     counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=progress)
     print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
           f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
+    return 0
+
+
+# --------------------------------------------------------------------- process BAG
+def _add_bag_arguments(p) -> None:
+    p.add_argument("--left-topic", help="bag: left image topic (default: the left/right pair)")
+    p.add_argument("--right-topic", help="bag: right image topic")
+    p.add_argument(
+        "--slop", type=float, help="bag: largest stamp difference of a pair [s] (default: half "
+        "the median frame period)"
+    )  # fmt: skip
+    p.add_argument(
+        "--images", choices=("auto", "raw", "rectified"), default="auto",
+        help="bag: are the images rectified (auto: the topic name says 'rect')",
+    )  # fmt: skip
+    p.add_argument("--num-disparities", type=int, help="default: the calibration's ndisp or 64")
+
+
+def cmd_process_bag(args: argparse.Namespace) -> int:
+    """``process BAG``: a ROS 1 / ROS 2 bag or an MCAP file (perception.bag)."""
+    from stereotrack.perception.bag import StereoBag, process_bag
+    from stereotrack.perception.calib import load_calibration
+    from stereotrack.perception.stereo.pipeline import PipelineConfig
+
+    calib = load_calibration(args.calib) if args.calib is not None else None
+    rectified = {"auto": None, "raw": False, "rectified": True}[args.images]
+    bag = StereoBag.open(args.dataset, args.left_topic, args.right_topic, calib, args.slop,
+                         rectified)  # fmt: skip
+    out = args.out or (args.dataset.parent if args.dataset.is_file() else args.dataset) / (
+        "estimates.csv"
+    )
+    matcher = _matcher_config(args.matcher, bag.calib, args.num_disparities)
+    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
+    progress = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        def progress(items):
+            return tqdm(items, total=len(bag.pairs), unit="pair", desc="process", leave=False)
+
+    print(bag.describe())
+    counts = process_bag(bag, cfg, out, strict=args.strict, progress=progress)
+    print(f"{counts['frames']} frames: {counts['valid']} valid estimates, {counts['bad']} bad "
+          f"frames skipped, {counts['unmatched']} unmatched images; wrote {out}")  # fmt: skip
     return 0
 
 

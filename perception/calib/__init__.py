@@ -522,13 +522,49 @@ class StereoCalibration:
         Raises CalibrationError ``"<file>: <field>: <problem>"``.
         """
         left, right = Path(left_yaml), Path(right_yaml)
-        l_cam, r_cam = _read_ros_camera(left), _read_ros_camera(right)
+        return cls._from_ros_cameras(_read_ros_camera(left), _read_ros_camera(right), left, right)
+
+    @classmethod
+    def from_camera_info(
+        cls,
+        left: dict,
+        right: dict,
+        labels: tuple[str, str] = ("left camera_info", "right camera_info"),
+    ) -> StereoCalibration:
+        """A stereo pair from two ``sensor_msgs/CameraInfo`` messages' fields.
+
+        ``left`` and ``right`` map ``width``, ``height`` [px], ``K`` (9), ``D``, ``R`` (9),
+        ``P`` (12) and ``distortion_model`` (the message's fields, ROS 1's upper-case or ROS 2's
+        lower-case names already mapped to these); units and checks as
+        :meth:`read_ros_pair`. ``labels`` name the sources in errors (e.g. the bag topics).
+        """
+        cams = []
+        for label, fields_ in zip(labels, (left, right), strict=True):
+            try:
+                cams.append(_ros_camera(
+                    int(fields_["width"]), int(fields_["height"]),
+                    {k: np.asarray(fields_[k], dtype=np.float64).ravel() for k in "KDRP"},
+                    str(fields_.get("distortion_model") or ""),
+                    {"width": "width", "height": "height", "K": "K", "D": "D", "R": "R",
+                     "P": "P"},
+                ))  # fmt: skip
+            except CalibrationError as exc:
+                raise CalibrationError(f"{label}: {exc}") from None
+            except (KeyError, TypeError, ValueError) as exc:
+                raise CalibrationError(f"{label}: not a CameraInfo ({_one_line(exc)})") from None
+        return cls._from_ros_cameras(cams[0], cams[1], labels[0], labels[1])
+
+    @classmethod
+    def _from_ros_cameras(cls, l_cam: dict, r_cam: dict, left, right) -> StereoCalibration:
+        """The pair from two validated ROS cameras (:func:`_ros_camera`); ``left``, ``right``
+        name the sources in errors."""
+        left_name = getattr(left, "name", left)
         if l_cam["size"] != r_cam["size"]:
             lw, lh = l_cam["size"]
             rw, rh = r_cam["size"]
             raise CalibrationError(
                 f"{right}: {r_cam['names']['width']}: image size {rw}x{rh} differs from "
-                f"{left.name}'s {lw}x{lh}"
+                f"{left_name}'s {lw}x{lh}"
             )
         P1, P2 = l_cam["P"], r_cam["P"]
         if np.any(P1[:2, 3] != 0):
@@ -865,53 +901,68 @@ def _read_ros_camera(path: Path) -> dict:
         path, _ros_yaml_text(path, _read_text(path)), "a ROS camera_info YAML file"
     )
     try:
-        cam: dict = {"names": {}}
+        names: dict[str, str] = {}
+        size = []
         for what in ("width", "height"):
             name, node = _ros_node(fs, path, what)
             if not node.isInt() or node.real() <= 0:
                 raise CalibrationError(f"{path}: {name}: expected a positive integer")
-            cam[what] = int(node.real())
-            cam["names"][what] = name
-        cam["size"] = (cam.pop("width"), cam.pop("height"))
+            size.append(int(node.real()))
+            names[what] = name
         model_node = fs.getNode("distortion_model")
         model = model_node.string() if _present(model_node) and model_node.isString() else ""
-        for what, shape in (("K", (3, 3)), ("D", None), ("R", (3, 3)), ("P", (3, 4))):
+        arrays = {}
+        for what in ("K", "D", "R", "P"):
             name, node = _ros_node(fs, path, what)
-            cam["names"][what] = name
-            a = _ros_numbers(path, name, node)
-            try:
-                if what == "D":
-                    if a.size == 0:  # ROS: an empty D means no distortion
-                        a = np.zeros(5)
-                    lengths = _ROS_MODELS.get(model or "plumb_bob")
-                    if lengths is None:
-                        raise CalibrationError(
-                            f"distortion_model: {model!r} is not supported (OpenCV's pinhole "
-                            f"model: {', '.join(_ROS_MODELS)})"
-                        )
-                    cam[what] = _vector(name, a, lengths)
-                    continue
-                if a.size != shape[0] * shape[1]:
-                    want = "x".join(map(str, shape))
-                    raise CalibrationError(
-                        f"{name}: expected a {want} matrix ({shape[0] * shape[1]} values), got "
-                        f"{a.size} values"
-                    )
-                a = a.reshape(shape)
-                if what == "K":
-                    a = _camera_matrix(name, a)
-                elif what == "R":
-                    a = _matrix(name, a, shape)
-                    if not (np.allclose(a.T @ a, np.eye(3), atol=1e-6) and np.linalg.det(a) > 0):
-                        raise CalibrationError(f"{name}: not a rotation matrix")
-                else:
-                    a = _matrix(name, a, shape)
-                    _camera_matrix(name, a[:, :3])
-                cam[what] = a
-            except CalibrationError as exc:
-                raise CalibrationError(f"{path}: {exc}") from None
+            names[what] = name
+            arrays[what] = _ros_numbers(path, name, node)
     finally:
         fs.release()
+    try:
+        return _ros_camera(size[0], size[1], arrays, model, names)
+    except CalibrationError as exc:
+        raise CalibrationError(f"{path}: {exc}") from None
+
+
+def _ros_camera(width: int, height: int, arrays: dict, model: str, names: dict) -> dict:
+    """A validated ROS camera: K (3x3), D, R (3x3 rotation), P (3x4), size (width, height);
+    ``names`` are the source's field names, for the errors."""
+    cam: dict = {"names": dict(names)}
+    for what, v in (("width", width), ("height", height)):
+        if not v > 0:
+            raise CalibrationError(f"{names[what]}: expected a positive integer")
+    cam["size"] = (int(width), int(height))
+    for what, shape in (("K", (3, 3)), ("D", None), ("R", (3, 3)), ("P", (3, 4))):
+        name = names[what]
+        a = np.asarray(arrays[what], dtype=np.float64)
+        if what == "D":
+            if a.size == 0:  # ROS: an empty D means no distortion
+                a = np.zeros(5)
+            lengths = _ROS_MODELS.get(model or "plumb_bob")
+            if lengths is None:
+                raise CalibrationError(
+                    f"distortion_model: {model!r} is not supported (OpenCV's pinhole "
+                    f"model: {', '.join(_ROS_MODELS)})"
+                )
+            cam[what] = _vector(name, a, lengths)
+            continue
+        if a.size != shape[0] * shape[1]:
+            want = "x".join(map(str, shape))
+            raise CalibrationError(
+                f"{name}: expected a {want} matrix ({shape[0] * shape[1]} values), got "
+                f"{a.size} values"
+            )
+        a = a.reshape(shape)
+        if what == "K":
+            a = _camera_matrix(name, a)
+        elif what == "R":
+            a = _matrix(name, a, shape)
+            if not (np.allclose(a.T @ a, np.eye(3), atol=1e-6) and np.linalg.det(a) > 0):
+                raise CalibrationError(f"{name}: not a rotation matrix")
+        else:
+            a = _matrix(name, a, shape)
+            _camera_matrix(name, a[:, :3])
+        cam[what] = a
     return cam
 
 
