@@ -114,7 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calib", type=Path, help="calibration (any CONTRACT format); rectifies")
     p.add_argument("--matcher", choices=("bm", "sgbm"), default="sgbm")
     p.add_argument("--num-disparities", type=int, help="default: the calibration's ndisp or 64")
-    p.add_argument("--out", type=Path, required=True, help=".pfm (inf = invalid), .npy, .png")
+    p.add_argument(
+        "--out", type=Path, required=True,
+        help=".pfm, .npy (invalid = +inf) or .png (KITTI 16-bit: d x 256, 0 = invalid)",
+    )  # fmt: skip
+    p.add_argument("--preview", type=Path, metavar="PNG", help="also a colour map with a bar")
 
     p = sub.add_parser("process", help="target estimates for every frame of a recorded dataset")
     p.add_argument("dataset", type=Path)
@@ -288,6 +292,10 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     cfg = _matcher_config(args.matcher, calib, args.num_disparities)
     disparity = DisparityMatcher(cfg).compute(to_gray(left), to_gray(right))
     write_disparity(args.out, disparity)
+    if args.preview is not None:
+        from stereotrack.perception.dispio import write_preview
+
+        write_preview(args.preview, disparity, float(cfg.num_disparities))
     valid = np.isfinite(disparity)
     print(f"{args.out}: {disparity.shape[1]}x{disparity.shape[0]}, {cfg.num_disparities} "
           f"disparities ({args.matcher}), {valid.mean():.1%} valid")  # fmt: skip

@@ -244,7 +244,7 @@ def test_dump_images_and_video(tmp_path):
                    "--out", out, "--no-plots") == 0  # fmt: skip
     frames = out / "frames"
     n = 30  # 1 s at the 30 Hz camera rate
-    for sub in ("left", "right", "disparity", "overlay"):
+    for sub in ("left", "right", "disparity", "disparity_preview", "overlay"):
         names = sorted(x.name for x in (frames / sub).iterdir())
         assert names == [f"{i:06d}.png" for i in range(n)], sub
     left = cv2.imread(str(frames / "left" / "000000.png"))
@@ -253,7 +253,7 @@ def test_dump_images_and_video(tmp_path):
     assert calib.image_size == (160, 120) and calib.baseline == pytest.approx(0.12)
     assert calib.ndisp == 64  # what the live matcher searched (stereo.matcher.num_disparities)
     header, gt = read_csv(frames / "ground_truth.csv")
-    assert header == ["frame", "t", "target_x", "target_y"] and len(gt) == n
+    assert header == ["frame", "t", "true_x", "true_y"] and len(gt) == n
     theader, traj = read_csv(out / "trajectory.csv")
     tcol = {name: traj[:, i] for i, name in enumerate(theader)}
     # ground truth is the robot-frame target at each camera frame (every 4th control step)

@@ -92,24 +92,59 @@ def test_npy_round_trip(tmp_path):
     d = _disparity()
     d[1, 1] = np.inf
     write_disparity(tmp_path / "d.npy", d.astype(np.float64))
-    back = np.load(tmp_path / "d.npy")
-    assert back.dtype == np.float32 and back.shape == d.shape
-    assert np.isnan(back[1, 1])  # every invalid pixel is NaN
+    raw = np.load(tmp_path / "d.npy")
+    assert raw.dtype == np.float32 and raw.shape == d.shape
+    assert np.isposinf(raw[~np.isfinite(d)]).all()  # one invalid marker: +inf, as in .pfm
+    back = dispio.read_disparity(tmp_path / "d.npy")
     want = d.copy()
     want[1, 1] = np.nan
     assert np.array_equal(back, want, equal_nan=True)
 
 
-def test_png_colour_map(tmp_path):
+def test_png_is_kitti_16_bit(tmp_path):
     d = _disparity()
-    d[6, 0] = 0.0  # <= 0 is invalid in the colour map
-    write_disparity(tmp_path / "d.png", d, max_disparity=64.0)
-    bgr = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
-    assert bgr is not None and bgr.dtype == np.uint8 and bgr.shape == (7, 11, 3)
-    assert np.array_equal(bgr[:, :, ::-1], colorize_disparity(d, 64.0))  # RGB on disk as RGB
-    invalid = ~np.isfinite(d) | (d <= 0)
-    assert not bgr[invalid].any()
-    assert bgr[~invalid].any(axis=1).all()
+    d[6, 0] = 0.0  # <= 0 is invalid
+    d[5, 0] = 300.0  # beyond the format's 255.996 px: invalid, not clipped
+    d[4, 0] = 1e-4  # a tiny valid disparity stays valid (1/256 px)
+    write_disparity(tmp_path / "d.png", d)
+    raw = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16 and raw.shape == (7, 11)
+    invalid = ~np.isfinite(d) | (d <= 0) | (d > 255.996)
+    assert (raw[invalid] == 0).all() and (raw[~invalid] > 0).all()
+    ok = ~invalid
+    assert np.array_equal(raw[ok], np.clip(np.rint(d[ok] * 256), 1, None).astype(np.uint16))
+    back = dispio.read_disparity(tmp_path / "d.png")
+    assert np.isnan(back[invalid]).all()
+    ok[4, 0] = False  # (stored as 1/256 px)
+    assert np.abs(back[ok] - d[ok]).max() <= 0.5 / 256 + 1e-6  # KITTI's quantisation
+
+
+def test_preview_has_a_colour_bar(tmp_path):
+    d = np.tile(np.linspace(1, 40, 64, dtype=np.float32), (48, 1))
+    d[:5, :5] = np.nan
+    dispio.write_preview(tmp_path / "p.png", d, max_disparity=64.0)
+    img = cv2.imread(str(tmp_path / "p.png"))[:, :, ::-1]
+    assert img.shape[0] == 48 and img.shape[1] > 64
+    assert np.array_equal(img[:, :64], colorize_disparity(d, 64.0))
+    column = img[:, 64 + 6]  # through the colour bar
+    rows = np.flatnonzero((column != 255).any(axis=1))
+    n = len(rows)
+    assert n >= 20 and np.array_equal(rows, np.arange(rows[0], rows[0] + n))
+    ramp = np.linspace(64.0, 64.0 / n, n)[:, None]  # top = max_disparity, down to ~0
+    assert np.array_equal(column[rows], colorize_disparity(ramp, 64.0)[:, 0])
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        for name in ("d.pfm", "d.npy", "d.png"):
+            write_disparity(tmp_path / name, _disparity())
+            assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+        os.umask(0o077)
+        write_disparity(tmp_path / "private.pfm", _disparity())
+        assert (tmp_path / "private.pfm").stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
 
 
 def test_unsupported_suffix_and_bad_input(tmp_path):

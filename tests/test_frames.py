@@ -1,4 +1,4 @@
-"""Dataset dumping (CONTRACT's recorded dataset layout), overlays and the mp4 writer."""
+"""Dataset dumping (CONTRACT's recorded dataset layout) and overlays."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from stereotrack.perception.calib import StereoCalibration
+from stereotrack.perception.dispio import read_disparity
 from stereotrack.sim.output.frames import (
     FrameDumper,
-    VideoWriter,
     colorize_disparity,
     draw_overlay,
     mask_box,
@@ -63,15 +63,21 @@ def test_dumper_writes_the_dataset_layout(tmp_path):
             )
             # flushed as it goes: the CSVs are complete after every add
             assert len((out / "ground_truth.csv").read_text().splitlines()) == k + 2
-    for sub in ("left", "right", "disparity", "overlay"):
+    for sub in ("left", "right", "disparity", "disparity_preview", "overlay"):
         assert (out / sub).is_dir()
     for k, fr in enumerate(frames):
         name = f"{k:06d}.png"
         assert np.array_equal(_read_rgb(out / "left" / name), fr.left)
         assert np.array_equal(_read_rgb(out / "right" / name), fr.right)
-        disp = _read_rgb(out / "disparity" / name)
-        assert disp.shape == fr.left.shape
-        assert not disp[0, 0].any() and disp[25, 20].any()  # invalid black, valid coloured
+        disp = read_disparity(out / "disparity" / name)  # KITTI 16-bit: measurable
+        truth = true_disparity(fr, RIG)
+        assert disp.shape == fr.left.shape[:2]
+        assert np.array_equal(np.isnan(disp), np.isnan(truth))
+        ok = ~np.isnan(truth)
+        assert np.abs(disp[ok] - truth[ok]).max() <= 0.5 / 256 + 1e-6
+        preview = _read_rgb(out / "disparity_preview" / name)
+        assert preview.shape[0] == fr.left.shape[0] and preview.shape[1] > fr.left.shape[1]
+        assert not preview[0, 0].any() and preview[25, 20].any()  # invalid black, valid coloured
     assert (out / "overlay" / "000000.png").is_file()
     assert not (out / "overlay" / "000001.png").exists()
     assert np.array_equal(_read_rgb(out / "left" / "000000.png")[0, 0], [255, 0, 0])
@@ -83,8 +89,8 @@ def test_dumper_writes_the_dataset_layout(tmp_path):
     assert [float(r["t"]) for r in rows] == [0.0, 0.1, 0.2]
     with open(out / "ground_truth.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["frame", "t", "target_x", "target_y"]
-    assert [(float(r["target_x"]), float(r["target_y"])) for r in rows] == [
+    assert list(rows[0]) == ["frame", "t", "true_x", "true_y"]  # trajectory.csv's names
+    assert [(float(r["true_x"]), float(r["true_y"])) for r in rows] == [
         (2.5, 0.0),
         (3.5, -0.25),
         (4.5, -0.5),
@@ -130,34 +136,3 @@ def test_overlay_draws_box_cross_and_text():
     assert np.array_equal(img[10, 50], [255, 0, 0])  # red cross centre
     assert (img[:8, :20] != 128).any()  # text top-left
     assert np.array_equal(draw_overlay(fr, RIG), fr.left)
-
-
-def test_video_writer_round_trip(tmp_path):
-    path = tmp_path / "video.mp4"
-    size = (64, 48)
-    with VideoWriter(path, 10.0, size) as video:
-        for k in range(7):
-            img = np.zeros((48, 64, 3), np.uint8)
-            img[:, : 8 * (k + 1)] = (200, 30, 30)
-            video.write(img)
-        with pytest.raises(ValueError, match="48×64×3"):
-            video.write(np.zeros((10, 10, 3), np.uint8))
-    assert path.stat().st_size > 0
-    cap = cv2.VideoCapture(str(path))
-    assert cap.isOpened()
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 7
-    assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == size
-    n = 0
-    while True:
-        ok, bgr = cap.read()
-        if not ok:
-            break
-        assert bgr.shape == (48, 64, 3)
-        n += 1
-    cap.release()
-    assert n == 7
-
-
-def test_video_writer_reports_unopenable_path(tmp_path):
-    with pytest.raises(OSError, match="cannot open"):
-        VideoWriter(tmp_path / "missing-dir" / "v.mp4", 10.0, (64, 48))

@@ -116,16 +116,13 @@ def motorcycle(tmp_path_factory):
 
 @pytest.mark.parametrize("suffix", [".pfm", ".npy", ".png"])
 def test_disparity_command_honours_ndisp(motorcycle, tmp_path, suffix):
-    from stereotrack.perception.dispio import read_pfm
+    from stereotrack.perception.dispio import read_disparity
 
     root, gt = motorcycle
     out = tmp_path / f"d{suffix}"
     assert run_cli("disparity", root / "im0.png", root / "im1.png", "--calib",
                    root / "calib.txt", "--matcher", "sgbm", "--out", out) == 0  # fmt: skip
-    if suffix == ".png":
-        assert cv2.imread(str(out)).shape[:2] == gt.shape
-        return
-    d = read_pfm(out) if suffix == ".pfm" else np.load(out)
+    d = read_disparity(out)
     assert d.dtype == np.float32 and d.shape == gt.shape
     valid = np.isfinite(d)
     assert valid.mean() > 0.7 and np.nanmax(d) <= 80  # ndisp 72 → 80 disparities (×16)

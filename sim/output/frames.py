@@ -1,4 +1,4 @@
-"""Recorded datasets (CONTRACT "Recorded dataset layout"), overlays and videos, written live.
+"""Recorded datasets (CONTRACT "Recorded dataset layout") and overlays, written live.
 
 A :class:`FrameDumper` writes::
 
@@ -6,10 +6,12 @@ A :class:`FrameDumper` writes::
       calib.yaml                 OpenCV FileStorage, T in metres (written at once)
       left/NNNNNN.png            left images
       right/NNNNNN.png           right images, same names
-      disparity/NNNNNN.png       colour-mapped disparity (when given)
+      disparity/NNNNNN.png       disparity [px] as KITTI 16-bit PNG: d × 256, 0 = invalid
+      disparity_preview/NNNNNN.png  the same as a colour map with a colour bar (for humans)
       overlay/NNNNNN.png         annotated left image (when given)
+      mask/NNNNNN.png            the target's ground-truth mask (0/255), when rendered
       timestamps.csv             frame,t
-      ground_truth.csv           frame,t,target_x,target_y (robot frame, metres)
+      ground_truth.csv           frame,t,true_x,true_y (the target in the robot frame, metres)
 
 Images are written before their CSV rows and every row is flushed, so a run interrupted at any
 point leaves a dataset whose CSVs name only frames that exist. Images are RGB in memory and
@@ -27,12 +29,11 @@ import cv2
 import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
-from stereotrack.perception.dispio import colorize_disparity
+from stereotrack.perception.dispio import colorize_disparity, kitti_uint16, preview_image
 from stereotrack.sim.worlds.camera import StereoFrame, StereoRig
 
 __all__ = [
     "FrameDumper",
-    "VideoWriter",
     "colorize_disparity",
     "draw_overlay",
     "mask_box",
@@ -138,8 +139,8 @@ class FrameDumper(_Closing):
 
     ``calib.yaml`` is written at construction; each :meth:`add` writes one frame's images and
     appends (and flushes) its CSV rows. Use as a context manager or call :meth:`close`.
-    ``max_disparity`` [px] fixes the colour scale of the disparity images (default: each map's
-    own maximum).
+    ``max_disparity`` [px] fixes the colour scale of the disparity previews (default: each
+    map's own maximum).
     """
 
     def __init__(
@@ -152,13 +153,14 @@ class FrameDumper(_Closing):
         self.frames_dir = Path(frames_dir)
         self.max_disparity = max_disparity
         self.dirs = {
-            n: self.frames_dir / n for n in ("left", "right", "disparity", "overlay", "mask")
+            n: self.frames_dir / n
+            for n in ("left", "right", "disparity", "disparity_preview", "overlay", "mask")
         }
         for d in self.dirs.values():
             d.mkdir(parents=True, exist_ok=True)
         calib.write_opencv_yaml(self.frames_dir / "calib.yaml")
         self._timestamps = self._open_csv("timestamps.csv", "frame,t")
-        self._truth = self._open_csv("ground_truth.csv", "frame,t,target_x,target_y")
+        self._truth = self._open_csv("ground_truth.csv", "frame,t,true_x,true_y")
 
     def _open_csv(self, name: str, header: str) -> IO[str]:
         f = open(self.frames_dir / name, "w", newline="", encoding="utf-8")
@@ -182,7 +184,8 @@ class FrameDumper(_Closing):
             target_robot_xy: the target's true position in the robot frame (x forward, y left)
                 [m], for ``ground_truth.csv``.
             overlay: H×W×3 uint8 RGB image for ``overlay/`` (e.g. :func:`draw_overlay`).
-            disparity: H×W disparity [px] for ``disparity/`` as a colour map (invalid black).
+            disparity: H×W disparity [px] (NaN invalid) for ``disparity/`` (KITTI 16-bit) and
+                ``disparity_preview/`` (colour map and bar, scaled to ``max_disparity``).
 
         The frame's ground-truth mask, when it has one, goes to ``mask/`` (0/255 PNG): it lets
         ``process --detector oracle`` measure pure stereo error offline.
@@ -196,8 +199,12 @@ class FrameDumper(_Closing):
         _imwrite(self.dirs["left"] / name, frame.left)
         _imwrite(self.dirs["right"] / name, frame.right)
         if disparity is not None:
+            path = self.dirs["disparity"] / name
+            if not cv2.imwrite(str(path), kitti_uint16(disparity)):
+                raise OSError(f"{path}: OpenCV could not write the image")
             _imwrite(
-                self.dirs["disparity"] / name, colorize_disparity(disparity, self.max_disparity)
+                self.dirs["disparity_preview"] / name,
+                preview_image(disparity, self.max_disparity),
             )
         if overlay is not None:
             _imwrite(self.dirs["overlay"] / name, overlay)
@@ -214,42 +221,3 @@ class FrameDumper(_Closing):
         """Close the CSV files (idempotent)."""
         self._timestamps.close()
         self._truth.close()
-
-
-class VideoWriter(_Closing):
-    """An MPEG-4 (``mp4v``) video from RGB frames.
-
-    Args:
-        path: output file (``.mp4``).
-        fps: frames per second [1/s].
-        size: (width, height) [px]; every frame must have exactly this size.
-
-    Raises OSError if OpenCV cannot open the file for writing.
-    """
-
-    def __init__(self, path: str | os.PathLike, fps: float, size: tuple[int, int]) -> None:
-        self.path = Path(path)
-        self.size = (int(size[0]), int(size[1]))
-        if not (fps > 0 and self.size[0] > 0 and self.size[1] > 0):
-            raise ValueError("video fps and size must be positive")
-        fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-        self._writer = cv2.VideoWriter(str(self.path), fourcc, float(fps), self.size)
-        if not self._writer.isOpened():
-            raise OSError(f"{self.path}: OpenCV cannot open an mp4v video for writing")
-        self.frames = 0
-
-    def write(self, rgb: np.ndarray) -> None:
-        """Append one H×W×3 uint8 RGB frame (OpenCV would silently drop a wrong-sized one)."""
-        img = np.asarray(rgb)
-        w, h = self.size
-        if img.dtype != np.uint8 or img.shape != (h, w, 3):
-            raise ValueError(
-                f"{self.path.name}: expected a {h}×{w}×3 uint8 RGB frame, "
-                f"got {img.dtype} {img.shape}"
-            )
-        self._writer.write(np.ascontiguousarray(img[:, :, ::-1]))
-        self.frames += 1
-
-    def close(self) -> None:
-        """Finish the file (idempotent)."""
-        self._writer.release()

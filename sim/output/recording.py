@@ -1,6 +1,6 @@
 """Recording stages around a run: ``--dump-images`` (a dataset in CONTRACT's layout) and
-``--video`` (the left camera with an overlay). They observe the loop at every perception update
-and never change what it does."""
+``--video`` (left camera with the overlay | right camera | disparity, H.264). They observe the
+loop at every perception update and never change what it does."""
 
 from __future__ import annotations
 
@@ -9,13 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
-from stereotrack.sim.output.frames import (
-    FrameDumper,
-    VideoWriter,
-    draw_overlay,
-    mask_box,
-    true_disparity,
-)
+from stereotrack.perception.dispio import preview_image
+from stereotrack.sim.output.frames import FrameDumper, draw_overlay, mask_box, true_disparity
+from stereotrack.sim.output.video import VideoWriter, panels
 
 
 class FrameRecorder:
@@ -25,13 +21,15 @@ class FrameRecorder:
         out_dir: the run folder. world: a rendering world (PyBullet). fps: the camera rate [Hz].
         dump: write ``frames/`` (left/right PNGs, calib.yaml with the mount pose, timestamps.csv,
             ground_truth.csv, disparity/ and overlay/).
-        video: write ``video.mp4`` of the left camera with the overlay.
+        video: write ``video.mp4``: the left camera with the overlay, the right camera and the
+            disparity (colour map and bar), side by side.
         perception: the run's stereo perception stage, if any: its frames are reused (no second
             rendering) and its disparity and detection are drawn; otherwise the frame is
             rendered here and disparity/ holds the true disparity f·B/Z.
         ndisp: the disparity search range written into calib.yaml (what ``process`` searches
             by default): the run's ``stereo.matcher.num_disparities``, so offline processing
-            searches what the live pipeline searched.
+            searches what the live pipeline searched; also the top of the disparity colour
+            scale.
     """
 
     def __init__(
@@ -54,14 +52,17 @@ class FrameRecorder:
         self._eye_z = mount[2, 3]  # camera height in the robot frame [m]
         self.dumper = None
         self.video = None
+        self._top = float(ndisp) if ndisp else None  # [px] the disparity colour scale
         if dump:
             calib = StereoCalibration.ideal(
                 rig.K, rig.baseline, (rig.width, rig.height),
                 T_robot_cam=rig.mount_pose_robot(0.0), ndisp=ndisp,
             )  # fmt: skip
-            self.dumper = FrameDumper(out_dir / "frames", calib)
+            self.dumper = FrameDumper(out_dir / "frames", calib, max_disparity=self._top)
         if video:
-            self.video = VideoWriter(out_dir / "video.mp4", fps, (rig.width, rig.height))
+            bar = preview_image(np.zeros((rig.height, rig.width), np.float32), self._top)
+            size = (2 * rig.width + bar.shape[1], rig.height)
+            self.video = VideoWriter(out_dir / "video.mp4", fps, size)
         self._index = 0
 
     def __call__(self, t: float, truth_xy: tuple, est: tuple) -> None:
@@ -85,11 +86,14 @@ class FrameRecorder:
                 text += f" ({estimate.reason})"
         else:  # ground truth: the human's mask and the true disparity f·B/Z
             box, disparity = mask_box(frame.mask), true_disparity(frame, self.rig)
+        if disparity is None:  # nothing matched this frame (e.g. the target not detected)
+            disparity = np.full((self.rig.height, self.rig.width), np.nan, np.float32)
         overlay = draw_overlay(frame, self.rig, box=box, estimate_px=estimate_px, text=text)
         if self.dumper is not None:
             self.dumper.add(frame, self._index, truth_xy, overlay=overlay, disparity=disparity)
         if self.video is not None:
-            self.video.write(overlay)
+            preview = preview_image(disparity, self._top)
+            self.video.write(panels(overlay, frame.right, preview))
         self._index += 1
 
     def close(self) -> None:
