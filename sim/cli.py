@@ -99,8 +99,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip plots/")
     p.add_argument("--dump-images", action="store_true", help="write frames/ (PyBullet world)")
     p.add_argument("--video", action="store_true", help="write video.mp4 (PyBullet world)")
+    _add_record_arguments(p)
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
+
+    p = sub.add_parser("export", help="a run folder as a ROS 2 MCAP file (Foxglove) or Rerun")
+    p.add_argument("run_dir", type=Path, help="a run folder (trajectory.csv, config.toml)")
+    _add_record_arguments(p)
 
     p = sub.add_parser("step", help="step response of the PD speed loop (paper Fig. 6)")
     p.add_argument("--out", type=Path, default=Path("runs/step"), help="output folder")
@@ -188,7 +193,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             ndisp=cfg.stereo.matcher.num_disparities,
         )
         observers = (recorder,)
+    mcap_frames = None
+    if (args.mcap or args.rerun) and cfg.world == "pybullet" and not args.dump_images:
+        mcap_frames = _record_frames_for_export(out, parts, cfg, observers)
+        observers = (*observers, mcap_frames)
     result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
+    _export_after_run(args, out, mcap_frames)
     if not args.no_plots:
         from stereotrack.sim.output.plots import plot_run
 
@@ -324,6 +334,62 @@ def cmd_process(args: argparse.Namespace) -> int:
     counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=progress)
     print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
           f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
+    return 0
+
+
+# --------------------------------------------------------------------- run --mcap, export
+def _add_record_arguments(p) -> None:
+    p.add_argument("--mcap", type=Path, metavar="FILE", help="write a ROS 2 MCAP file (Foxglove)")
+    p.add_argument(
+        "--rerun", type=Path, metavar="FILE", help="write a Rerun .rrd (pip install "
+        "'stereotrack[rerun]')"
+    )  # fmt: skip
+
+
+def _record_frames_for_export(out: Path, parts, cfg, observers):
+    """The frames an export needs, in a hidden folder of the run (removed after the export)
+    when --dump-images did not ask for frames/; reuses the --video recorder when there is one."""
+    from stereotrack.sim.output.recording import FrameRecorder
+
+    out.mkdir(parents=True, exist_ok=True)
+    return FrameRecorder(
+        out, parts.world, cfg.rates.perception, dump=True, video=False,
+        perception=parts.perception, ndisp=cfg.stereo.matcher.num_disparities,
+        frames_dir=out / ".export-frames",
+    )  # fmt: skip
+
+
+def _export_after_run(args: argparse.Namespace, out: Path, recorder) -> None:
+    if not (args.mcap or args.rerun):
+        return
+    import shutil
+
+    frames_dir = recorder.frames_dir if recorder is not None else None
+    try:
+        _export(args, out, frames_dir)
+    finally:
+        if frames_dir is not None:
+            shutil.rmtree(frames_dir, ignore_errors=True)
+
+
+def _export(args: argparse.Namespace, run_dir: Path, frames_dir: Path | None) -> None:
+    if args.mcap:
+        from stereotrack.sim.output.mcap import export_mcap
+
+        counts = export_mcap(run_dir, args.mcap, frames_dir)
+        print(f"wrote {args.mcap}: {sum(counts.values())} messages on {len(counts)} topics")
+    if args.rerun:
+        from stereotrack.sim.output.rerun import export_rerun
+
+        export_rerun(run_dir, args.rerun, frames_dir)
+        print(f"wrote {args.rerun}")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``export RUN_DIR --mcap FILE [--rerun FILE]``: a finished run folder, re-read."""
+    if not (args.mcap or args.rerun):
+        raise UsageError("export: nothing to write; give --mcap FILE and/or --rerun FILE")
+    _export(args, args.run_dir, None)
     return 0
 
 
@@ -486,6 +552,7 @@ COMMANDS = {
     "process": cmd_process,
     "sweep": cmd_sweep,
     "calibrate": cmd_calibrate,
+    "export": cmd_export,
 }
 
 
@@ -493,8 +560,9 @@ def _domain_errors() -> tuple[type[Exception], ...]:
     """Bad-input errors of the perception layer (imported lazily: cheap commands stay cheap)."""
     from stereotrack.perception.calib import CalibrationError
     from stereotrack.perception.dataset import DatasetError
+    from stereotrack.sim.output.mcap import RunFolderError
 
-    return (CalibrationError, DatasetError)
+    return (CalibrationError, DatasetError, RunFolderError)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,6 +30,7 @@ class FrameRecorder:
             by default): the run's ``stereo.matcher.num_disparities``, so offline processing
             searches what the live pipeline searched; also the top of the disparity colour
             scale.
+        frames_dir: where the dataset goes (default ``out_dir/frames``).
     """
 
     def __init__(
@@ -42,6 +43,7 @@ class FrameRecorder:
         video: bool,
         perception=None,
         ndisp: int | None = None,
+        frames_dir: Path | None = None,
     ) -> None:
         self.world = world
         self.perception = perception if hasattr(perception, "last_frame") else None
@@ -58,7 +60,8 @@ class FrameRecorder:
                 rig.K, rig.baseline, (rig.width, rig.height),
                 T_robot_cam=rig.mount_pose_robot(0.0), ndisp=ndisp,
             )  # fmt: skip
-            self.dumper = FrameDumper(out_dir / "frames", calib, max_disparity=self._top)
+            self.frames_dir = frames_dir if frames_dir is not None else out_dir / "frames"
+            self.dumper = FrameDumper(self.frames_dir, calib, max_disparity=self._top)
         if video:
             bar = preview_image(np.zeros((rig.height, rig.width), np.float32), self._top)
             size = (2 * rig.width + bar.shape[1], rig.height)
