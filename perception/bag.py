@@ -21,13 +21,15 @@ then images), so a long bag never sits in memory.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import ConfigDict, Field, StrictFloat
+from pydantic.dataclasses import dataclass as params_dataclass
 
 from stereotrack.perception.calib import CalibrationError, StereoCalibration
 from stereotrack.perception.dataset import (
@@ -39,6 +41,8 @@ from stereotrack.perception.stereo.pipeline import PipelineConfig
 
 __all__ = [
     "BagError",
+    "BagParams",
+    "ImageKind",
     "StereoBag",
     "decode_image",
     "is_bag",
@@ -51,6 +55,27 @@ INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 ROBOT_FRAMES = ("base_footprint", "base_link")
 _TF_SCAN_MESSAGES = 50  # /tf messages looked at for a static camera mount
+
+
+ImageKind = Literal["auto", "raw", "rectified"]
+_PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+@params_dataclass(frozen=True, config=_PARAMS)
+class BagParams:
+    """How ``process BAG`` reads a bag's stereo stream (the module doc)."""
+
+    left_topic: str | None = Field(
+        None, description="[-] left image topic; default: the one pair differing by left/right"
+    )
+    right_topic: str | None = Field(None, description="[-] right image topic")
+    slop: StrictFloat | None = Field(
+        None, ge=0, description="[s] largest stamp difference of a pair; default: half the "
+        "median left frame period",
+    )  # fmt: skip
+    images: ImageKind = Field(
+        "auto", description="[-] raw or rectified images; auto: the topic name says 'rect'"
+    )
 
 
 class BagError(DatasetError):
@@ -251,16 +276,8 @@ def _chain(edges: dict[tuple[str, str], np.ndarray], src: str, dst: str) -> np.n
 
 @dataclass
 class StereoBag:
-    """A bag's stereo stream: topics, calibration, mount pose and the matched pairs.
-
-    Args:
-        path: ``.bag``, ``.mcap`` or a ROS 2 bag folder.
-        left_topic, right_topic: image topics (default: the one left/right pair).
-        calib: a calibration to use instead of the bag's camera_info.
-        slop: largest stamp difference [s] of a pair (default: half the median left period).
-        rectified: the images are already rectified (default: the left topic's name has
-            ``rect`` in it).
-    """
+    """A bag's stereo stream: topics, calibration, mount pose and the matched pairs
+    (:meth:`open` reads them)."""
 
     path: Path
     left_topic: str
@@ -277,15 +294,15 @@ class StereoBag:
     def open(
         cls,
         path: str | Path,
-        left_topic: str | None = None,
-        right_topic: str | None = None,
+        params: BagParams | None = None,
         calib: StereoCalibration | None = None,
-        slop: float | None = None,
-        rectified: bool | None = None,
     ) -> StereoBag:
+        """Read the stamps, the calibration (``calib``, else the bag's camera_info) and the
+        mount pose of ``path`` (``.bag``, ``.mcap`` or a ROS 2 bag folder)."""
         path = Path(path)
-        if slop is not None and not (math.isfinite(slop) and slop >= 0):
-            raise BagError(f"--slop {slop}: must be a non-negative number of seconds")
+        params = params or BagParams()
+        left_topic, right_topic, slop = params.left_topic, params.right_topic, params.slop
+        rectified = {"auto": None, "raw": False, "rectified": True}[params.images]
         with _open_reader(path) as reader:
             images = {c.topic: c.msgtype for c in reader.connections if c.msgtype in IMAGE_TYPES}
             lt, rt = _pair_topics(images, left_topic, right_topic, path)

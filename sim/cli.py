@@ -395,6 +395,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- process BAG
 def _add_bag_arguments(p) -> None:
+    from typing import get_args
+
+    from stereotrack.perception.bag import ImageKind
+
     p.add_argument("--left-topic", help="bag: left image topic (default: the left/right pair)")
     p.add_argument("--right-topic", help="bag: right image topic")
     p.add_argument(
@@ -402,22 +406,29 @@ def _add_bag_arguments(p) -> None:
         "the median frame period)"
     )  # fmt: skip
     p.add_argument(
-        "--images", choices=("auto", "raw", "rectified"), default="auto",
-        help="bag: are the images rectified (auto: the topic name says 'rect')",
+        "--images", choices=get_args(ImageKind),
+        help="bag: are the images rectified (default auto: the topic name says 'rect')",
     )  # fmt: skip
     p.add_argument("--num-disparities", type=int, help="default: the calibration's ndisp or 64")
 
 
 def cmd_process_bag(args: argparse.Namespace) -> int:
     """``process BAG``: a ROS 1 / ROS 2 bag or an MCAP file (perception.bag)."""
-    from stereotrack.perception.bag import StereoBag, process_bag
+    from stereotrack.perception.bag import BagParams, StereoBag, process_bag
     from stereotrack.perception.calib import load_calibration
     from stereotrack.perception.stereo.pipeline import PipelineConfig
 
     calib = load_calibration(args.calib) if args.calib is not None else None
-    rectified = {"auto": None, "raw": False, "rectified": True}[args.images]
-    bag = StereoBag.open(args.dataset, args.left_topic, args.right_topic, calib, args.slop,
-                         rectified)  # fmt: skip
+    given = {
+        k: getattr(args, k)
+        for k in ("left_topic", "right_topic", "slop", "images")
+        if getattr(args, k) is not None
+    }
+    try:
+        params = BagParams(**given)
+    except ValueError as exc:
+        raise UsageError(f"process: {_one_line(exc)}") from None
+    bag = StereoBag.open(args.dataset, params, calib)
     out = args.out or (args.dataset.parent if args.dataset.is_file() else args.dataset) / (
         "estimates.csv"
     )
@@ -478,9 +489,9 @@ def _add_calibrate_parser(sub) -> None:
     p.add_argument(
         "--square", required=True, type=_positive, metavar="METRES", help="square side [m]"
     )
-    p.add_argument("--detector", choices=get_args(DetectorName), default="auto")
-    p.add_argument("--distortion", choices=get_args(DistortionModel), default="plumb_bob")
-    p.add_argument("--k-coefficients", type=int, default=2, help="radial terms estimated")
+    p.add_argument("--detector", choices=get_args(DetectorName), help="default: auto (both)")
+    p.add_argument("--distortion", choices=get_args(DistortionModel), help="default: plumb_bob")
+    p.add_argument("--k-coefficients", type=int, help="radial terms estimated (default: 2)")
     p.add_argument(
         "--out",
         type=Path,
@@ -503,14 +514,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     try:
         cols, rows = parse_board(args.board)
-        params = ChessboardParams(
-            cols=cols,
-            rows=rows,
-            square=float(args.square),
-            detector=args.detector,
-            distortion=args.distortion,
-            k_coefficients=args.k_coefficients,
-        )
+        given = {
+            k: getattr(args, k)
+            for k in ("detector", "distortion", "k_coefficients")
+            if getattr(args, k) is not None
+        }
+        params = ChessboardParams(cols=cols, rows=rows, square=float(args.square), **given)
     except ValueError as exc:
         raise UsageError(f"calibrate: {_one_line(exc)}") from None
     pairs, unmatched = pair_images(args.left, args.right)

@@ -176,7 +176,7 @@ def test_ros1_bag_with_compressed_images_gives_the_folder_estimates(frames, tmp_
 
 @pytest.mark.parametrize("storage", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
 def test_ros2_bag_with_raw_images_gives_the_folder_estimates(frames, tmp_path, storage, capsys):
-    frames_dir, folder = frames
+    frames_dir, _ = frames
     bag = tmp_path / "bag2"
     write_ros2(bag, _frames_messages(frames_dir, Messages(ROS2, False), compressed=False,
                                      drop_right=(4,)), storage)  # fmt: skip

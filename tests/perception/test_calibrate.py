@@ -183,9 +183,7 @@ def _errors(path):
     return len(rows), float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
 
-def test_a_dataset_processes_with_the_calibration_as_with_the_truth(
-    qvga_calibration, tmp_path
-):
+def test_a_dataset_processes_with_the_calibration_as_with_the_truth(qvga_calibration, tmp_path):
     run = tmp_path / "run"
     assert main(["run", "follow_circle", "--duration", "2", "--dump-images", "--out", str(run),
                  "--no-plots"]) == 0  # fmt: skip
