@@ -177,6 +177,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
     out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _refuse_existing_run(out)
+    _check_export_targets(args)
     parts = runner.build(cfg)  # validates worlds, perception and .fis files before writing
     observers = ()
     if args.dump_images or args.video:
@@ -346,6 +347,24 @@ def _add_record_arguments(p) -> None:
     )  # fmt: skip
 
 
+def _check_export_targets(args: argparse.Namespace) -> None:
+    """--mcap / --rerun are checked before anything runs: their folder exists, rerun-sdk is
+    installed."""
+    for flag in ("mcap", "rerun"):
+        path = getattr(args, flag)
+        if path is not None and not path.parent.is_dir():
+            raise UsageError(f"--{flag} {path}: no such folder {path.parent}")
+        if path is not None and path.is_dir():
+            raise UsageError(f"--{flag} {path}: is a folder; give a file name")
+    if args.rerun is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("rerun") is None:
+            raise UsageError(
+                "--rerun needs the optional rerun-sdk: pip install 'stereotrack[rerun]'"
+            )
+
+
 def _record_frames_for_export(out: Path, parts, cfg, observers):
     """The frames an export needs, in a hidden folder of the run (removed after the export)
     when --dump-images did not ask for frames/; reuses the --video recorder when there is one."""
@@ -389,6 +408,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     """``export RUN_DIR --mcap FILE [--rerun FILE]``: a finished run folder, re-read."""
     if not (args.mcap or args.rerun):
         raise UsageError("export: nothing to write; give --mcap FILE and/or --rerun FILE")
+    _check_export_targets(args)
     _export(args, args.run_dir, None)
     return 0
 

@@ -156,6 +156,7 @@ def _same_estimates(got, want):
             assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-9
 
 
+@pytest.mark.slow
 def test_ros1_bag_with_compressed_images_gives_the_folder_estimates(frames, tmp_path, capsys):
     frames_dir, folder = frames
     bag = tmp_path / "stereo.bag"
@@ -174,6 +175,7 @@ def test_ros1_bag_with_compressed_images_gives_the_folder_estimates(frames, tmp_
                                          f"{t0[1] // 10**9}.{t0[1] % 10**9:09d}"]  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
 def test_ros2_bag_with_raw_images_gives_the_folder_estimates(frames, tmp_path, storage, capsys):
     frames_dir, _ = frames
@@ -198,6 +200,7 @@ def test_ros2_bag_with_raw_images_gives_the_folder_estimates(frames, tmp_path, s
         _same_estimates(rows(tmp_path / "m.csv"), want)
 
 
+@pytest.mark.slow
 def test_bag_without_camera_info_needs_calib(frames, tmp_path, capsys):
     frames_dir, folder = frames
     msgs = [m for m in _frames_messages(frames_dir, Messages(ROS2, False), compressed=False)
@@ -212,6 +215,7 @@ def test_bag_without_camera_info_needs_calib(frames, tmp_path, capsys):
     _same_estimates(rows(tmp_path / "e.csv"), folder)
 
 
+@pytest.mark.slow
 def test_topic_choice_and_its_errors(frames, tmp_path, capsys):
     frames_dir, _ = frames
     msgs = _frames_messages(frames_dir, Messages(ROS2, False), compressed=False)[:9]

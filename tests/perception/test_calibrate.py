@@ -96,6 +96,7 @@ def sample_recipe_rms(pairs) -> tuple[float, int]:
     return float(rms), len(left)
 
 
+@pytest.mark.slow
 def test_rendered_corners_land_on_the_rig_projection(vga):
     """The board renderer itself: detected corners sit on the rig's projection of the board
     (so the rig is the truth the calibration is compared with)."""
@@ -116,6 +117,7 @@ def test_rendered_corners_land_on_the_rig_projection(vga):
     assert max(errors) < 0.6  # px, worst corner of any image (read noise 1.5 grey levels)
 
 
+@pytest.mark.slow
 def test_calibrate_recovers_the_rig_and_beats_the_sample_recipe(vga, tmp_path, capsys):
     rig, root, _ = vga
     out = tmp_path / "cal" / "calib.yaml"
@@ -148,6 +150,7 @@ def test_calibrate_recovers_the_rig_and_beats_the_sample_recipe(vga, tmp_path, c
     assert (out.parent / "calib_rectified.png").is_file()
 
 
+@pytest.mark.slow
 def test_an_inconsistent_pair_is_dropped_and_reported(vga, tmp_path):
     """A pair whose right image shows the board at another pose: both images have a board,
     the stereo geometry contradicts the rest, so it is dropped (and named)."""
@@ -183,6 +186,7 @@ def _errors(path):
     return len(rows), float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
 
 
+@pytest.mark.slow
 def test_a_dataset_processes_with_the_calibration_as_with_the_truth(qvga_calibration, tmp_path):
     run = tmp_path / "run"
     assert main(["run", "follow_circle", "--duration", "2", "--dump-images", "--out", str(run),
@@ -212,6 +216,7 @@ def _subset(root, dest, n):
     return str(dest / "l"), str(dest / "r")
 
 
+@pytest.mark.slow
 def test_calibrate_bad_input_exits_2(vga, tmp_path, capsys):
     _, root, _ = vga
     few = _subset(root, tmp_path / "few", 4)

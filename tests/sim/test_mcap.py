@@ -16,6 +16,8 @@ from stereotrack.sim.cli import main
 from stereotrack.sim.output.mcap import iter_topics
 from stereotrack.sim.worlds.camera import StereoRig
 
+pytestmark = pytest.mark.slow  # every test here runs the simulator
+
 PER_FRAME = (
     "/stereo/left/image_raw/compressed", "/stereo/right/image_raw/compressed",
     "/stereo/left/camera_info", "/stereo/right/camera_info", "/stereo/disparity",
@@ -169,6 +171,12 @@ def test_export_is_the_same_file_and_run_without_frames_cleans_up(run, tmp_path,
     assert "not a run folder" in err and err.count("\n") == 1
     assert main(["export", str(out)]) == 2
     assert "--mcap" in capsys.readouterr().err
+    nowhere = tmp_path / "no" / "such.mcap"
+    for args in (["export", str(out)], ["run", "paper_circle", "--out", str(tmp_path / "r")]):
+        assert main([*args, "--mcap", str(nowhere)]) == 2
+        err = capsys.readouterr().err
+        assert "no such folder" in err and err.count("\n") == 1
+    assert not (tmp_path / "r").exists()  # nothing ran
 
 
 def test_model_world_mcap_has_no_images(tmp_path):
