@@ -196,7 +196,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         observers = (recorder,)
     mcap_frames = None
     if (args.mcap or args.rerun) and cfg.world == "pybullet" and not args.dump_images:
-        mcap_frames = _record_frames_for_export(out, parts, cfg, observers)
+        mcap_frames = _record_frames_for_export(out, parts, cfg)
         observers = (*observers, mcap_frames)
     result = runner.run(cfg, out, progress=sys.stderr.isatty(), parts=parts, observers=observers)
     _export_after_run(args, out, mcap_frames)
@@ -365,9 +365,9 @@ def _check_export_targets(args: argparse.Namespace) -> None:
             )
 
 
-def _record_frames_for_export(out: Path, parts, cfg, observers):
-    """The frames an export needs, in a hidden folder of the run (removed after the export)
-    when --dump-images did not ask for frames/; reuses the --video recorder when there is one."""
+def _record_frames_for_export(out: Path, parts, cfg):
+    """The frames an export needs when --dump-images did not ask for frames/: a dataset in a
+    hidden folder of the run, removed after the export."""
     from stereotrack.sim.output.recording import FrameRecorder
 
     out.mkdir(parents=True, exist_ok=True)
