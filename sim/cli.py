@@ -18,11 +18,16 @@ from typing import get_args
 import pydantic
 
 from stereotrack.control.fuzzy import FisError
+from stereotrack.perception.bag import ImageKind
 from stereotrack.perception.calib import CalibrationError
+from stereotrack.perception.calib.chessboard import DetectorName as BoardDetector
+from stereotrack.perception.calib.chessboard import DistortionModel
 from stereotrack.perception.dataset import DatasetError
 from stereotrack.perception.stereo.detect import DetectorName
 from stereotrack.perception.stereo.matcher import MatcherKind
 from stereotrack.sim.commands.bench import main_bench
+from stereotrack.sim.commands.calibrate import main_calibrate
+from stereotrack.sim.commands.export import main_export
 from stereotrack.sim.commands.fis import main_fis
 from stereotrack.sim.commands.run import DEFAULT_SCENARIO, main_run, main_scenarios
 from stereotrack.sim.commands.step import main_step
@@ -31,6 +36,7 @@ from stereotrack.sim.commands.sweep import main_sweep
 from stereotrack.sim.config import describe
 from stereotrack.sim.config.schema import PerceptionName, WorldName
 from stereotrack.sim.errors import EXIT_USAGE, ConfigError, UsageError
+from stereotrack.sim.output.mcap import RunFolderError
 from stereotrack.sim.sweep.executors import ExecutorName
 
 
@@ -75,6 +81,16 @@ CALIBRATION_FORMATS = (
 )
 
 
+def _record_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mcap", type=Path, metavar="FILE", help="write a ROS 2 MCAP file (Foxglove)")
+    p.add_argument(
+        "--rerun",
+        type=Path,
+        metavar="FILE",
+        help="write a Rerun .rrd (needs the optional extra: pip install 'stereotrack[rerun]')",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="stereotrack",
@@ -111,12 +127,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--dump-images", action="store_true", help="write frames/, a dataset (PyBullet world)"
     )
     p.add_argument(
-        "--video", action="store_true", help="write video.mp4 with an overlay (PyBullet world)"
+        "--video",
+        action="store_true",
+        help="write video.mp4: left with the overlay | right | disparity, H.264 (PyBullet world)",
     )
+    _record_arguments(p)
     p.set_defaults(func=main_run)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.set_defaults(func=main_scenarios)
+
+    p = sub.add_parser("export", help="a run folder as a ROS 2 MCAP file (Foxglove) or Rerun")
+    p.add_argument("run_dir", type=Path, help="a run folder (trajectory.csv, config.toml)")
+    _record_arguments(p)
+    p.set_defaults(func=main_export)
 
     p = sub.add_parser("step", help="step response of the PD speed loop (paper Fig. 6)")
     p.add_argument("--out", type=Path, default=Path("runs/step"), help="output folder")
@@ -142,8 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         required=True,
-        help=".pfm (float32, invalid = inf), .npy (float32, invalid = nan) or .png (colour)",
+        help=".pfm or .npy (float32 [px], invalid = +inf) or .png (KITTI 16-bit: disparity x 256,"
+        " 0 = invalid)",
     )
+    p.add_argument("--preview", type=Path, metavar="PNG", help="also a colour map with a bar")
     p.set_defaults(func=main_disparity)
 
     p = sub.add_parser("process", help="target estimates for every frame of a recorded dataset")
@@ -159,6 +185,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detector", choices=get_args(DetectorName), default="color")
     p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
+    p.add_argument(
+        "--num-disparities",
+        type=int,
+        help="disparity search range [px], rounded up to a multiple of 16 (default: the "
+        "calibration's ndisp, else 64)",
+    )
+    p.add_argument("--left-topic", help="bag: left image topic (default: the left/right pair)")
+    p.add_argument("--right-topic", help="bag: right image topic")
+    p.add_argument(
+        "--slop",
+        type=_positive,
+        help="bag: largest stamp difference of a pair [s] (default: half the median frame period)",
+    )
+    p.add_argument(
+        "--images",
+        choices=get_args(ImageKind),
+        help="bag: are the images rectified (default auto: the topic name says 'rect')",
+    )
     p.set_defaults(func=main_process)
 
     p = sub.add_parser("sweep", help="a parameter sweep: many runs, results.csv, report.md")
@@ -176,11 +220,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
     p.set_defaults(func=main_bench)
 
+    p = sub.add_parser("calibrate", help="stereo calibration from chessboard image pairs")
+    p.add_argument("left", help="folder or glob of the left camera's chessboard images")
+    p.add_argument("right", help="folder or glob of the right camera's images")
+    p.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    p.add_argument(
+        "--square", required=True, type=_positive, metavar="METRES", help="square side [m]"
+    )
+    p.add_argument(
+        "--detector", choices=get_args(BoardDetector), help="corner detector (default: both)"
+    )
+    p.add_argument("--distortion", choices=get_args(DistortionModel), help="default: plumb_bob")
+    p.add_argument("--k-coefficients", type=int, help="radial terms estimated (default: 2)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("calib.yaml"),
+        help="OpenCV YAML; ROS camera_info left.yaml and right.yaml go beside it",
+    )
+    p.add_argument(
+        "--plot", action="store_true", help="also write calib_errors.png, calib_rectified.png"
+    )
+    p.set_defaults(func=main_calibrate)
+
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
     p.set_defaults(func=main_fis)
     return parser
+
+
+BAD_INPUT = (UsageError, ConfigError, FisError, CalibrationError, DatasetError, RunFolderError)
+"""The errors that are the user's input, reported as one line with exit status 2."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,7 +260,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, ConfigError, FisError, CalibrationError, DatasetError) as exc:
+    except (
+        UsageError,
+        ConfigError,
+        FisError,
+        CalibrationError,
+        DatasetError,
+        RunFolderError,
+    ) as exc:
         print(f"stereotrack: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except pydantic.ValidationError as exc:  # a parameter given on the command line

@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"control": "control", "perception": "perception", "sim": "sim", "data": "data"}
 LAZY_OK = {
     "pybullet", "pybullet_data", "matplotlib", "dask", "distributed", "skfuzzy",
-    "scipy", "pybullet_utils", "cv2",
+    "scipy", "pybullet_utils", "cv2", "rosbags", "mcap", "rerun",
+    "stereotrack.sim.output.rerun", "stereotrack.sim.output.calib_plots",
     "stereotrack.sim.worlds.pybullet", "stereotrack.sim.stereo_stage",
     "stereotrack.sim.output.plots", "stereotrack.sim", "stereotrack.sim.runner",
 }  # fmt: skip

@@ -221,14 +221,17 @@ class StereoCalibration:
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
     # ----------------------------------------------------------------- files
-    def write_opencv_yaml(self, path: str | os.PathLike) -> None:
+    def write_opencv_yaml(
+        self, path: str | os.PathLike, extra: dict[str, int | float] | None = None
+    ) -> None:
         """Write an OpenCV FileStorage YAML file (as the ``cv2.stereoCalibrate`` samples do).
 
         Nodes: ``M1 D1 M2 D2 R T R1 R2 P1 P2 Q image_width image_height``, plus ``ndisp`` and
-        ``T_robot_cam`` (4x4, metres) when set. T is written in METRES (Middlebury's
+        ``T_robot_cam`` (4x4, metres) when set, then the scalars of ``extra`` (e.g. a
+        calibration's ``rms``; readers ignore them). T is written in METRES (Middlebury's
         ``baseline`` is in millimetres; this file is not).
         """
-        formats.write_opencv_yaml(self, path)
+        formats.write_opencv_yaml(self, path, extra)
 
     @classmethod
     def read_opencv_yaml(
@@ -266,6 +269,22 @@ class StereoCalibration:
         Raises CalibrationError ``"<file>: <field>: <problem>"``.
         """
         return formats.read_ros_pair(cls, left_yaml, right_yaml)
+
+    @classmethod
+    def from_camera_info(
+        cls,
+        left: dict,
+        right: dict,
+        labels: tuple[str, str] = ("left camera_info", "right camera_info"),
+    ) -> StereoCalibration:
+        """A stereo pair from two ``sensor_msgs/CameraInfo`` messages' fields.
+
+        ``left`` and ``right`` map ``width``, ``height`` [px], ``K`` (9), ``D``, ``R`` (9),
+        ``P`` (12) and ``distortion_model`` (the message's fields, ROS 1's upper-case or ROS 2's
+        lower-case names already mapped to these); units and checks as
+        :meth:`read_ros_pair`. ``labels`` name the sources in errors (e.g. the bag topics).
+        """
+        return formats.read_camera_info(cls, left, right, labels)
 
     @classmethod
     def read_middlebury(cls, calib_txt: str | os.PathLike) -> StereoCalibration:

@@ -10,6 +10,11 @@ from pathlib import Path
 from stereotrack.sim import runner
 from stereotrack.sim.build import build
 from stereotrack.sim.commands.common import interactive, refuse_existing_run
+from stereotrack.sim.commands.export import (
+    check_export_targets,
+    export_after_run,
+    record_frames_for_export,
+)
 from stereotrack.sim.config import load_scenario, scenario_description, scenario_names
 from stereotrack.sim.errors import EXIT_INTERRUPTED, UsageError
 from stereotrack.sim.output.recording import FrameRecorder
@@ -37,6 +42,7 @@ def main_run(args: argparse.Namespace) -> int:
         raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
     out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     refuse_existing_run(out)
+    check_export_targets(args)
     parts = build(cfg)  # validates worlds, perception and .fis files before writing
     observers = ()
     if args.dump_images or args.video:
@@ -51,7 +57,12 @@ def main_run(args: argparse.Namespace) -> int:
             ndisp=cfg.stereo.matcher.num_disparities,
         )
         observers = (recorder,)
+    export_frames = None
+    if (args.mcap or args.rerun) and cfg.world == "pybullet" and not args.dump_images:
+        export_frames = record_frames_for_export(out, parts)
+        observers = (*observers, export_frames)
     result = runner.run(parts, out, progress=interactive(), observers=observers)
+    export_after_run(args, out, export_frames)
     if not args.no_plots:
         from stereotrack.sim.output.plots import plot_run  # matplotlib is slow to import
 
