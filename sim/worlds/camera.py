@@ -32,6 +32,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from glob import glob
@@ -250,6 +251,8 @@ class StereoFrame:
             nothing was hit.
         mask: H×W bool, pixels of the requested body in the left image; None if not requested.
         T_world_left: 4x4 world-from-left-camera (OpenCV optical frame) transform.
+        people: H×W int16, the id of the person each left-image pixel shows (−1: nobody);
+            None if the world has no people to segment.
     """
 
     t: float
@@ -258,6 +261,11 @@ class StereoFrame:
     depth: np.ndarray
     mask: np.ndarray | None
     T_world_left: np.ndarray
+    people: np.ndarray | None = None
+
+    def person_mask(self, pid: int) -> np.ndarray | None:
+        """H×W bool: the left-image pixels of person ``pid`` (None without people)."""
+        return None if self.people is None else self.people == pid
 
 
 @dataclass(frozen=True)
@@ -309,9 +317,12 @@ def _render(
     renderer: int,
     want_seg: bool,
     projection: list[float] | None = None,
+    light_direction: Sequence[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """One ``getCameraImage``: (H×W×3 uint8 RGB, H×W float32 z-buffer, H×W int32 seg or None)."""
+    """One ``getCameraImage``: (H×W×3 uint8 RGB, H×W float32 z-buffer, H×W int32 seg or None).
+    ``light_direction``: towards the light, world frame (None: the renderer's default)."""
     w, h = rig.width, rig.height
+    light = {} if light_direction is None else {"lightDirection": list(light_direction)}
     _, _, rgba, zbuf, seg = p.getCameraImage(
         w,
         h,
@@ -320,6 +331,7 @@ def _render(
         renderer=renderer,
         flags=0 if want_seg else p.ER_NO_SEGMENTATION_MASK,
         physicsClientId=client,
+        **light,
     )
     # Row-major with row 0 at the top of the image (numpy arrays when PyBullet has numpy,
     # flat lists otherwise). Without the segmentation flag the seg buffer is uninitialised
@@ -340,6 +352,8 @@ def render_stereo(
     mask_body: int | None = None,
     renderer: int = p.ER_TINY_RENDERER,
     right_error: RightCameraError | None = None,
+    people: Mapping[int, int] | None = None,
+    light_direction: Sequence[float] | None = None,
 ) -> StereoFrame:
     """Render the left and right images of ``rig`` on the robot base at the given pose.
 
@@ -355,16 +369,27 @@ def render_stereo(
             :func:`select_renderer`).
         right_error: render the right camera with this calibration error (perception keeps
             assuming ``rig``).
+        people: body unique id → person id, for the frame's ``people`` segmentation (None:
+            no people image).
+        light_direction: the direction towards the light in the world frame, both images
+            (TinyRenderer shades with it; None: PyBullet's default).
     """
     T_left, T_right = rig.camera_poses(base_pos, base_quat, base_height)
     projection = None
     if right_error is not None and not right_error.is_nominal:
         T_right = right_error.apply(T_right, T_left)
         projection = right_error.projection(rig)
-    left, zbuf, seg = _render(client, rig, T_left, renderer, mask_body is not None)
-    right, _, _ = _render(client, rig, T_right, renderer, False, projection)
+    want_seg = mask_body is not None or bool(people)
+    left, zbuf, seg = _render(client, rig, T_left, renderer, want_seg, None, light_direction)
+    right, _, _ = _render(client, rig, T_right, renderer, False, projection, light_direction)
     # default flags: the seg buffer holds the body unique id (-1 for background)
-    mask = None if seg is None else (seg == mask_body)
+    mask = None if seg is None or mask_body is None else (seg == mask_body)
+    ids = None
+    if people:
+        lut = np.full(max(max(people), int(seg.max())) + 2, -1, dtype=np.int16)
+        for body, pid in people.items():
+            lut[body + 1] = pid
+        ids = lut[seg + 1]
     return StereoFrame(
         t=float(t),
         left=left,
@@ -372,6 +397,7 @@ def render_stereo(
         depth=rig.depth_to_metric(zbuf),
         mask=mask,
         T_world_left=T_left,
+        people=ids,
     )
 
 

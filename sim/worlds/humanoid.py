@@ -589,15 +589,37 @@ class HumanoidBody:
                 basePosition=[0.0, 0.0, 0.5 * height],
                 physicsClientId=c,
             )
+            # a body without a visual shape is drawn from its collision shape: hide it
+            p.changeVisualShape(self.collider, -1, rgbaColor=[0, 0, 0, 0], physicsClientId=c)
         self._joints = list(range(n))
         self.walking = 1.0  # the blend weight: 1 walking, 0 standing
         self.pose: Pose | None = None
+        self._state = (0.0, 0.0, 0.0, 0.0)
+        self._dirty = True
 
-    def place(self, x: float, y: float, yaw: float, walked: float, moving: bool, dt: float) -> None:
-        """Pose the body at path point (x, y) [m] facing ``yaw`` [rad] after ``walked`` [m];
-        ``moving`` blends towards walking, otherwise towards standing, over ``dt`` [s]."""
+    def advance(
+        self, x: float, y: float, yaw: float, walked: float, moving: bool, dt: float
+    ) -> None:
+        """The person's state after a physics step of ``dt`` [s]: at path point (x, y) [m],
+        facing ``yaw`` [rad], ``walked`` [m] so far; ``moving`` blends towards walking,
+        otherwise towards standing. Moves the collider now; the articulated pose, which
+        nothing in the physics step depends on (it has no collision shapes), is written to
+        PyBullet by :meth:`sync`, before anything looks at it."""
         step = dt / BLEND_TIME
         self.walking = min(1.0, self.walking + step) if moving else max(0.0, self.walking - step)
+        self._state = (x, y, yaw, walked)
+        self._dirty = True
+        if self.collider is not None:
+            p.resetBasePositionAndOrientation(
+                self.collider, [x, y, 0.5 * self._height], [0, 0, 0, 1], physicsClientId=self.client
+            )
+
+    def sync(self) -> None:
+        """Write the pose of the last :meth:`advance` to PyBullet (if it changed)."""
+        if not self._dirty:
+            return
+        self._dirty = False
+        x, y, yaw, walked = self._state
         w = self.walking * self.walking * (3.0 - 2.0 * self.walking)  # smoothstep
         cyc = self.cycle
         if w >= 1.0:
@@ -618,10 +640,11 @@ class HumanoidBody:
             physicsClientId=c,
         )
         p.resetJointStatesMultiDof(self.body, self._joints, pose.joints.tolist(), physicsClientId=c)
-        if self.collider is not None:
-            p.resetBasePositionAndOrientation(
-                self.collider, [x, y, 0.5 * self._height], [0, 0, 0, 1], physicsClientId=c
-            )
+
+    def place(self, x: float, y: float, yaw: float, walked: float, moving: bool, dt: float) -> None:
+        """:meth:`advance` and :meth:`sync` in one."""
+        self.advance(x, y, yaw, walked, moving, dt)
+        self.sync()
 
     def link_index(self, name: str) -> int:
         """The PyBullet link index of a :data:`LINKS` name (−1: the pelvis)."""

@@ -62,7 +62,18 @@ import pybullet_data
 
 from stereotrack.control.robot import RobotParams
 from stereotrack.sim.config import CameraConfig, ObstacleConfig, SceneConfig
+from stereotrack.sim.worlds.clothing import draw_clothing
+from stereotrack.sim.worlds.humanoid import HumanoidBody
+from stereotrack.sim.worlds.people import (
+    MOVING_SPEED,
+    Person,
+    PersonMotion,
+    PersonParams,
+    PersonState,
+    person_motions,
+)
 from stereotrack.sim.worlds.protocol import TargetPath
+from stereotrack.sim.worlds.room import RoomParams, build_room, plan_room
 from stereotrack.sim.worlds.targets import PolylinePath
 
 if TYPE_CHECKING:
@@ -81,6 +92,7 @@ CROSSING_THICKNESS = 0.3  # m, the crossing box along the line of sight
 PARKED = (0.0, 0.0, -50.0)  # m, where off-stage scene bodies wait (below the opaque floor)
 CLUTTER_BOTTOM = 0.8  # m above the floor: a 1.7 m person's hips
 CLUTTER_SIZES = ((0.35, 0.55), (0.2, 0.3), (0.6, 0.8))  # m, [width, depth, height] ranges
+ROOM_PATH_HORIZON = 300.0  # s of every path the room's furniture keeps clear of
 
 
 @dataclass(frozen=True)
@@ -297,6 +309,12 @@ class PyBulletWorld:
             calibration error that perception does not know about), or None.
         clutter: :class:`ClutterBox` es to add (``scene.clutter``; see :func:`clutter_boxes`),
             textured like the human, visual only.
+        humanoid: the target as a walking, dressed humanoid (:mod:`.humanoid`) with these
+            parameters instead of today's proxy (``scene.human.shape``).
+        people: distractors (ids 1, 2, …), humanoids on their own paths (:mod:`.people`).
+        room: walls, furniture and light round the scene (:mod:`.room`).
+        rng: the generator people (bodies, clothing) and the room are drawn from; required
+            with any of the three.
 
     ``scene.crossing`` (when on) adds one visual-only box, re-placed every physics step
     across the line from the camera (the stereo pair's midpoint on the floor plane,
@@ -314,8 +332,17 @@ class PyBulletWorld:
         camera: CameraConfig | None = None,
         right_error=None,
         clutter: Sequence[ClutterBox] = (),
+        *,
+        humanoid: PersonParams | None = None,
+        people: Sequence[Person] = (),
+        room: RoomParams | None = None,
+        rng: np.random.Generator | None = None,
     ) -> None:
         self.robot, self.target = robot, target
+        self._people_spec = (humanoid, list(people), room)
+        if rng is None and (humanoid is not None or people or (room and room.layout != "none")):
+            raise ValueError("PyBulletWorld: people and rooms are drawn from a generator: pass rng")
+        self._rng = rng
         self._clutter_spec = list(clutter)
         self.scene = scene or SceneConfig()
         self.camera = camera or CameraConfig()
@@ -400,7 +427,10 @@ class PyBulletWorld:
                 physicsClientId=c,
             )
         self._tau = (0.0, 0.0)
-        self._build_human()
+        self._human_texture = None
+        if self._people_spec[0] is None:
+            self._build_human()
+        self._build_people()
         self.obstacles = [self._build_obstacle(o) for o in self.scene.obstacles]
         self._movers = [
             (body, PolylinePath([o.position, *o.waypoints], o.speed, loop=o.loop), 0.5 * o.size[2])
@@ -425,9 +455,12 @@ class PyBulletWorld:
         self._collisions = 0
         self._walked = 0.0
         self._last_target = self.target.position(0.0)
-        self._place_human(0.0)
+        if self._target_body is None:
+            self._place_human(0.0)
+        self._place_people(0.0)
         if self.crossing is not None:
             self._place_crossing(0.0)
+        self._build_room()
 
     def _build_human(self) -> None:
         c, h = self.client, self.scene.human
@@ -532,6 +565,10 @@ class PyBulletWorld:
 
     def _build_clutter(self, b: ClutterBox) -> int:
         c = self.client
+        if self._human_texture is None:  # the humanoid target: clutter keeps the proxy's look
+            self._human_texture = p.loadTexture(
+                str(_texture(self._tmp / "human.png", 256, _human_hsv)), physicsClientId=c
+            )
         half = [0.5 * b.size[0], 0.5 * b.size[1], 0.5 * b.size[2]]
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
         body = p.createMultiBody(
@@ -662,19 +699,25 @@ class PyBulletWorld:
             )
             p.stepSimulation(physicsClientId=c)
             self._steps += 1
-            self._place_human(self.time)
+            if self._target_body is None:
+                self._place_human(self.time)
+            if self._motions:
+                self._place_people(self.time)
             for mover, path, z in self._movers:
                 x, y = path.position(self.time)
                 p.resetBasePositionAndOrientation(mover, [x, y, z], [0, 0, 0, 1], physicsClientId=c)
             if self.crossing is not None:
                 self._place_crossing(self.time)
-        touching = bool(p.getContactPoints(body, self.human, physicsClientId=c))
-        if touching and not self._contact:
-            self._collisions += 1
-        self._contact = touching
+        if self._target_body is None:
+            touching = bool(p.getContactPoints(body, self.human, physicsClientId=c))
+            if touching and not self._contact:
+                self._collisions += 1
+            self._contact = touching
+        if self._contact_watch:
+            self._count_contacts()
 
     def collisions(self) -> int | None:
-        """Number of robot–human contacts so far (each new contact counts once)."""
+        """Number of robot–human (target) contacts so far (each new contact counts once)."""
         return self._collisions
 
     def _ensure_rig(self):
@@ -696,13 +739,15 @@ class PyBulletWorld:
         takes is added to ``render_seconds`` (and ``render_calls`` counts the calls)."""
         from stereotrack.sim.worlds.camera import render_stereo
 
+        self.sync_people()
         t0 = time.perf_counter()
         rig = self._ensure_rig()
         pos, quat = self.base_pose()
         frame = render_stereo(
             self.client, rig, pos, quat, self.robot.wheel_radius,
             t=self.time, mask_body=self.human, renderer=self._renderer_flag,
-            right_error=self.right_error,
+            right_error=self.right_error, people=self._segment or None,
+            light_direction=self._light,
         )  # fmt: skip
         self.render_seconds += time.perf_counter() - t0
         self.render_calls += 1
@@ -712,6 +757,150 @@ class PyBulletWorld:
     def rig(self):
         """The stereo rig (built on first use, without rendering)."""
         return self._ensure_rig()
+
+    # ------------------------------------------------------------------ people and rooms
+    def _build_people(self) -> None:
+        """The humanoid target and the distractors, each with a body and clothing drawn from
+        their own child of the people generator (child i for person i)."""
+        humanoid, people, _ = self._people_spec
+        self._motions: list[PersonMotion] = []
+        self._bodies: list[HumanoidBody | None] = []
+        self._target_body = None
+        self._segment: dict[int, int] = {}
+        self._colliders: dict[int, list] = {}  # person id -> [collider uid, touching, count]
+        self._room, self._light = None, None
+        self._room_contact, self._furniture_collisions = False, 0
+        self._contact_watch = False
+        self._any_yield = False
+        if humanoid is None and not people:
+            return
+        people_rng, self._room_rng = self._rng.spawn(2)
+        specs = [Person(self.target, humanoid or PersonParams()), *people]
+        children = people_rng.spawn(len(specs))
+        drawn = []
+        for child, spec in zip(children, specs, strict=True):
+            u = child.random(2)
+            height = spec.params.height or float(1.55 + 0.35 * u[0])
+            build = spec.params.build or float(0.9 + 0.25 * u[1])
+            drawn.append((height, build, draw_clothing(spec.params.clothing, child)))
+        for i, spec in enumerate(specs):
+            k = spec.params.same_clothes_as
+            if k is None:
+                continue
+            if k >= len(specs) or k == i or (k == 0 and humanoid is None):
+                raise ValueError(
+                    f"people[{i - 1}].same_clothes_as: {k} is not another dressed person"
+                )
+            drawn[i] = (*drawn[i][:2], drawn[k][2].worn_by_another(children[i]))
+        self._motions = person_motions(specs)
+        self._any_yield = len(specs) > 1
+        dt = self.physics_dt
+        for i, (spec, (height, build, clothing)) in enumerate(zip(specs, drawn, strict=True)):
+            if i == 0 and humanoid is None:
+                self._bodies.append(None)
+                continue
+            body = HumanoidBody(
+                self.client, height, build, clothing, self._tmp, f"person{i}",
+                collide=spec.params.collide, collision_radius=spec.params.radius,
+            )  # fmt: skip
+            x0, y0 = spec.path.position(0.0)
+            x1, y1 = spec.path.position(dt)
+            body.walking = 1.0 if math.hypot(x1 - x0, y1 - y0) > MOVING_SPEED * dt else 0.0
+            self._bodies.append(body)
+            self._segment[body.body] = i
+            if body.collider is not None:
+                self._colliders[i] = [body.collider, False, 0]
+                self._contact_watch = True
+        if humanoid is not None:
+            self._target_body = self._bodies[0]
+            self.human = self._target_body.body
+        else:
+            self._segment[self.human] = 0
+
+    def _place_people(self, t: float) -> None:
+        """Advance every person to time t and pose their bodies (yielding to the robot)."""
+        if not self._motions:
+            return
+        pose = self.robot_pose() if self._any_yield else None
+        dt = self.physics_dt
+        for motion, body in zip(self._motions, self._bodies, strict=True):
+            motion.update(t, pose)
+            if body is not None:
+                body.advance(motion.x, motion.y, motion.yaw, motion.walked, motion.moving, dt)
+        if self._target_body is not None:
+            m = self._motions[0]
+            self._last_target = (m.x, m.y)
+
+    def sync_people(self) -> None:
+        """Write every humanoid's current pose to PyBullet (rendering does it itself; call it
+        before reading their links' poses)."""
+        for body in self._bodies:
+            if body is not None:
+                body.sync()
+
+    def _build_room(self) -> None:
+        """The room of ``room`` (if any), fitted round every person's path and the start."""
+        _, people, room = self._people_spec
+        if room is None or room.layout == "none":
+            return
+        if not self._motions:
+            self._room_rng = self._rng.spawn(2)[1]
+        paths = [self.target, *(q.path for q in people)]
+        ts = np.arange(0.0, ROOM_PATH_HORIZON, 0.1)
+        keep = [np.stack(path.positions(ts), axis=1) for path in paths]
+        x, y, _ = self.robot_pose()
+        keep.append(np.array([[x, y]]))
+        plan = plan_room(room, self._room_rng, np.vstack(keep))
+        self._room = build_room(self.client, plan, self.floor, self._tmp)
+        self._light = plan.light
+        self._contact_watch = True
+
+    def _count_contacts(self) -> None:
+        """Count new robot–person and robot–room contacts (the target's are ``collisions``)."""
+        c = self.client
+        hits = {cp[2] for cp in p.getContactPoints(bodyA=self.body, physicsClientId=c)}
+        for entry in self._colliders.values():
+            touching = entry[0] in hits
+            if touching and not entry[1]:
+                entry[2] += 1
+            entry[1] = touching
+        if self._target_body is not None and 0 in self._colliders:
+            self._collisions = self._colliders[0][2]
+        if self._room is not None:
+            touching = any(b in hits for b in self._room.solid)
+            if touching and not self._room_contact:
+                self._furniture_collisions += 1
+            self._room_contact = touching
+
+    def people_states(self) -> list[PersonState]:
+        """Every person's (id, x, y, yaw, moving) now: the target is id 0 (the proxy's yaw is
+        its path heading), the distractors 1, 2, …."""
+        if not self._motions:
+            x, y = self._last_target
+            return [PersonState(0, x, y, self.target.heading(self.time), True)]
+        out = [m.state(i) for i, m in enumerate(self._motions)]
+        if self._target_body is None:
+            x, y = self._last_target
+            out[0] = PersonState(0, x, y, self.target.heading(self.time), out[0].moving)
+        return out
+
+    def people_collisions(self) -> dict[int, int]:
+        """Robot–person contacts so far by person id (each new contact counts once); the
+        target's (id 0) is also :meth:`collisions`. People with ``collide = false`` have none."""
+        out = {pid: entry[2] for pid, entry in self._colliders.items()}
+        if self._target_body is None:
+            out[0] = self._collisions
+        return dict(sorted(out.items()))
+
+    def furniture_collisions(self) -> int | None:
+        """Robot–room contacts so far (walls, closed doors, furniture; each new contact counts
+        once); None without a room."""
+        return None if self._room is None else self._furniture_collisions
+
+    @property
+    def room_plan(self):
+        """The :class:`.room.RoomPlan` built, or None."""
+        return None if self._room is None else self._room.plan
 
     def close(self) -> None:
         """Disconnect the physics client and remove the generated assets."""

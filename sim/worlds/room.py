@@ -48,6 +48,7 @@ NICHE_DEPTH = 1.2  # m, the dark space seen through an open door
 FLOOR_REPEAT = 2.0  # m per texture repeat on plane.urdf (its mesh maps 200 m to 100 repeats)
 WALL_REPEAT = 1.0  # m per wall-texture repeat
 TEX = 256  # px, room textures (square)
+PANEL = 1.4  # m: walls, floor and ceiling are tiled into quads no larger than this
 
 
 @params_dataclass(frozen=True, config=_PARAMS)
@@ -65,7 +66,7 @@ class RoomParams:
         None,
         ge=0.3,
         le=20.0,
-        description="[m] walls beyond the paths when fitted; unset: 2.0 (room), 1.0 (corridor)",
+        description="[m] walls beyond the paths when fitted; unset: 2.0 (room), 1.5 (corridor)",
     )
     wall_height: StrictFloat = Field(2.7, ge=2.0, le=6.0, description="[m]")
     floor: FloorKind | None = Field(None, description="[-] floor material")
@@ -297,7 +298,7 @@ def plan_room(
     u = rng.random(12)
     seed = int(rng.integers(2**62))
     yaw = params.yaw
-    margin = params.margin if params.margin is not None else (1.0 if corridor else 2.0)
+    margin = params.margin if params.margin is not None else (1.5 if corridor else 2.0)
     if params.center is None or params.size is None:
         centre, size = _fit(pts, yaw, margin)
         if corridor:  # long along the room's x
@@ -487,8 +488,11 @@ def _colours(rng: np.random.Generator) -> dict:
 
 # ---------------------------------------------------------------------- textures (procedural)
 def _noise(rng, shape, sigma) -> np.ndarray:
+    """Zero-mean unit-std noise low-passed by a Gaussian of ``sigma`` px, tiling (it wraps
+    round both edges, so a repeated texture shows no seams)."""
     n = rng.standard_normal(shape).astype(np.float32)
-    n = cv2.GaussianBlur(n, (0, 0), sigma, borderType=cv2.BORDER_WRAP)
+    pad = int(3 * sigma) + 1
+    n = cv2.GaussianBlur(np.pad(n, pad, mode="wrap"), (0, 0), sigma)[pad:-pad, pad:-pad]
     return (n - n.mean()) / (n.std() + 1e-9)
 
 
@@ -501,8 +505,8 @@ def floor_texture(kind: FloorKind, colours: dict, rng: np.random.Generator) -> n
     n = TEX
     per_m = n / FLOOR_REPEAT
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
-    if kind == "wood":  # planks 0.16 m wide, staggered ends, grain along them
-        w = int(0.16 * per_m)
+    if kind == "wood":  # planks 0.125 m wide (a whole number per repeat), staggered ends
+        w = int(0.125 * per_m)
         rows = n // w
         shade = np.ones((n, n), np.float32)
         for r in range(rows + 1):
@@ -515,8 +519,8 @@ def floor_texture(kind: FloorKind, colours: dict, rng: np.random.Generator) -> n
         shade *= 1.0 + 0.08 * grain + 0.04 * _noise(rng, (n, n), 1.0)
         shade[::w] = 0.5
         return _rgb(colours["floorwood"], shade)
-    if kind == "tiles":  # 0.4 m tiles, grout lines
-        t = int(0.4 * per_m)
+    if kind == "tiles":  # 0.5 m tiles (a whole number per repeat), grout lines
+        t = int(0.5 * per_m)
         shade = 1.0 + 0.05 * _noise(rng, (n, n), 2.0)
         tone = 0.9 + 0.15 * rng.random((n // t + 1, n // t + 1))
         shade *= tone[(yy // t).astype(int), (xx // t).astype(int)]
@@ -552,7 +556,7 @@ def wall_texture(kind: WallKind, colours: dict, rng: np.random.Generator) -> np.
         shade *= 0.9 + 0.2 * rng.random(n // bw + 1)[(xx // bw).astype(int)]
         shade[:, ::bw] = 0.6
         return _rgb(colours["wood"], shade)
-    shade = 1.0 + 0.05 * _noise(rng, (n, n), 1.5) + 0.06 * _noise(rng, (n, n), 12.0)
+    shade = 1.0 + 0.03 * _noise(rng, (n, n), 1.5) + 0.04 * _noise(rng, (n, n), 12.0)
     return _rgb(colours["plaster"], shade)
 
 
@@ -672,12 +676,48 @@ def vertical_quad(mb: MeshBuilder, a, b, z0: float, z1: float, front, rect=None)
     right = np.array([-front[1], front[0]])  # the viewer's right, facing the quad
     if np.dot(b - a, right) < 0:
         a, b = b, a
+    length = float(np.linalg.norm(b - a))
     if rect is None:
-        length = float(np.linalg.norm(b - a))
         u0, u1, v0, v1 = 0.0, length / WALL_REPEAT, z0 / WALL_REPEAT, z1 / WALL_REPEAT
     else:
         u0, v0, u1, v1 = rect
-    mb.quad([[*a, z0], [*b, z0], [*b, z1], [*a, z1]], uv=[[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+    # panels no larger than PANEL: TinyRenderer scans each triangle's screen bounding box, so
+    # a wall in two triangles costs up to two full screens even where it is hidden
+    nu, nv = max(1, math.ceil(length / PANEL)), max(1, math.ceil((z1 - z0) / PANEL))
+    for i in range(nu):
+        for j in range(nv):
+            s0, s1, t0, t1 = i / nu, (i + 1) / nu, j / nv, (j + 1) / nv
+            pa, pb = a + (b - a) * s0, a + (b - a) * s1
+            za, zb = z0 + (z1 - z0) * t0, z0 + (z1 - z0) * t1
+            ua, ub = u0 + (u1 - u0) * s0, u0 + (u1 - u0) * s1
+            va, vb = v0 + (v1 - v0) * t0, v0 + (v1 - v0) * t1
+            mb.quad(
+                [[*pa, za], [*pb, za], [*pb, zb], [*pa, zb]],
+                uv=[[ua, va], [ub, va], [ub, vb], [ua, vb]],
+            )
+
+
+def horizontal_tiles(
+    mb: MeshBuilder, plan: RoomPlan, rect_local, z: float, up: bool, repeat: float
+) -> None:
+    """The room-frame rectangle ``rect_local`` = (x0, y0, x1, y1) [m] at height ``z`` in
+    tiles of at most PANEL × PANEL, facing up or down, texture in ``repeat`` m repeats of
+    world coordinates."""
+    x0, y0, x1, y1 = rect_local
+    nx, ny = max(1, math.ceil((x1 - x0) / PANEL)), max(1, math.ceil((y1 - y0) / PANEL))
+    xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
+    for i in range(nx):
+        for j in range(ny):
+            corners = [
+                (xs[i], ys[j]),
+                (xs[i + 1], ys[j]),
+                (xs[i + 1], ys[j + 1]),
+                (xs[i], ys[j + 1]),
+            ]
+            if not up:
+                corners = corners[::-1]
+            pts = [plan.to_world(*q) for q in corners]
+            mb.quad([[*q, z] for q in pts], uv=[[q[0] / repeat, q[1] / repeat] for q in pts])
 
 
 @dataclass(frozen=True)
@@ -699,9 +739,12 @@ def build_room(client: int, plan: RoomPlan, floor_body: int, tmp: Path) -> Built
         return p.loadTexture(str(_write(img, tmp / name)), physicsClientId=c)
 
     floor_tex = load(floor_texture(plan.floor, plan.colours, rng), "room_floor.png")
-    p.changeVisualShape(
-        floor_body, -1, textureUniqueId=floor_tex, rgbaColor=[1, 1, 1, 1], physicsClientId=c
-    )
+    # the endless plane is hidden (TinyRenderer skips transparent shapes); the room's own
+    # floor, in tiles, is drawn last, so that what stands on it is drawn before it
+    p.changeVisualShape(floor_body, -1, rgbaColor=[1, 1, 1, 0], physicsClientId=c)
+    floor = MeshBuilder()
+    hl, hw = 0.5 * plan.size[0], 0.5 * plan.size[1]
+    horizontal_tiles(floor, plan, (-hl, -hw, hl, hw), 0.0, True, FLOOR_REPEAT)
     wall_tex = load(wall_texture(plan.walls, plan.colours, rng), "room_wall.png")
     atlas_tex = load(furniture_atlas(plan.colours, rng), "room_furniture.png")
     H = plan.height
@@ -740,6 +783,7 @@ def build_room(client: int, plan: RoomPlan, floor_body: int, tmp: Path) -> Built
             centre = a + t * door.offset
             if door.open:  # a dark niche beyond the opening, its faces looking into it
                 back = centre - normal * NICHE_DEPTH
+                _niche_floor(floor, plan, centre, back, t)
                 side = t * (DOOR_WIDTH / 2 + 0.3)
                 top = DOOR_HEIGHT + 0.3
                 dark = _material_rect("dark")
@@ -782,7 +826,6 @@ def build_room(client: int, plan: RoomPlan, floor_body: int, tmp: Path) -> Built
             0.0,
             H,
         )
-    visual, tris = [_mesh_body(c, walls, wall_tex)], walls.triangles
     for piece in plan.furniture:
         cy, sy = math.cos(piece.yaw), math.sin(piece.yaw)
         R = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
@@ -800,42 +843,59 @@ def build_room(client: int, plan: RoomPlan, floor_body: int, tmp: Path) -> Built
             if z0 < 0.3:  # what the robot (its chassis, casters and wheels) can reach
                 xy = np.array([piece.x, piece.y]) + R[:2, :2] @ np.asarray(part.centre[:2])
                 solid(xy, part.half[:2], piece.yaw, z0, part.centre[2] + part.half[2])
-    if extras.triangles:
-        visual.append(_mesh_body(c, extras, atlas_tex))
-        tris += extras.triangles
+    posters = MeshBuilder()
+    for i, po in enumerate(plan.posters[:8]):
+        a, b = plan.wall_ends(po.wall)
+        t = (b - a) / plan.wall_length(po.wall)
+        normal = np.array([-t[1], t[0]])
+        centre = a + t * po.offset + normal * 0.01
+        w, h = po.size
+        r, k = divmod(i, 4)
+        e = 0.5 / (2 * TEX)
+        rect = (k / 4 + e, 1 - (r + 1) / 2 + e, (k + 1) / 4 - e, 1 - r / 2 - e)
+        vertical_quad(
+            posters,
+            centre - t * w / 2,
+            centre + t * w / 2,
+            po.z - h / 2,
+            po.z + h / 2,
+            normal,
+            rect,
+        )
+    ceiling = MeshBuilder()
     if plan.ceiling:
-        ceil = MeshBuilder()
-        hl, hw = 0.5 * plan.size[0] + 0.2, 0.5 * plan.size[1] + 0.2
-        corners = [plan.to_world(x, y) for x, y in ((-hl, -hw), (-hl, hw), (hl, hw), (hl, -hw))]
-        ceil.quad(
-            [[*q, H] for q in corners],
-            uv=[
-                [x / WALL_REPEAT, y / WALL_REPEAT]
-                for x, y in ((0, 0), (0, 2 * hw), (2 * hl, 2 * hw), (2 * hl, 0))
-            ],
+        horizontal_tiles(
+            ceiling, plan, (-hl - 0.2, -hw - 0.2, hl + 0.2, hw + 0.2), H, False, WALL_REPEAT
         )
-        white = {**plan.colours, "plaster": (0.93, 0.93, 0.92)}
-        visual.append(
-            _mesh_body(c, ceil, load(wall_texture("plaster", white, rng), "room_ceiling.png"))
-        )
-        tris += ceil.triangles
-    if plan.posters:
-        mb = MeshBuilder()
-        for i, po in enumerate(plan.posters[:8]):
-            a, b = plan.wall_ends(po.wall)
-            t = (b - a) / plan.wall_length(po.wall)
-            normal = np.array([-t[1], t[0]])
-            centre = a + t * po.offset + normal * 0.01
-            w, h = po.size
-            r, k = divmod(i, 4)
-            e = 0.5 / (2 * TEX)
-            rect = (k / 4 + e, 1 - (r + 1) / 2 + e, (k + 1) / 4 - e, 1 - r / 2 - e)
-            vertical_quad(
-                mb, centre - t * w / 2, centre + t * w / 2, po.z - h / 2, po.z + h / 2, normal, rect
-            )
-        visual.append(_mesh_body(c, mb, load(poster_atlas(plan.posters, rng), "room_posters.png")))
-        tris += mb.triangles
+    # drawn in this order: nearer things first, so the z-test spares shading what they hide
+    # (TinyRenderer shades a pixel only when it passes the z-test)
+    white = {**plan.colours, "plaster": (0.93, 0.93, 0.92)}
+    layers = [
+        (extras, lambda: atlas_tex),
+        (posters, lambda: load(poster_atlas(plan.posters, rng), "room_posters.png")),
+        (walls, lambda: wall_tex),
+        (ceiling, lambda: load(wall_texture("plaster", white, rng), "room_ceiling.png")),
+        (floor, lambda: floor_tex),
+    ]
+    visual, tris = [], 0
+    for mb, texture in layers:
+        if mb.triangles:
+            visual.append(_mesh_body(c, mb, texture()))
+            tris += mb.triangles
     return BuiltRoom(plan, visual, [_collision_body(c, boxes)], tris)
+
+
+def _niche_floor(mb: MeshBuilder, plan: RoomPlan, centre, back, t) -> None:
+    """The floor of a door niche (between the door and the niche's back, 0.3 m either side)."""
+    side = t * (DOOR_WIDTH / 2 + 0.3)
+    a, b, c2, d = centre - side, centre + side, back + side, back - side
+    quad = [a, b, c2, d]
+    n = np.cross(np.r_[b - a, 0.0], np.r_[d - a, 0.0])
+    if n[2] < 0:
+        quad = quad[::-1]
+    mb.quad(
+        [[*q, 0.0] for q in quad], uv=[[q[0] / FLOOR_REPEAT, q[1] / FLOOR_REPEAT] for q in quad]
+    )
 
 
 def _collision_body(client: int, boxes: Sequence[_Box]) -> int:
@@ -847,4 +907,7 @@ def _collision_body(client: int, boxes: Sequence[_Box]) -> int:
         collisionFrameOrientations=[p.getQuaternionFromEuler([0, 0, b.yaw]) for b in boxes],
         physicsClientId=client,
     )
-    return p.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=client)
+    body = p.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=client)
+    # a body without a visual shape is drawn from its collision shapes: hide it
+    p.changeVisualShape(body, -1, rgbaColor=[0, 0, 0, 0], physicsClientId=client)
+    return body
