@@ -528,6 +528,7 @@ class HumanoidBody:
         collision_radius: float = 0.22,
     ) -> None:
         self.client = c = client
+        self.clothing, self.height, self.build = clothing, height, build
         sk = skeleton()
         self.scale = height / sk.standing_height
         self.cycle = walk_cycle(self.scale)

@@ -1,0 +1,136 @@
+"""People on paths (no simulator): the target keeps its scripted path, distractors wait for the
+robot and never walk into it, bodies turn at a bounded rate, pauses are standing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pydantic
+import pytest
+
+from stereotrack.sim.worlds.people import (
+    ROBOT_FOOTPRINT,
+    Person,
+    PersonMotion,
+    PersonParams,
+    footprint_distance,
+    person_motions,
+)
+from stereotrack.sim.worlds.targets import CirclePath, PolylinePath
+
+DT = 1.0 / 240.0
+LINE = PolylinePath([(-4.0, 0.0), (4.0, 0.0)], speed=1.0, loop=False)
+
+
+def run(motion: PersonMotion, seconds: float, robot=lambda t: None):
+    """Advance ``motion`` at 240 Hz; the robot's pose as a function of time. Returns per step
+    (t, x, y, yaw, clock, moving, waiting)."""
+    rows = []
+    for k in range(1, round(seconds / DT) + 1):
+        t = k * DT
+        pose = robot(t)
+        motion.update(t, pose)
+        rows.append((t, motion.x, motion.y, motion.yaw, motion.clock, motion.moving,
+                     motion.waiting))  # fmt: skip
+    return np.array(rows, float)
+
+
+def test_footprint_distance():
+    ahead, behind, side = ROBOT_FOOTPRINT
+    pose = (1.0, 2.0, math.pi / 2)  # facing +y
+    assert footprint_distance(1.0, 2.0, pose) == 0.0
+    assert footprint_distance(1.0, 2.0 + ahead + 0.5, pose) == pytest.approx(0.5)
+    assert footprint_distance(1.0, 2.0 - behind - 0.3, pose) == pytest.approx(0.3)
+    assert footprint_distance(1.0 - side - 0.2, 2.0, pose) == pytest.approx(0.2)
+    corner = footprint_distance(1.0 + side + 0.3, 2.0 + ahead + 0.4, pose)
+    assert corner == pytest.approx(0.5)
+
+
+def test_the_target_keeps_its_scripted_path_whatever_the_robot_does():
+    """The target does not yield: even with the robot parked on its path it walks on, at
+    exactly its path's position for the world's time."""
+    target = person_motions([Person(LINE)])[0]
+    assert not target.yields
+    rows = run(target, 6.0, robot=lambda t: (0.0, 0.0, 0.0))
+    for t, x, y, *_ in rows[::97]:
+        assert (x, y) == LINE.position(t)
+    assert rows[:, 4] == pytest.approx(rows[:, 0])  # its clock is the world's
+
+
+def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
+    params = PersonParams()
+    who = person_motions([Person(LINE), Person(LINE, params)])[1]
+    assert who.yields
+    parked = (0.0, 0.0, 0.3)
+    keep = params.radius + params.clearance
+
+    def robot(t):  # parked across the path for 5 s, then gone
+        return parked if t < 5.0 else (0.0, 10.0, 0.0)
+
+    rows = run(who, 14.0, robot)
+    t, x, y, clock, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 4], rows[:, 6]
+    gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
+    blocked = t < 5.0
+    assert gap[blocked].min() >= keep - 1.0 * DT  # never closer than the clearance
+    assert gap[blocked].min() < keep + 0.01  # it did walk up to it
+    assert waiting[blocked].sum() * DT > 0.5  # and waited
+    assert (np.diff(clock[blocked & (waiting > 0)]) == 0).all()  # its clock stopped
+    waited = t[-1] - clock[-1]
+    first = t[waiting > 0][0]
+    assert waited == pytest.approx(5.0 - first, abs=2 * DT)  # from walking up until it left
+    assert (x[-1], y[-1]) == pytest.approx(LINE.position(clock[-1]))
+    assert x[-1] == pytest.approx(4.0)  # it got to the end of its path, late
+
+
+def test_a_waiting_distractor_may_step_away_from_an_approaching_robot():
+    """A yielding person only refuses steps that bring them closer than the clearance: a
+    robot driving at them does not freeze them."""
+    who = PersonMotion(LINE, yields=True)
+
+    def robot(t):  # comes from behind along the path, faster than the person walks
+        return (-5.0 + 1.5 * t, 0.0, 0.0)
+
+    rows = run(who, 1.5, robot)
+    gap = [footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]]
+    assert min(gap) < who.keep  # the robot came closer than the clearance
+    assert not rows[:, 6].any()  # but every step increased the gap: it never waited
+
+
+def test_a_distractor_whose_path_keeps_clear_never_waits():
+    who = PersonMotion(CirclePath((0.0, 0.0), 3.0, 0.3), yields=True)
+    rows = run(who, 10.0, robot=lambda t: (0.0, 0.0, t))
+    assert not rows[:, 6].any()
+    assert rows[:, 4] == pytest.approx(rows[:, 0])
+
+
+def test_the_body_turns_at_most_at_its_turn_rate_and_follows_smooth_paths():
+    corner = PolylinePath([(0.0, 0.0), (2.0, 0.0), (2.0, 3.0)], speed=1.0, loop=False)
+    rows = run(PersonMotion(corner, yields=False, turn_rate=2.0), 4.0)
+    yaw = np.unwrap(rows[:, 3])
+    assert np.abs(np.diff(yaw)).max() <= 2.0 * DT + 1e-12
+    assert yaw[-1] == pytest.approx(math.pi / 2)
+    circle = CirclePath((1.0, 1.0), 3.0, 1.0 / 3.0)
+    rows = run(PersonMotion(circle, yields=False), 5.0)
+    heading = np.array([circle.heading(t) for t in rows[:, 0]])
+    err = (rows[:, 3] - heading + math.pi) % (2 * math.pi) - math.pi
+    assert np.abs(err).max() < 1e-9
+
+
+def test_pauses_are_standing():
+    path = PolylinePath([(0.0, 0.0), (1.0, 0.0), (3.0, 0.0)], 1.0, [0.0, 2.0, 0.0], loop=False)
+    rows = run(PersonMotion(path, yields=False), 5.0)
+    t, moving = rows[:, 0], rows[:, 5]
+    assert moving[(t > 0.1) & (t < 0.95)].all()
+    assert not moving[(t > 1.05) & (t < 2.95)].any()
+    assert moving[(t > 3.05) & (t < 4.9)].all()
+
+
+def test_person_params_are_checked():
+    with pytest.raises(pydantic.ValidationError):
+        PersonParams(height=3.0)
+    with pytest.raises(pydantic.ValidationError):
+        PersonParams(collide="yes")
+    with pytest.raises(pydantic.ValidationError):
+        PersonParams(radius=float("inf"))
+    assert PersonParams(height=1).height == 1.0
