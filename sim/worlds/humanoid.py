@@ -9,17 +9,21 @@ the torso and limbs, an ellipsoid head, box shoes; a few hundred triangles in al
 TinyRenderer renders every perception frame twice on the CPU), textured from one atlas per
 person. Every joint is a spherical joint (the knees and elbows turn about their z axis only).
 Links have a small mass and inertia (PyBullet's solver turns zero-mass spherical links into
-NaN); the pose is reset after every physics step, so what is rendered is the pose set.
+NaN) and no collision shapes: with ``collide`` the robot hits a static cylinder round the body
+instead. So nothing in a physics step depends on the articulated pose, and it is written to
+PyBullet (base pose, ``resetJointStatesMultiDof``) only when something looks: before every
+render, or on :meth:`HumanoidBody.sync`; the pose written is the one for the current state.
 
 The walk is ``pybullet_data/data/motions/humanoid3d_walk.txt`` (39 frames at 30 Hz; each frame
 = duration, root position (3), root orientation (w, x, y, z), then the joints in the order of
 :data:`LINKS`, quaternions as w, x, y, z, knees and elbows as one angle). Frames 19–37 are
 frames 0–18 mirrored left for right and 0.619 m further on; frame 38 is not the mirror of frame
-19 (the clip does not close), so the cycle used is frames 0–37 closed by frame 0 one cycle
-(1.238 m at the clip's scale, 1.267 s) on. Frames are interpolated linearly (positions) and by
-slerp (rotations).
+19 (the clip does not close), so the cycle used is frames 0–18 and their mirror image, closed
+at 1.238 m (at the clip's scale) and 1.267 s; the clip jumps where its halves meet, which
+:func:`_close_half_cycle` smooths away without moving the stance foot. Frames are interpolated
+linearly (positions) and by slerp (rotations).
 
-Playing it on a path (:class:`HumanoidBody.place`): the gait phase is the distance walked
+Playing it on a path (:meth:`HumanoidBody.advance`): the gait phase is the distance walked
 divided by the cycle length, so a stance foot stays where it was put whatever the speed; the
 root follows the path point plus the clip's own periodic sway (its forward drift, i.e. the
 clip's progress, and its mean yaw removed), turned to the person's facing. When the person

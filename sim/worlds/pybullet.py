@@ -43,6 +43,19 @@ covered in a fine, high-contrast texture of saturated orange (hue ≈ 15°, valu
 matching needs texture, and the colour stands out from the grey floor for a colour detector.
 Mass 0 means the robot cannot push it; ``collide = false`` makes it visual only. Robot–human
 contacts are counted once per new contact (checked every control step).
+
+People and rooms (opt-in: ``humanoid``, ``people``, ``room``; without them the world is
+exactly today's)
+---------------------------------------------------------------------------------------
+``humanoid`` replaces the proxy by a dressed, walking humanoid (:mod:`.humanoid`,
+:mod:`.clothing`) on the target's path; ``people`` adds distractors on their own paths, who
+wait rather than walk into the robot (:mod:`.people`); ``room`` builds walls, doors, posters,
+furniture and a light direction round the scene (:mod:`.room`). Bodies, clothing and room are
+drawn from ``rng``: children spawned in a fixed order (people, then room; person i from child i
+of the people's). :meth:`PyBulletWorld.people_states` gives everyone's pose, rendered frames
+carry a per-person id image (``StereoFrame.people``), and robot–person and robot–room contacts
+are counted apart (:meth:`~PyBulletWorld.people_collisions`,
+:meth:`~PyBulletWorld.furniture_collisions`; the target's are also ``collisions()``).
 """
 
 from __future__ import annotations
@@ -847,7 +860,12 @@ class PyBulletWorld:
             self._room_rng = self._rng.spawn(2)[1]
         paths = [self.target, *(q.path for q in people)]
         ts = np.arange(0.0, ROOM_PATH_HORIZON, 0.1)
-        keep = [np.stack(path.positions(ts), axis=1) for path in paths]
+        keep = [
+            np.stack(path.positions(ts), axis=1)
+            if hasattr(path, "positions")
+            else np.array([path.position(float(t)) for t in ts])
+            for path in paths
+        ]
         x, y, _ = self.robot_pose()
         keep.append(np.array([[x, y]]))
         plan = plan_room(room, self._room_rng, np.vstack(keep))

@@ -14,9 +14,13 @@ pieces). :func:`build_room` turns a plan into PyBullet bodies with procedural te
 into the world's temp folder. Walls and furniture collide with the robot (walls as boxes
 behind their faces, furniture as its boxes); posters, ceiling and door niches are visual.
 
-Render cost: every surface is a handful of quads with tiling textures (TinyRenderer culls
-back faces and wraps texture coordinates), all furniture is one mesh and one atlas, all
-posters another, no shadows.
+Render cost: TinyRenderer's time goes into shading covered pixels, and a room covers every
+pixel that the open floor left empty. Every surface is a few quads with tiling textures
+(TinyRenderer culls back faces and wraps texture coordinates), all furniture is one mesh and
+one atlas, all posters another, no shadows; the room is drawn after the people and nearer
+layers before farther ones (the z-test then spares shading hidden pixels); the ceiling is off
+by default (what the camera sees above the walls is then a white void: to a stereo matcher
+the same as a plain white ceiling).
 """
 
 from __future__ import annotations
@@ -80,7 +84,11 @@ class RoomParams:
     path_clearance: StrictFloat = Field(
         0.9, ge=0.0, le=5.0, description="[m] furniture keeps this far from paths and the start"
     )
-    ceiling: StrictBool = Field(True, description="[-] close the room with a ceiling")
+    ceiling: StrictBool = Field(
+        False,
+        description="[-] close the room with a ceiling (off: a white, textureless void above "
+        "the walls, at a good part less render time)",
+    )
     light: Vec3 | None = Field(
         None, description="[-] direction towards the light (world); unset: drawn from above"
     )

@@ -126,7 +126,7 @@ def test_a_look_alike_wears_the_targets_clothes():
 
 def test_the_proxy_target_can_have_distractors_and_a_room():
     w = people_world(standing(2.0, 0.0), people=[Person(standing(4.0, 1.0))],
-                     room=RoomParams(layout="corridor"))  # fmt: skip
+                     room=RoomParams(layout="corridor", ceiling=True))  # fmt: skip
     try:
         fr = w.render_stereo()
         states = w.people_states()

@@ -112,7 +112,7 @@ class Scene:
 
 
 def test_walls_stand_where_planned_and_face_into_the_room():
-    scene = Scene(furniture=0, posters=0, doors=0)
+    scene = Scene(furniture=0, posters=0, doors=0, ceiling=True)
     try:
         for direction, expected in (((1, 0), 4.0), ((-1, 0), 4.0), ((0, 1), 2.5), ((0, -1), 2.5)):
             _, depth = scene.look(direction)
