@@ -504,6 +504,14 @@ def _noise(rng, shape, sigma) -> np.ndarray:
     return (n - n.mean()) / (n.std() + 1e-9)
 
 
+def _soften(img: np.ndarray, sigma: float = 0.8) -> np.ndarray:
+    """Blur a tiling texture a little (wrapping): TinyRenderer samples the nearest texel without
+    mipmaps, so sharp regular lines (mortar, board joints) alias into moiré at a distance."""
+    pad = 3
+    big = np.pad(img, ((pad, pad), (pad, pad), (0, 0)), mode="wrap")
+    return cv2.GaussianBlur(big, (0, 0), sigma)[pad:-pad, pad:-pad]
+
+
 def _rgb(base, shade) -> np.ndarray:
     return np.clip(np.asarray(base, np.float32)[None, None, :] * shade[..., None], 0, 1)
 
@@ -525,16 +533,16 @@ def floor_texture(kind: FloorKind, colours: dict, rng: np.random.Generator) -> n
             shade[sl, ends : ends + 1] = 0.55
         grain = cv2.resize(_noise(rng, (n, n // 8), 1.0), (n, n))
         shade *= 1.0 + 0.08 * grain + 0.04 * _noise(rng, (n, n), 1.0)
-        shade[::w] = 0.5
-        return _rgb(colours["floorwood"], shade)
+        shade[::w] = 0.6
+        return _soften(_rgb(colours["floorwood"], shade))
     if kind == "tiles":  # 0.5 m tiles (a whole number per repeat), grout lines
         t = int(0.5 * per_m)
         shade = 1.0 + 0.05 * _noise(rng, (n, n), 2.0)
         tone = 0.9 + 0.15 * rng.random((n // t + 1, n // t + 1))
         shade *= tone[(yy // t).astype(int), (xx // t).astype(int)]
         grout = ((yy % t) < 2) | ((xx % t) < 2)
-        shade[grout] = 0.55
-        return _rgb(colours["tile"], shade)
+        shade[grout] = 0.65
+        return _soften(_rgb(colours["tile"], shade))
     if kind == "carpet":
         shade = 1.0 + 0.12 * _noise(rng, (n, n), 1.0) + 0.08 * _noise(rng, (n, n), 6.0)
         return _rgb(colours["carpet"], shade)
@@ -553,17 +561,17 @@ def wall_texture(kind: WallKind, colours: dict, rng: np.random.Generator) -> np.
         col = ((xx + (row % 2) * bw / 2) // bw).astype(int)
         tone = 0.8 + 0.35 * rng.random((row.max() + 1, col.max() + 2))
         shade = tone[row, col] * (1 + 0.08 * _noise(rng, (n, n), 1.0))
-        mortar = ((yy % bh) < 2) | (((xx + (row % 2) * bw / 2) % bw) < 2)
+        mortar = ((yy % bh) < 3) | (((xx + (row % 2) * bw / 2) % bw) < 3)
         base = np.array((0.62, 0.30, 0.22)) * (0.8 + 0.4 * rng.random())
         out = _rgb(base, shade)
-        out[mortar] = (0.70, 0.68, 0.64)
-        return out
+        out[mortar] = 0.5 * out[mortar] + 0.5 * np.array((0.62, 0.58, 0.52))
+        return _soften(out)
     if kind == "panelling":  # vertical boards 0.125 m wide below a plaster band
         bw = int(0.125 * per_m)
         shade = 1.0 + 0.06 * cv2.resize(_noise(rng, (n // 8, n), 1.0), (n, n))
         shade *= 0.9 + 0.2 * rng.random(n // bw + 1)[(xx // bw).astype(int)]
         shade[:, ::bw] = 0.6
-        return _rgb(colours["wood"], shade)
+        return _soften(_rgb(colours["wood"], shade))
     shade = 1.0 + 0.03 * _noise(rng, (n, n), 1.5) + 0.04 * _noise(rng, (n, n), 12.0)
     return _rgb(colours["plaster"], shade)
 
