@@ -47,6 +47,10 @@ SKIN = (0.0, 0.0, 0.25, 0.1875)
 FACE = (0.25, 0.0, 0.5, 0.1875)
 HAIR = (0.5, 0.0, 0.75, 0.1875)
 SHOES = (0.75, 0.0, 1.0, 0.1875)
+# what the shirt region spans on a body (the humanoid's uv layout keeps to it): metres of
+# torso circumference along u and of torso height along v, so patterns come out to scale
+SHIRT_ROUND = 0.85  # m
+SHIRT_HEIGHT = 0.6  # m
 
 # (name, weight, rgb): weights are how common the colour is among everyday clothes
 SHIRT_PALETTE = (
@@ -248,9 +252,7 @@ def _shirt_panel(c: Clothing, h: int, w: int, rng: np.random.Generator) -> np.nd
     prng = np.random.default_rng(c.pattern_seed)
     base = np.asarray(c.shirt, np.float32)
     second = np.asarray(c.pattern_color, np.float32)
-    # texels per metre round the torso (u) and up it (v): the region spans about 0.85 m of
-    # torso circumference and 0.6 m of height (see humanoid's uv layout)
-    per_m_u, per_m_v = w / 0.85, h / 0.6
+    per_m_u, per_m_v = w / SHIRT_ROUND, h / SHIRT_HEIGHT  # texels per metre round, up
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     mix = np.zeros((h, w), np.float32)
     if c.pattern == "stripes":

@@ -363,8 +363,6 @@ def walk_cycle(scale: float) -> WalkCycle:
 
 
 # ---------------------------------------------------------------------- the body's meshes
-SHIRT_HEIGHT = 0.6  # m of torso+sleeve the shirt region's v spans (clothing assumes it)
-SHIRT_ROUND = 0.85  # m of torso circumference its u spans
 SIDES = 10  # facets round the torso; limbs have 8
 
 
@@ -401,7 +399,7 @@ def body_meshes(scale: float, build: float, sleeves: str, sk: Skeleton) -> list[
     o = dict(zip(LINKS, sk.offsets, strict=True))
     chest_y = o["chest"][1]
     hem = 0.45  # root frame: where the shirt ends over the trousers
-    shirt_v = lambda y: (y - hem) * scale / SHIRT_HEIGHT  # noqa: E731  (torso height → v)
+    shirt_v = lambda y: (y - hem) * scale / cl.SHIRT_HEIGHT  # noqa: E731  (torso height → v)
     meshes = []
     # base: the pelvis, trousers below the hem, shirt above it
     pelvis = MeshBuilder()
@@ -650,12 +648,3 @@ class HumanoidBody:
         """:meth:`advance` and :meth:`sync` in one."""
         self.advance(x, y, yaw, walked, moving, dt)
         self.sync()
-
-    def link_index(self, name: str) -> int:
-        """The PyBullet link index of a :data:`LINKS` name (−1: the pelvis)."""
-        return -1 if name == "root" else LINKS.index(name)
-
-    @property
-    def bodies(self) -> tuple[int, ...]:
-        """Body unique ids that belong to this person (the segmentation's values)."""
-        return (self.body,)
