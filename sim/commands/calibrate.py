@@ -12,11 +12,15 @@ from stereotrack.perception.calib.chessboard import (
     write_calibration,
 )
 from stereotrack.sim.commands.common import progress
+from stereotrack.sim.errors import UsageError
 
 
 def main_calibrate(args: argparse.Namespace) -> int:
     """Corners, per-camera and stereo calibration, rectification; the files and a report."""
-    cols, rows = parse_board(args.board)
+    try:
+        cols, rows = parse_board(args.board)
+    except ValueError as exc:
+        raise UsageError(f"calibrate: {exc}") from None
     given = {
         k: getattr(args, k)
         for k in ("detector", "distortion", "k_coefficients")

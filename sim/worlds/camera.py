@@ -260,6 +260,8 @@ class StereoFrame:
             nothing was hit.
         mask: H×W bool, pixels of the requested body in the left image; None if not requested.
         T_world_left: 4x4 world-from-left-camera (OpenCV optical frame) transform.
+        people: H×W int16, the id of the person each left-image pixel shows (−1: nobody);
+            None if the world has no people to segment.
     """
 
     t: float
@@ -268,6 +270,11 @@ class StereoFrame:
     depth: np.ndarray
     mask: np.ndarray | None
     T_world_left: np.ndarray
+    people: np.ndarray | None = None
+
+    def person_mask(self, pid: int) -> np.ndarray | None:
+        """H×W bool: the left-image pixels of person ``pid`` (None without people)."""
+        return None if self.people is None else self.people == pid
 
 
 @dataclass(frozen=True, config=PARAMS)

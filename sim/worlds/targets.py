@@ -31,7 +31,7 @@ class CirclePath:
     (1 m/s). A negative phase rate walks clockwise.
     """
 
-    path: Literal["circle"] = "circle"
+    path: Literal["circle"] = Field("circle", kw_only=True, description="[-] the path type")
     center: Point = Field((1.0, 1.0), description="[m] world frame")
     radius: StrictFloat = Field(3.0, gt=0, description="[m]")
     phase_rate: StrictFloat = Field(1.0 / 3.0, description="[rad/s] ω_t; negative: clockwise")
@@ -73,7 +73,7 @@ class PolylinePath:
     position is a linear interpolation in time.
     """
 
-    path: Literal["polyline"] = "polyline"
+    path: Literal["polyline"] = Field("polyline", kw_only=True, description="[-] the path type")
     waypoints: list[Point] = Field(min_length=2, description="[m] [x, y] points, world frame")
     speed: StrictFloat = Field(1.0, gt=0, description="[m/s] walking speed")
     pauses: list[Annotated[StrictFloat, Field(ge=0)]] | None = Field(
@@ -164,7 +164,7 @@ class RectanglePath:
     time — so that each 90° corner is a transient of its own that the metrics can see.
     """
 
-    path: Literal["rectangle"] = "rectangle"
+    path: Literal["rectangle"] = Field("rectangle", kw_only=True, description="[-] the path type")
     corner: Point = Field((0.0, 0.0), description="[m] the start, world frame")
     width: StrictFloat = Field(4.0, gt=0, description="[m] along x")
     height: StrictFloat = Field(3.0, gt=0, description="[m] along y")
