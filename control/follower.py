@@ -17,7 +17,7 @@ import math
 from collections import deque
 from typing import Protocol
 
-from pydantic import Field, StrictFloat
+from pydantic import Field, StrictFloat, model_validator
 from pydantic.dataclasses import dataclass
 
 from stereotrack.control.errors import to_robot_frame, tracking_errors
@@ -47,19 +47,63 @@ class FollowerParams:
     )
 
 
+@dataclass(frozen=True, config=PARAMS)
+class SafetyParams:
+    """Never drive into anyone (in section ``[controller]``). The clearance is the distance
+    from the axle midpoint to the nearest obstacle point ahead within ``corridor`` of the
+    robot's axis: anyone or anything the sensors see, except the person followed unless they
+    are nearer than ``stop_distance`` (keeping the distance to them is the distance
+    controller's job). Below ``slow_distance`` the forward speed command is scaled down
+    linearly, to 0 at ``stop_distance``, and it resumes as the path clears. Turning on the
+    spot stays allowed. With the defaults a robot whose front is 0.18 m ahead of its axle
+    stops with a person crossing its path at least a body radius (0.3 m) clear of it."""
+
+    stop_distance: StrictFloat = Field(
+        0.5, ge=0, description="[m] clearance at which the robot stops moving forward"
+    )
+    slow_distance: StrictFloat = Field(
+        0.9, ge=0, description="[m] clearance below which it slows down"
+    )
+    corridor: StrictFloat = Field(
+        0.3, gt=0, description="[m] half width of the path ahead that is watched"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SafetyParams:
+        if self.slow_distance < self.stop_distance:
+            raise ValueError(
+                f"slow_distance: {self.slow_distance} m is below stop_distance "
+                f"{self.stop_distance} m"
+            )
+        return self
+
+    def speed_factor(self, clearance: float) -> float:
+        """The share of a forward speed command kept at ``clearance`` [m] (0…1)."""
+        if not clearance < self.slow_distance:  # also inf and NaN (nothing seen)
+            return 1.0
+        if clearance <= self.stop_distance:
+            return 0.0
+        return (clearance - self.stop_distance) / (self.slow_distance - self.stop_distance)
+
+
 class TargetFollower:
-    """Eq. 15–18 with a hold-then-search policy for lost targets.
+    """Eq. 15–18 with a hold-then-search policy for lost targets, and a safety stop.
 
     Args:
         distance: FLC_distance (e_d [m] → v [m/s]); angle: FLC_angle (e_φ [rad] → ω [rad/s]).
         params: set points, hold time and search rate.
+        safety: when to slow down and stop for an obstacle ahead (None: never).
     """
 
     def __init__(
-        self, distance: SisoController, angle: SisoController, params: FollowerParams
+        self,
+        distance: SisoController,
+        angle: SisoController,
+        params: FollowerParams,
+        safety: SafetyParams | None = None,
     ) -> None:
         self.distance, self.angle = distance, angle
-        self.params = params
+        self.params, self.safety = params, safety
         self.d_d, self.phi_d = params.d_d, params.phi_d
         self.hold_time, self.search_rate = params.hold_time, params.search_rate
         self.mode = SEARCH
@@ -78,9 +122,11 @@ class TargetFollower:
         y: float,
         valid: bool,
         pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        clearance: float = math.inf,
     ) -> tuple[float, float]:
         """A new perception result at time t [s]: the target at (x, y) in the robot frame [m]
-        (ignored unless ``valid``); ``pose`` is the robot's odometry pose (x, y, θ). Returns
+        (ignored unless ``valid``); ``pose`` is the robot's odometry pose (x, y, θ);
+        ``clearance`` [m] the free distance ahead (see :class:`SafetyParams`). Returns
         (v_ref [m/s], ω_ref [rad/s]); ``mode``, ``e_d`` and ``e_phi`` tell what was done
         (e_d/e_phi NaN while searching)."""
         ox, oy, oth = pose
@@ -99,6 +145,8 @@ class TargetFollower:
             self.e_d = self.e_phi = math.nan
             self.v_ref = 0.0
             self.omega_ref = self._turn * self.search_rate
+        if self.safety is not None and self.v_ref > 0.0:
+            self.v_ref *= self.safety.speed_factor(clearance)
         return self.v_ref, self.omega_ref
 
     def _remember(self, t: float, robot_xy: tuple[float, float]) -> None:

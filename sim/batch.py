@@ -270,6 +270,8 @@ def unsupported_reason(cfg: ScenarioConfig) -> str | None:
         return f"world {cfg.world!r} (only the model world is batched)"
     if cfg.perception not in ("ideal", "noisy"):
         return f"perception {cfg.perception!r} (only ideal and noisy are batched)"
+    if cfg.tracker.enabled or cfg.scene.people:
+        return "people (the tracker runs one run at a time)"
     if cfg.filter.enabled:
         return "the Kalman filter (filter.enabled)"
     if cfg.noise.image_enabled:
@@ -460,6 +462,7 @@ def _simulate(
     # cache); every _STAGE steps the stage gets its true errors and is transposed into data.
     stage = np.empty((_STAGE, _NCOL, n))
     stage[:, _C["slip"], :] = 0.0  # ModelWorld.lateral_slip()
+    stage[:, _C["track_id"], :] = -1.0  # no tracker in a batch
     ed_true, ephi_true = _C["e_d_true"], _C["e_phi_true"]
     done = 0  # steps moved from stage to data
 

@@ -5,6 +5,7 @@ those objects, never the schema."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +19,15 @@ from stereotrack.control.robot import Odometry, RobotParams
 from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain, ImageNoise
+from stereotrack.perception.people.analytic import AnalyticPeople
+from stereotrack.perception.people.track import PeopleTracker
 from stereotrack.perception.scene import CrossingOcclusion, FieldOfView
 from stereotrack.perception.stage import PerceptionStage
 from stereotrack.sim.config.schema import ScenarioConfig
 from stereotrack.sim.errors import ConfigError
-from stereotrack.sim.worlds.model import ModelWorld
+from stereotrack.sim.people_stage import AnalyticPeopleStage
+from stereotrack.sim.worlds.model import ModelWorld, PeopleModelWorld
+from stereotrack.sim.worlds.people import Person
 from stereotrack.sim.worlds.protocol import TargetPath, World
 from stereotrack.sim.worlds.targets import Sidestep
 
@@ -54,22 +59,36 @@ def load_controller(spec: str, key: str) -> FuzzyController:
     return load_fis(path)
 
 
+def with_people(cfg: ScenarioConfig) -> bool:
+    """Whether the run has people to track or to show: the tracker is on, or the scene has
+    distractors or a room."""
+    s = cfg.scene
+    return cfg.tracker.enabled or bool(s.people) or s.room.layout != "none"
+
+
 def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None) -> World:
-    """The world named by ``cfg.world``; ``scene_rng`` places the clutter (default: the run's
-    scene generator, :func:`generators`)."""
+    """The world named by ``cfg.world``; ``scene_rng`` places the clutter, dresses the people
+    and furnishes the room (default: the run's scene generator, :func:`generators`)."""
     start = (cfg.start.x, cfg.start.y, cfg.start.theta)
+    target = make_target(cfg)
+    distractors = [Person(d.route, d) for d in cfg.scene.people]
     if cfg.world == "model":
-        return ModelWorld(cfg.robot, make_target(cfg), start, cfg.rates.physics)
+        if not with_people(cfg):
+            return ModelWorld(cfg.robot, target, start, cfg.rates.physics)
+        people = [Person(target, cfg.scene.human), *distractors]
+        return PeopleModelWorld(cfg.robot, target, start, cfg.rates.physics, people)
     # the PyBullet world is imported only when used: pybullet is slow to import
     from stereotrack.sim.worlds.pybullet import PyBulletWorld, clutter_boxes
 
+    rng = scene_rng if scene_rng is not None else generators(cfg.seed)[2]
     clutter = []
     if cfg.scene.clutter:
-        rng = scene_rng if scene_rng is not None else generators(cfg.seed)[2]
         clutter = clutter_boxes(cfg.scene.clutter, cfg.scene.clutter_ring, start[:2], rng)
+    human = cfg.scene.human
     return PyBulletWorld(
-        cfg.robot, make_target(cfg), start, cfg.rates.physics, cfg.scene, cfg.camera,
-        cfg.noise, clutter,
+        cfg.robot, target, start, cfg.rates.physics, cfg.scene, cfg.camera, cfg.noise, clutter,
+        humanoid=human if human.shape == "humanoid" else None, people=distractors,
+        room=cfg.scene.room, rng=rng,
     )  # fmt: skip
 
 
@@ -89,15 +108,19 @@ def make_perception(
     rng: np.random.Generator,
     world: World,
     image_noise: ImageNoise | None = None,
+    odometry: Odometry | None = None,
 ) -> PerceptionStage:
     """The perception stage named by ``cfg.perception``, with its own generator; image noise
     applies to rendered pairs, i.e. stereo perception. Ideal and noisy perception come
-    wrapped in :func:`scene_faults`; stereo sees the scene itself."""
+    wrapped in :func:`scene_faults`; stereo sees the scene itself. With the tracker on,
+    everyone is detected and tracked and the stage reports the tracker's target."""
     if image_noise is not None and cfg.perception != "stereo":
         raise ConfigError(
             "noise: image noise (image_sigma, shot_gain, blur_sigma, brightness, contrast, gamma,"
             f" jpeg_quality) needs rendered images: --perception stereo, not {cfg.perception!r}"
         )
+    if cfg.tracker.enabled:
+        return make_people_perception(cfg, rng, world, image_noise, odometry or Odometry(cfg.robot))
     if cfg.perception == "ideal":
         return scene_faults(cfg, world, IdealPerception())
     if cfg.perception == "noisy":
@@ -118,6 +141,39 @@ def make_perception(
     return StereoPerception(world, cfg.stereo, image_noise, cfg.noise)
 
 
+def make_tracker(cfg: ScenarioConfig) -> PeopleTracker:
+    """The multi-person tracker of ``[tracker]``."""
+    tr = cfg.tracker
+    return PeopleTracker(tr, tr.identity, tr.appearance)
+
+
+def make_people_perception(
+    cfg: ScenarioConfig,
+    rng: np.random.Generator,
+    world: World,
+    image_noise: ImageNoise | None,
+    odometry: Odometry,
+) -> PerceptionStage:
+    """Everyone detected and tracked (``tracker.enabled``): analytically for ideal and noisy
+    perception (ideal: without noise), from the rendered pair for stereo."""
+    if cfg.perception == "stereo":
+        raise ConfigError("perception: 'stereo' with the tracker is not available yet")
+    noise = cfg.noise
+    ideal = cfg.perception == "ideal"
+    model = StereoErrorModel(
+        focal_px=cfg.camera.focal_px, baseline=cfg.camera.baseline,
+        sigma_d=0.0 if ideal else noise.sigma_d, sigma_u=0.0 if ideal else noise.sigma_u,
+    )  # fmt: skip
+    seen = dataclasses.replace(noise.people, footprint_sigma=0.0) if ideal else noise.people
+    detector = AnalyticPeople(seen, model, cfg.camera.hfov, rng, 0, cfg.tracker.appearance)
+    look = [cfg.scene.human, *cfg.scene.people]
+    for pid, person in enumerate(look):
+        if person.same_clothes_as is not None:  # a look-alike in the scene looks alike here too
+            detector.dress(pid, detector.clothing(person.same_clothes_as))
+    radii = [p.radius for p in look]
+    return AnalyticPeopleStage(world, detector, make_tracker(cfg), odometry, radii, cfg.controller)
+
+
 @dataclass(frozen=True)
 class RunSettings:
     """What the loop needs to know besides its parts: timing, set points, and what the
@@ -133,6 +189,9 @@ class RunSettings:
     seed: int
     world: str
     perception: str
+    radii: list[float]  # [m] each person's body radius, by id
+    hfov: float  # [rad] the camera's horizontal field of view
+    range_max: float  # [m] farthest a person counts as visible
 
 
 @dataclass
@@ -162,10 +221,12 @@ def build(cfg: ScenarioConfig) -> Parts:
         load_controller(c.distance_fis, "distance_fis"),
         load_controller(c.angle_fis, "angle_fis"),
         c,
+        c,
     )
+    odometry = Odometry(cfg.robot)
     world = make_world(cfg, scene_rng)
     try:
-        perception = make_perception(cfg, perception_rng, world, image_noise)
+        perception = make_perception(cfg, perception_rng, world, image_noise, odometry)
     except Exception:
         world.close()
         raise
@@ -181,6 +242,9 @@ def build(cfg: ScenarioConfig) -> Parts:
         seed=cfg.seed,
         world=cfg.world,
         perception=cfg.perception,
+        radii=[p.radius for p in (cfg.scene.human, *cfg.scene.people)],
+        hfov=cfg.camera.hfov,
+        range_max=cfg.noise.people.range_max,
     )
     return Parts(
         config=cfg,
@@ -188,7 +252,7 @@ def build(cfg: ScenarioConfig) -> Parts:
         perception=perception,
         follower=follower,
         speed=speed,
-        odometry=Odometry(cfg.robot),
+        odometry=odometry,
         settings=settings,
         faults=Chain(fault_stages) if fault_stages else None,
         filter=ConstantVelocityKF(cfg.filter) if cfg.filter.enabled else None,

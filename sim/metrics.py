@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.control.errors import wrap_angle
-from stereotrack.sim.results import COL, PerceptionSummary, RunSummary
+from stereotrack.sim.results import COL, IdentitySummary, PerceptionSummary, RunSummary
 
 CAPTURE_TOLERANCE = 0.2
 """|distance error| [m] within which the target counts as captured."""
@@ -18,13 +18,29 @@ def _rms(a: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else None
 
 
-def capture_index(distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE) -> int | None:
-    """First row after which |distance error| stays ≤ tol for the rest of the run, or None."""
-    outside = np.flatnonzero(~(np.abs(distance_error) <= tol))
-    if outside.size == 0:
-        return 0 if distance_error.size else None
-    first_inside = int(outside[-1]) + 1
-    return first_inside if first_inside < distance_error.size else None
+CAPTURE_DWELL = 2.0
+"""[s] how long the distance error must stay within the band for the target to count as
+captured: a robot that never moves must not be "captured" by a person walking past it."""
+
+
+def capture_index(
+    t: np.ndarray,
+    distance_error: np.ndarray,
+    tol: float = CAPTURE_TOLERANCE,
+    dwell: float = CAPTURE_DWELL,
+) -> int | None:
+    """First row from which |distance error| stays ≤ ``tol`` for ``dwell`` seconds (all of
+    them within the run), or None."""
+    inside = np.abs(distance_error) <= tol
+    if not inside.any():
+        return None
+    # runs of rows inside the band: a run from row a to row b (inclusive) holds for t[b] − t[a]
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2] - 1, strict=True):
+        end = t[b] + (t[1] - t[0] if len(t) > 1 else 0.0)  # the row lasts one period
+        if end - t[a] >= dwell - 1e-9:
+            return int(a)
+    return None
 
 
 def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray) -> dict:
@@ -37,15 +53,13 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
     bias happens to cancel the lag; the std does not.
 
     ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
-    ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
-    |e_d| stays within :data:`CAPTURE_TOLERANCE`, so a maximum taken after it could
-    never exceed the band; the maximum is taken from the first entry into the band instead, and
-    so shows later excursions (a corner, a lost target). Without a capture the RMS figures are
-    None; without any entry into the band the maximum is None too.
+    ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time from which
+    |e_d| stays within :data:`CAPTURE_TOLERANCE` for :data:`CAPTURE_DWELL`; every figure
+    covers the rest of the run from there, later excursions (a corner, a safety stop, a lost
+    target) included. Without a capture they are None.
     """
-    inside = np.flatnonzero(np.abs(e_d_true) <= CAPTURE_TOLERANCE)
-    max_err = float(np.max(np.abs(e_d_true[inside[0] :]))) if inside.size else None
-    k = capture_index(e_d_true)
+    k = capture_index(t, e_d_true)
+    max_err = float(np.max(np.abs(e_d_true[k:]))) if k is not None else None
     if k is None:
         return {
             "capture_time": None,
@@ -121,6 +135,7 @@ def summarize(
     interrupted: bool,
     collisions: int | None,
     renderer: str | None,
+    identity: IdentitySummary | None = None,
 ) -> RunSummary:
     """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order)."""
     col = {name: data[:, i] for name, i in COL.items()}
@@ -143,13 +158,15 @@ def summarize(
         renderer=renderer,
         d_d=d_d,
         perception=None,
+        identity=identity,
     )
     if perception_mode != "ideal":
         ok = seen[valid]
         summary["perception"] = perception_metrics(
             *(ok[:, COL[name]] for name in ("est_x", "est_y", "true_x", "true_y"))
         )
-    summary = finite_or_none(summary)
+    summary = finite_or_none({k: v for k, v in summary.items() if k != "identity"})
+    summary["identity"] = identity
     if summary["perception"] is not None:
         summary["perception"] = PerceptionSummary(**summary["perception"])
     return RunSummary(**summary)

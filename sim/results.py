@@ -46,6 +46,7 @@ e_d_true    | m     |       | true distance error: |axle midpoint − centre| �
 e_phi_true  | rad   |       | true bearing error, positive right
 slip        | m/s   | robot | lateral velocity of the axle midpoint (eq. 5 residual)
 mode        | -     |       | 0 track, 1 hold the last estimate, 2 search (integer)
+track_id    | -     |       | the tracker's track the controllers followed, −1 none (integer)
 """
 
 
@@ -113,6 +114,21 @@ class PerceptionSummary:
 
 
 @dataclass(frozen=True)
+class IdentitySummary:
+    """Did the robot follow the right person (runs with people; at the perception updates)."""
+
+    wrong_follow_time: float  # [s] the followed estimate within 0.5 m of a distractor, nearer it
+    identity_switches: int  # changes of the person followed
+    reacquire_times: list[float]  # [s] from the target visible again to it being followed
+    not_reacquired: int  # times the target became visible again and was not followed
+    acquire_time: float | None  # [s] from the target first visible to first followed
+    followed_time: float  # [s] the target followed
+    visible_time: float  # [s] the target fully visible
+    people_collisions: int  # robot–distractor contacts
+    furniture_collisions: int | None  # robot–room contacts (None without a room)
+
+
+@dataclass(frozen=True)
 class RunSummary:
     """summary.json. Tracking figures are taken after ``capture_time`` (None if never)."""
 
@@ -133,6 +149,7 @@ class RunSummary:
     perception_mode: str
     renderer: str | None  # "tiny", "egl" or None (no rendering)
     perception: PerceptionSummary | None  # None for ideal perception
+    identity: IdentitySummary | None  # None without people
     seed: int
     wall_time: float  # [s]
     d_d: float  # [m]
@@ -148,6 +165,8 @@ class RunSummary:
         values = {k: data[k] for k in fields}
         if values["perception"] is not None:
             values["perception"] = PerceptionSummary(**values["perception"])
+        if values["identity"] is not None:
+            values["identity"] = IdentitySummary(**values["identity"])
         return cls(**values)
 
     @classmethod
@@ -164,7 +183,12 @@ class RunSummary:
 
     def flat(self) -> dict[str, Any]:
         """Every figure under a dotted key (``perception.range_rmse``), for tables."""
-        out = {k: v for k, v in self.to_json().items() if k != "perception"}
+        out = {k: v for k, v in self.to_json().items() if k not in ("perception", "identity")}
         for f in dataclasses.fields(PerceptionSummary):
             out[f"perception.{f.name}"] = getattr(self.perception, f.name, None)
+        for f in dataclasses.fields(IdentitySummary):
+            if f.name != "reacquire_times":
+                out[f"identity.{f.name}"] = getattr(self.identity, f.name, None)
+        times = self.identity.reacquire_times if self.identity is not None else []
+        out["identity.reacquire_time_max"] = max(times) if times else None
         return out

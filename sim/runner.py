@@ -24,9 +24,10 @@ from stereotrack.control.errors import to_robot_frame, tracking_errors
 from stereotrack.sim import metrics
 from stereotrack.sim.build import Parts
 from stereotrack.sim.config.schema import ScenarioConfig
+from stereotrack.sim.people_log import PeopleLog
 from stereotrack.sim.results import COL, COLUMNS, MODE_CODES, CsvStream, RunSummary
 
-assert len(COLUMNS) == 23  # the row tuple in run() below is written in this order
+assert len(COLUMNS) == 24  # the row tuple in run() below is written in this order
 
 _FLUSH_ROWS = 1024
 
@@ -79,6 +80,8 @@ def run(
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
         stream = CsvStream(out_dir / "trajectory.csv")
+    people = PeopleLog(out_dir, world, loop.radii, loop.hfov, loop.range_max)
+    tracked = hasattr(perceive, "last_frame")  # a stage that tracks people
     bar = _progress_bar(n_steps, progress)
 
     rows: list[tuple] = []
@@ -86,6 +89,7 @@ def run(
     est_x = est_y = e_d = e_phi = math.nan
     v_ref = omega_ref = 0.0
     valid = False
+    track_id = -1
     mode = MODE_CODES[follower.mode]
     # bound methods hoisted out of the loop: it runs ~10⁴ times per simulated minute
     robot_pose, wheel_rates, target_position, lateral_slip = (
@@ -115,18 +119,25 @@ def run(
                     est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
                 for observe in observers:
                     observe(t, (xr, yr), (est_x, est_y, valid))
-                v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom)
+                clearance = math.inf
+                if tracked:
+                    clearance = perceive.clearance
+                    track_id = perceive.last_frame.target.track_id if valid else -1
+                people.record(t, (x, y, th), (est_x, est_y, valid))
+                v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom, clearance)
                 e_d, e_phi, mode = follower.e_d, follower.e_phi, MODE_CODES[follower.mode]
             tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
             e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
             append(
                 (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip(), mode)
+                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip(), mode,
+                 track_id)
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)
             if len(rows) == _FLUSH_ROWS:
                 blocks.append(_flush(rows, stream))
+                people.flush()
                 rows.clear()
                 if bar is not None:
                     bar.update(_FLUSH_ROWS)
@@ -139,6 +150,12 @@ def run(
         for observer in observers:
             observer.close()
         collisions = world.collisions()
+        people.close()
+        identity = None
+        if tracked:
+            contacts = world.people_collisions()
+            others = sum(n for pid, n in contacts.items() if pid != 0)
+            identity = people.summary(others, world.furniture_collisions())
         world.close()
         interrupted = bool(stop)
     wall_time = time.perf_counter() - wall0
@@ -156,6 +173,7 @@ def run(
         interrupted=interrupted,
         collisions=collisions,
         renderer=world.renderer,
+        identity=identity,
     )
     if out_dir is not None:
         summary.write(out_dir)

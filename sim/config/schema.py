@@ -9,7 +9,7 @@ latter is the former fully resolved (every default filled in), so running it rep
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Literal
 
 import tomli_w
 from pydantic import (
@@ -24,17 +24,20 @@ from pydantic import (
 )
 from pydantic.dataclasses import dataclass
 
-from stereotrack.control.follower import FollowerParams
+from stereotrack.control.follower import FollowerParams, SafetyParams
 from stereotrack.control.pd import SpeedLoopParams
 from stereotrack.control.robot import RobotParams
 from stereotrack.perception.kalman import KalmanParams
 from stereotrack.perception.model import DisparityNoise
 from stereotrack.perception.noise import NoiseStages
+from stereotrack.perception.people.analytic import AnalyticPeopleParams
+from stereotrack.perception.people.appearance import AppearanceParams
+from stereotrack.perception.people.track import IdentityParams, TrackerParams
 from stereotrack.perception.stereo.pipeline import PipelineConfig
 from stereotrack.sim.params import PARAMS
 from stereotrack.sim.worlds.camera import CalibrationError, CameraParams
 from stereotrack.sim.worlds.scene import SceneParams
-from stereotrack.sim.worlds.targets import CirclePath, PolylinePath, RectanglePath
+from stereotrack.sim.worlds.targets import PATH_TAGS, CirclePath, PathConfig
 
 WorldName = Literal["model", "pybullet"]
 """``model``: the paper's equations (fast, analytic perception); ``pybullet``: the simulated
@@ -86,8 +89,9 @@ class RatesConfig:
 
 
 @dataclass(frozen=True, config=PARAMS)
-class ControllerConfig(SpeedLoopParams, FollowerParams):
-    """The high-level fuzzy controllers (eq. 15–18) and the PD speed loop (eq. 19–20).
+class ControllerConfig(SafetyParams, SpeedLoopParams, FollowerParams):
+    """The high-level fuzzy controllers (eq. 15–18), the safety stop and the PD speed loop
+    (eq. 19–20).
     ``distance_fis``/``angle_fis`` name a shipped system (``distance``, ``angle``) or a path to
     a ``.fis`` file (relative paths are taken from the scenario file's folder)."""
 
@@ -103,9 +107,11 @@ class NoiseConfig(NoiseStages, CalibrationError, DisparityNoise):
     know about. With ``model_fov`` the ideal and noisy stages see the person only within the
     camera's horizontal field of view, as the rendered camera does (off by default: the
     paper's cases assume continuous sight; stereo perception has its images' real field of
-    view and ignores the key)."""
+    view and ignores the key). ``people``: how analytic perception (ideal, noisy) sees people
+    when the tracker runs (range, misses, occlusion, appearance confusion)."""
 
     model_fov: StrictBool = False
+    people: AnalyticPeopleParams = Field(default_factory=AnalyticPeopleParams)
 
 
 @dataclass(frozen=True, config=PARAMS)
@@ -116,8 +122,21 @@ class FilterConfig(KalmanParams):
     enabled: StrictBool = False
 
 
-TargetConfig = Annotated[CirclePath | RectanglePath | PolylinePath, Field(discriminator="path")]
-TARGET_TAGS = ("circle", "rectangle", "polyline")
+@dataclass(frozen=True, config=PARAMS)
+class TrackerConfig(TrackerParams):
+    """Following one person among several: every person is detected and tracked, and the
+    target is the tracked person chosen at the start (the confirmed person nearest the optical
+    axis within ``identity.select_range``) and kept by motion and appearance. Off: the single-
+    target perception of the paper's cases (one point, or the colour/depth/oracle detector of
+    the stereo pipeline)."""
+
+    enabled: StrictBool = True
+    identity: IdentityParams = Field(default_factory=IdentityParams)
+    appearance: AppearanceParams = Field(default_factory=AppearanceParams)
+
+
+TargetConfig = PathConfig
+TARGET_TAGS = PATH_TAGS
 
 
 class ScenarioConfig(BaseModel):
@@ -140,6 +159,7 @@ class ScenarioConfig(BaseModel):
     noise: NoiseConfig = Field(default_factory=NoiseConfig)
     stereo: PipelineConfig = Field(default_factory=PipelineConfig)
     filter: FilterConfig = Field(default_factory=FilterConfig)
+    tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     scene: SceneParams = Field(default_factory=SceneParams)
 
     def to_toml(self) -> str:

@@ -4,8 +4,15 @@ moving along its path. It implements :class:`stereotrack.sim.worlds.protocol.Wor
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from stereotrack.control.robot import RobotParams
+from stereotrack.sim.worlds.people import (
+    Person,
+    PersonState,
+    footprint_distance,
+    person_motions,
+)
 from stereotrack.sim.worlds.protocol import TargetPath
 
 
@@ -109,5 +116,64 @@ class ModelWorld:
         """Robot–human contacts: not modelled here (the human is a point), so None."""
         return None
 
+    def people_states(self) -> list[PersonState]:
+        """The target alone (id 0): its position and walking direction."""
+        x, y = self.target.position(self.time)
+        return [PersonState(0, x, y, self.target.heading(self.time), True)]
+
+    def people_collisions(self) -> dict[int, int]:
+        """No people besides the point target: no contacts."""
+        return {}
+
+    def furniture_collisions(self) -> int | None:
+        """The model world has no furniture: None."""
+        return None
+
     def close(self) -> None:
         """Nothing to release."""
+
+
+class PeopleModelWorld(ModelWorld):
+    """The model world with people: the target and distractors as points walking their paths
+    (:class:`~stereotrack.sim.worlds.people.PersonMotion`: distractors wait rather than walk
+    into the robot, the target does not), advanced every physics step. Robot–person contacts
+    are counted geometrically: a person whose body circle reaches the robot's footprint
+    touches it (each new contact once).
+
+    Args:
+        people: person 0 the target (its path is ``target``), then the distractors.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        target: TargetPath,
+        start: tuple[float, float, float],
+        physics_rate: float,
+        people: Sequence[Person],
+    ) -> None:
+        super().__init__(robot, target, start, physics_rate)
+        self.people = list(people)
+        self._motions = person_motions(self.people)
+        self._touching = [False] * len(self.people)
+        self._contacts = [0] * len(self.people)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps, the people after each."""
+        for _ in range(n):
+            super().step(1)
+            t, pose = self.time, (self._x, self._y, self._th)
+            for i, (motion, person) in enumerate(zip(self._motions, self.people, strict=True)):
+                motion.update(t, pose)
+                touching = footprint_distance(motion.x, motion.y, pose) < person.params.radius
+                if touching and not self._touching[i]:
+                    self._contacts[i] += 1
+                self._touching[i] = touching
+
+    def people_states(self) -> list[PersonState]:
+        """Every person's (id, x, y, yaw, moving) now; the target is id 0."""
+        return [m.state(i) for i, m in enumerate(self._motions)]
+
+    def people_collisions(self) -> dict[int, int]:
+        """Robot–person contacts so far by person id."""
+        return dict(enumerate(self._contacts))

@@ -35,6 +35,7 @@ from stereotrack.sim.worlds.protocol import TargetPath
 # the robot's footprint about its base frame (REP-103): chassis ±0.18 m long, wheels to ±0.22 m
 ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
+ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
 
 
 @params_dataclass(frozen=True, config=PARAMS)
@@ -121,13 +122,14 @@ class PersonMotion:
         path: TargetPath,
         *,
         yields: bool,
-        radius: float = 0.22,
-        clearance: float = 0.15,
-        turn_rate: float = 4.0,
+        radius: float,
+        clearance: float,
+        turn_rate: float,
         footprint: tuple[float, float, float] = ROBOT_FOOTPRINT,
     ) -> None:
         self.path, self.yields = path, yields
-        self.keep = radius + clearance
+        self.radius, self.keep = radius, radius + clearance
+        self._last_pose: tuple[float, float, float] | None = None
         self.turn_rate, self.footprint = turn_rate, footprint
         self.time = 0.0
         self.delay = 0.0  # time spent waiting for the robot [s]
@@ -144,14 +146,28 @@ class PersonMotion:
 
     def update(self, t: float, robot_pose: tuple[float, float, float] | None = None) -> None:
         """Advance to world time ``t`` [s] (≥ the last one), the robot at ``robot_pose``
-        (x, y, θ) — needed only by a person who yields."""
+        (x, y, θ) — needed only by a person who yields.
+
+        A yielding person waits while their next step would come within ``radius +
+        clearance`` of the robot's footprint, closer than they are, and the robot is moving;
+        in front of a robot that has stopped (for them) they walk on as long as the step does
+        not touch it, so that the two never wait for each other."""
         dt = t - self.time
         self.time = t
         nx, ny = self.path.position(t - self.delay)
         self.waiting = False
         if self.yields and robot_pose is not None:
+            last, self._last_pose = self._last_pose, robot_pose
+            moving = (
+                last is not None
+                and dt > 0
+                and (
+                    math.hypot(robot_pose[0] - last[0], robot_pose[1] - last[1]) > ROBOT_STILL * dt
+                )
+            )
             ahead = footprint_distance(nx, ny, robot_pose, self.footprint)
-            if ahead < self.keep and ahead < footprint_distance(
+            near = self.keep if moving else self.radius
+            if ahead < near and ahead < footprint_distance(
                 self.x, self.y, robot_pose, self.footprint
             ):
                 self.delay += dt

@@ -35,7 +35,7 @@ The human proxy
 ---------------
 A static (kinematic) multibody moved along the scenario's path every physics step and facing
 its walking direction: a torso (``scene.human.width`` × ``depth``), a head and two legs that
-swing with the distance walked (``gait``). ``scene.human.shape = "round"`` (default): an
+swing with the distance walked (``gait``). ``scene.human.shape = "round"``: an
 elliptic-cylinder torso and cylinder legs, so that the outline lies at the body's centre depth
 whichever way it faces (perception.pipeline's default range cue relies on it); ``"box"``: a box
 torso and box legs, whose outline seen exactly from behind is its back face. All of it is
@@ -88,7 +88,8 @@ from stereotrack.sim.worlds.people import (
 )
 from stereotrack.sim.worlds.protocol import TargetPath
 from stereotrack.sim.worlds.render import render_stereo, select_renderer
-from stereotrack.sim.worlds.room import RoomParams, build_room, plan_room
+from stereotrack.sim.worlds.room import RoomParams, plan_room
+from stereotrack.sim.worlds.room_build import build_room
 from stereotrack.sim.worlds.scene import ObstacleParams, SceneParams
 from stereotrack.sim.worlds.targets import PolylinePath
 
@@ -106,6 +107,7 @@ TEXTURE_SEED = 20170  # fixed: assets are part of the world, not of a run's rand
 HUMAN_RGB_HUE = 15.0  # degrees
 CROSSING_THICKNESS = 0.3  # m, the crossing box along the line of sight
 PARKED = (0.0, 0.0, -50.0)  # m, where off-stage scene bodies wait (below the opaque floor)
+PROXY_HEIGHT = 1.7  # m, the proxies' nominal height (``scene.human.height`` unset)
 CLUTTER_BOTTOM = 0.8  # m above the floor: a 1.7 m person's hips
 CLUTTER_SIZES = ((0.35, 0.55), (0.2, 0.3), (0.6, 0.8))  # m, [width, depth, height] ranges
 ROOM_PATH_HORIZON = 300.0  # s of every path the room's furniture keeps clear of
@@ -484,7 +486,7 @@ class PyBulletWorld:
 
     def _build_human(self) -> None:
         c, h = self.client, self.scene.human
-        scale = h.height / 1.7
+        scale = (h.height or PROXY_HEIGHT) / PROXY_HEIGHT
         leg_len, torso_h, head_r = 0.8 * scale, 0.7 * scale, 0.11 * scale
         leg_w = 0.3 * h.width
         tex = p.loadTexture(

@@ -11,7 +11,9 @@ from pydantic.dataclasses import dataclass
 
 from stereotrack.perception.scene import CrossingSchedule
 from stereotrack.sim.params import PARAMS
-from stereotrack.sim.worlds.targets import Point, SidestepParams
+from stereotrack.sim.worlds.people import PersonParams
+from stereotrack.sim.worlds.room import RoomParams
+from stereotrack.sim.worlds.targets import PathConfig, Point, SidestepParams
 
 Size3 = tuple[StrictFloat, StrictFloat, StrictFloat]
 Color = tuple[
@@ -21,22 +23,35 @@ Color = tuple[
 ]
 
 
+HumanShape = Literal["humanoid", "round", "box"]
+"""The target's body: a dressed, walking humanoid, or one of the two geometric proxies."""
+
+
 @dataclass(frozen=True, config=PARAMS)
-class HumanParams:
-    """The human proxy of the PyBullet world (the model world's human is a point).
+class HumanParams(PersonParams):
+    """The target's body in the PyBullet world (section ``[scene.human]``; the model world's
+    people are points): a person (height, build, clothing, collisions) and its ``shape``.
 
-    ``collide = false`` makes it visual only, so a robot told to reach d_d = 0 can drive
-    through it (the paper's cases). ``gait`` swings its legs as it walks. ``shape``: ``round``
-    (an elliptic-cylinder torso of ``width`` × ``depth``, cylinder legs: its outline lies at its
-    centre's depth whichever way it faces) or ``box`` (a box torso and box legs).
-    """
+    ``humanoid`` is the walking, dressed humanoid; ``round`` (an elliptic-cylinder torso of
+    ``width`` × ``depth``, cylinder legs swinging with ``gait``) and ``box`` (a box torso and
+    box legs) are the uniformly orange proxies of the colour detector, ``height`` tall
+    (1.7 m when unset). ``collide = false`` makes the body visual only, so a robot told to
+    reach d_d = 0 can drive through it (the paper's cases)."""
 
-    height: StrictFloat = Field(1.7, ge=0.5, le=2.5, description="[m]")
-    width: StrictFloat = Field(0.45, ge=0.1, le=1.5, description="[m] shoulder width")
-    depth: StrictFloat = Field(0.25, ge=0.05, le=1.0, description="[m] chest depth")
-    shape: Literal["box", "round"] = "round"
-    collide: StrictBool = True
-    gait: StrictBool = True
+    shape: HumanShape = "humanoid"
+    width: StrictFloat = Field(0.45, ge=0.1, le=1.5, description="[m] proxy shoulder width")
+    depth: StrictFloat = Field(0.25, ge=0.05, le=1.0, description="[m] proxy chest depth")
+    gait: StrictBool = Field(True, description="[-] the proxy swings its legs as it walks")
+
+
+@dataclass(frozen=True, config=PARAMS)
+class DistractorParams(PersonParams):
+    """Someone else in the scene (``[[scene.people]]``): a person walking their own ``route``
+    (a path like the target's: ``{path = "polyline", waypoints = [...], speed = ...}``;
+    circle and rectangle too). They walk through other people's paths as scripted, but wait
+    rather than walk into the robot."""
+
+    route: PathConfig = Field(description="the person's path, world frame")
 
 
 @dataclass(frozen=True, config=PARAMS)
@@ -82,7 +97,9 @@ class CrossingParams(CrossingSchedule):
 
 @dataclass(frozen=True, config=PARAMS)
 class SceneParams:
-    """Everything in the world besides the robot. ``clutter``: that many boxes of the proxy's
+    """Everything in the world besides the robot: the target's body (``human``), other people
+    (``people``, ids 1, 2, … in their order), the room round them (``room``), obstacles.
+    ``clutter``: that many boxes of the proxy's
     hue and texture, sized like a torso, at a torso's height, turned at random, placed
     uniformly over the ring ``clutter_ring`` = [inner, outer] around the robot's start from the
     run's scene generator; visual only, PyBullet only. ``wheel_friction`` is μ between the
@@ -90,6 +107,8 @@ class SceneParams:
     slide as a ball caster rolls)."""
 
     human: HumanParams = Field(default_factory=HumanParams)
+    people: list[DistractorParams] = Field(default_factory=list)
+    room: RoomParams = Field(default_factory=RoomParams)
     obstacles: list[ObstacleParams] = Field(default_factory=list)
     wheel_friction: StrictFloat = Field(1.0, gt=0, le=5.0, description="[-] μ")
     caster_friction: StrictFloat = Field(0.0, ge=0, le=5.0, description="[-] μ")

@@ -194,8 +194,10 @@ class RectanglePath:
         return self._polyline.heading(t)
 
 
-TargetPath = CirclePath | RectanglePath | PolylinePath
-"""The path types of ``[target]`` (told apart by their ``path`` key)."""
+PathConfig = Annotated[CirclePath | RectanglePath | PolylinePath, Field(discriminator="path")]
+"""A path as a scenario gives it: told apart by its ``path`` key (``circle``, ``rectangle``,
+``polyline``)."""
+PATH_TAGS = ("circle", "rectangle", "polyline")
 
 
 def raised_cosine_plateau(t: ArrayLike, start: float, duration: float, ramp: float) -> np.ndarray:

@@ -39,7 +39,9 @@ class Walker:
         self.tmp = Path(tempfile.mkdtemp(prefix="stereotrack-test-"))
         cl = clothing or draw_clothing(ClothingParams(), np.random.default_rng(seed))
         self.body = HumanoidBody(self.client, height, 1.0, cl, self.tmp, "walker")
-        self.motion = PersonMotion(path, yields=False, turn_rate=turn_rate)
+        self.motion = PersonMotion(
+            path, yields=False, radius=0.22, clearance=0.15, turn_rate=turn_rate
+        )
         self.path, self.dt, self.t = path, 1.0 / 240.0, 0.0
         self.body.place(self.motion.x, self.motion.y, self.motion.yaw, 0.0, True, self.dt)
 

@@ -20,6 +20,7 @@ from stereotrack.sim.config.schema import (
     NoiseConfig,
     RatesConfig,
     StartConfig,
+    TrackerConfig,
 )
 from stereotrack.sim.results import COLUMNS, TRAJECTORY, RunSummary, markdown_table
 
@@ -115,19 +116,22 @@ def test_the_schema_repeats_no_parameter_of_the_classes_it_composes():
     it, and no parameter is declared by two of the classes a section is composed of."""
     own = {
         cls: set(inspect.get_annotations(cls))
-        for cls in (StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig)
-    }
+        for cls in (
+            StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig, TrackerConfig
+        )
+    }  # fmt: skip
     assert own == {
         StartConfig: {"x", "y", "theta"},
         RatesConfig: {"physics", "control", "perception"},
         ControllerConfig: {"distance_fis", "angle_fis"},
-        NoiseConfig: {"model_fov"},
+        NoiseConfig: {"model_fov", "people"},
         FilterConfig: {"enabled"},
+        TrackerConfig: {"enabled", "identity", "appearance"},
     }
-    for cls in (ControllerConfig, NoiseConfig, FilterConfig):
+    for cls in (ControllerConfig, NoiseConfig, FilterConfig, TrackerConfig):
         declared = [n for base in cls.__mro__ for n in inspect.get_annotations(base)]
         assert len(declared) == len(set(declared)), cls
-    local = {StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig}
+    local = {StartConfig, RatesConfig, ControllerConfig, NoiseConfig, FilterConfig, TrackerConfig}
     for name, field in ScenarioConfig.model_fields.items():
         kind = field.annotation
         if isinstance(kind, type) and dataclasses.is_dataclass(kind) and kind not in local:

@@ -59,11 +59,12 @@ def test_the_target_keeps_its_scripted_path_whatever_the_robot_does():
 
 
 def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
+    """A robot stopped on the path: the person walks up to it, never touching it (their body
+    radius from its footprint), waits while it is there and walks on once it has gone."""
     params = PersonParams()
     who = person_motions([Person(LINE), Person(LINE, params)])[1]
     assert who.yields
     parked = (0.0, 0.0, 0.3)
-    keep = params.radius + params.clearance
 
     def robot(t):  # parked across the path for 5 s, then gone
         return parked if t < 5.0 else (0.0, 10.0, 0.0)
@@ -72,8 +73,8 @@ def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     t, x, y, clock, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 4], rows[:, 6]
     gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
     blocked = t < 5.0
-    assert gap[blocked].min() >= keep - 1.0 * DT  # never closer than the clearance
-    assert gap[blocked].min() < keep + 0.01  # it did walk up to it
+    assert gap[blocked].min() >= params.radius - 1.0 * DT  # never touching it
+    assert gap[blocked].min() < params.radius + 0.01  # it did walk up to it
     assert waiting[blocked].sum() * DT > 0.5  # and waited
     assert (np.diff(clock[blocked & (waiting > 0)]) == 0).all()  # its clock stopped
     waited = t[-1] - clock[-1]
@@ -83,10 +84,30 @@ def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     assert x[-1] == pytest.approx(4.0)  # it got to the end of its path, late
 
 
+def test_a_distractor_keeps_its_clearance_from_a_moving_robot():
+    """A robot driving across the path: the person stops at radius + clearance from it (the
+    robot may come nearer while they stand; they do not step nearer)."""
+    params = PersonParams()
+    who = person_motions([Person(LINE), Person(LINE, params)])[1]
+
+    def robot(t):  # crosses the path at x = −1, at y = 0 when the person would be there
+        return (-1.0, -3.0 + t, math.pi / 2)
+
+    rows = run(who, 12.0, robot)
+    gap = [footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]]
+    waiting = rows[:, 6] > 0
+    assert waiting.any()
+    start = int(np.flatnonzero(waiting)[0])
+    assert who.keep - 0.02 <= gap[start] < who.keep  # stopped at its clearance
+    stepped = ~waiting[1:]
+    closer = np.diff(gap) < 0
+    assert not (stepped & closer & (np.array(gap[1:]) < who.keep - 0.02)).any()
+
+
 def test_a_waiting_distractor_may_step_away_from_an_approaching_robot():
     """A yielding person only refuses steps that bring them closer than the clearance: a
     robot driving at them does not freeze them."""
-    who = PersonMotion(LINE, yields=True)
+    who = PersonMotion(LINE, yields=True, radius=0.22, clearance=0.15, turn_rate=4.0)
 
     def robot(t):  # comes from behind along the path, faster than the person walks
         return (-5.0 + 1.5 * t, 0.0, 0.0)
@@ -98,7 +119,9 @@ def test_a_waiting_distractor_may_step_away_from_an_approaching_robot():
 
 
 def test_a_distractor_whose_path_keeps_clear_never_waits():
-    who = PersonMotion(CirclePath((0.0, 0.0), 3.0, 0.3), yields=True)
+    who = PersonMotion(
+        CirclePath((0.0, 0.0), 3.0, 0.3), yields=True, radius=0.22, clearance=0.15, turn_rate=4.0
+    )
     rows = run(who, 10.0, robot=lambda t: (0.0, 0.0, t))
     assert not rows[:, 6].any()
     assert rows[:, 4] == pytest.approx(rows[:, 0])
@@ -106,12 +129,12 @@ def test_a_distractor_whose_path_keeps_clear_never_waits():
 
 def test_the_body_turns_at_most_at_its_turn_rate_and_follows_smooth_paths():
     corner = PolylinePath(waypoints=[(0.0, 0.0), (2.0, 0.0), (2.0, 3.0)], speed=1.0, loop=False)
-    rows = run(PersonMotion(corner, yields=False, turn_rate=2.0), 4.0)
+    rows = run(PersonMotion(corner, yields=False, radius=0.22, clearance=0.15, turn_rate=2.0), 4.0)
     yaw = np.unwrap(rows[:, 3])
     assert np.abs(np.diff(yaw)).max() <= 2.0 * DT + 1e-12
     assert yaw[-1] == pytest.approx(math.pi / 2)
     circle = CirclePath((1.0, 1.0), 3.0, 1.0 / 3.0)
-    rows = run(PersonMotion(circle, yields=False), 5.0)
+    rows = run(PersonMotion(circle, yields=False, radius=0.22, clearance=0.15, turn_rate=4.0), 5.0)
     heading = np.array([circle.heading(t) for t in rows[:, 0]])
     err = (rows[:, 3] - heading + math.pi) % (2 * math.pi) - math.pi
     assert np.abs(err).max() < 1e-9
@@ -124,7 +147,7 @@ def test_pauses_are_standing():
         pauses=[0.0, 2.0, 0.0],
         loop=False,
     )
-    rows = run(PersonMotion(path, yields=False), 5.0)
+    rows = run(PersonMotion(path, yields=False, radius=0.22, clearance=0.15, turn_rate=4.0), 5.0)
     t, moving = rows[:, 0], rows[:, 5]
     assert moving[(t > 0.1) & (t < 0.95)].all()
     assert not moving[(t > 1.05) & (t < 2.95)].any()

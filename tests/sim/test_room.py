@@ -22,9 +22,9 @@ from stereotrack.sim.worlds.room import (
     _corners,
     _overlap,
     _rect_distance,
-    build_room,
     plan_room,
 )
+from stereotrack.sim.worlds.room_build import build_room
 
 CIRCLE = np.array([(1 + 3 * math.cos(a), 1 + 3 * math.sin(a)) for a in np.linspace(0, 6.3, 200)])
 
