@@ -171,7 +171,9 @@ def make_people_perception(
         if person.same_clothes_as is not None:  # a look-alike in the scene looks alike here too
             detector.dress(pid, detector.clothing(person.same_clothes_as))
     radii = [p.radius for p in look]
-    return AnalyticPeopleStage(world, detector, make_tracker(cfg), odometry, radii, cfg.controller)
+    return AnalyticPeopleStage(
+        world, detector, make_tracker(cfg), odometry, radii, cfg.controller, cfg.scene.crossing
+    )
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from stereotrack.control.follower import SafetyParams
 from stereotrack.control.robot import Odometry
 from stereotrack.perception.people.analytic import AnalyticPeople
 from stereotrack.perception.people.track import PeopleFrame, PeopleTracker
+from stereotrack.perception.scene import CrossingSchedule
 from stereotrack.perception.stage import Est
 from stereotrack.sim.worlds.people import PersonState
 
@@ -50,6 +51,8 @@ class AnalyticPeopleStage:
         odometry: the robot's dead reckoning (the tracker's ground-fixed frame).
         radii: each person's body radius [m], by id (for the clearance).
         safety: the corridor watched ahead.
+        crossing: the crossing occluder's schedule (``scene.crossing``), which hides the
+            target while it covers the line of sight; None: no crossings.
     """
 
     name = "people"
@@ -62,9 +65,11 @@ class AnalyticPeopleStage:
         odometry: Odometry,
         radii: Sequence[float],
         safety: SafetyParams,
+        crossing: CrossingSchedule | None = None,
     ) -> None:
         self.world, self.detector, self.tracker = world, detector, tracker
         self.odometry, self.radii, self.safety = odometry, list(radii), safety
+        self.crossing = crossing if crossing is not None and crossing.enabled else None
         self.last_frame: PeopleFrame | None = None
         self.last_states: list[PersonState] = []
         self.target_visible = False

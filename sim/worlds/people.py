@@ -36,6 +36,8 @@ from stereotrack.sim.worlds.protocol import TargetPath
 ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
+STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint (its corners swing 0.07 m out
+# beyond its sides when it turns on the spot)
 
 
 @params_dataclass(frozen=True, config=PARAMS)
@@ -150,8 +152,9 @@ class PersonMotion:
 
         A yielding person waits while their next step would come within ``radius +
         clearance`` of the robot's footprint, closer than they are, and the robot is moving;
-        in front of a robot that has stopped (for them) they walk on as long as the step does
-        not touch it, so that the two never wait for each other."""
+        in front of a robot that has stopped (for them) they walk on as long as the step keeps
+        ``STILL_MARGIN`` from it (clear of its corners if it turns on the spot), so that the
+        two never wait for each other."""
         dt = t - self.time
         self.time = t
         nx, ny = self.path.position(t - self.delay)
@@ -166,7 +169,7 @@ class PersonMotion:
                 )
             )
             ahead = footprint_distance(nx, ny, robot_pose, self.footprint)
-            near = self.keep if moving else self.radius
+            near = self.keep if moving else self.radius + STILL_MARGIN
             if ahead < near and ahead < footprint_distance(
                 self.x, self.y, robot_pose, self.footprint
             ):

@@ -11,6 +11,7 @@ import pytest
 
 from stereotrack.sim.worlds.people import (
     ROBOT_FOOTPRINT,
+    STILL_MARGIN,
     Person,
     PersonMotion,
     PersonParams,
@@ -60,7 +61,8 @@ def test_the_target_keeps_its_scripted_path_whatever_the_robot_does():
 
 def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     """A robot stopped on the path: the person walks up to it, never touching it (their body
-    radius from its footprint), waits while it is there and walks on once it has gone."""
+    radius and a margin from its footprint), waits while it is there and walks on once it has
+    gone."""
     params = PersonParams()
     who = person_motions([Person(LINE), Person(LINE, params)])[1]
     assert who.yields
@@ -73,8 +75,9 @@ def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     t, x, y, clock, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 4], rows[:, 6]
     gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
     blocked = t < 5.0
-    assert gap[blocked].min() >= params.radius - 1.0 * DT  # never touching it
-    assert gap[blocked].min() < params.radius + 0.01  # it did walk up to it
+    near = params.radius + STILL_MARGIN
+    assert gap[blocked].min() >= near - 1.0 * DT  # never touching it
+    assert gap[blocked].min() < near + 0.01  # it did walk up to it
     assert waiting[blocked].sum() * DT > 0.5  # and waited
     assert (np.diff(clock[blocked & (waiting > 0)]) == 0).all()  # its clock stopped
     waited = t[-1] - clock[-1]
