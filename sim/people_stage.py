@@ -5,12 +5,17 @@ tracker follows, plus what the safety stop needs (the free distance ahead).
 :class:`AnalyticPeopleStage` detects people analytically from the world's ground truth (the
 model world's points, or the PyBullet world's bodies): every person in the camera's field of
 view and range, through the stereo error model, with synthetic appearance
-(:class:`~stereotrack.perception.people.analytic.AnalyticPeople`)."""
+(:class:`~stereotrack.perception.people.analytic.AnalyticPeople`).
+
+A people stage exposes, besides the estimate it returns: ``last_people`` (the tracker's
+:class:`~stereotrack.perception.people.track.PeopleFrame`), ``last_detections``
+(:class:`Seen`), ``clearance`` (what the safety stop watches) and ``target_visible``."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass as std_dataclass
 
 from stereotrack.control.errors import to_robot_frame
 from stereotrack.control.follower import SafetyParams
@@ -20,6 +25,16 @@ from stereotrack.perception.people.track import PeopleFrame, PeopleTracker
 from stereotrack.perception.scene import CrossingSchedule
 from stereotrack.perception.stage import Est
 from stereotrack.sim.worlds.people import PersonState
+
+
+@std_dataclass(frozen=True)
+class Seen:
+    """One person detected this frame, for the overlay: footprint (x, y) [m] in the robot
+    frame and, when found in the image, its box ``(x0, y0, x1, y1)`` [px, inclusive]."""
+
+    x: float
+    y: float
+    box: tuple[int, int, int, int] | None = None
 
 
 def clearance_ahead(
@@ -70,7 +85,8 @@ class AnalyticPeopleStage:
         self.world, self.detector, self.tracker = world, detector, tracker
         self.odometry, self.radii, self.safety = odometry, list(radii), safety
         self.crossing = crossing if crossing is not None and crossing.enabled else None
-        self.last_frame: PeopleFrame | None = None
+        self.last_people: PeopleFrame | None = None
+        self.last_detections: list[Seen] = []
         self.last_states: list[PersonState] = []
         self.target_visible = False
         self.clearance = math.inf
@@ -85,7 +101,8 @@ class AnalyticPeopleStage:
         )
         odo = self.odometry
         frame = self.tracker.update(self.world.time, detections, (odo.x, odo.y, odo.theta))
-        self.last_frame, self.last_states = frame, states
+        self.last_people, self.last_states = frame, states
+        self.last_detections = [Seen(ob.x, ob.y) for ob in detections]
         self.target_visible = 0 in self.detector.last_visible
         # the person followed is the one the tracker's target estimate sits on (in the
         # world's truth: the range sensor sees bodies, not identities)

@@ -19,7 +19,7 @@ class StereoPerception:
     The rendered pair is exactly rectified with an ideal pinhole model, so no remapping is
     needed; the rig's mount pose (footprint frame) turns camera points into robot ones. With
     ``image_noise`` (perception.noise.ImageNoise) the pair is degraded first, and that degraded
-    pair is what ``last_frame`` holds (and what --dump-images records).
+    pair is what ``last_pair`` holds (and what --dump-images records).
 
     Timing (for ``stereotrack bench``): ``perception_seconds`` accumulates the wall time of
     the pipeline alone (``time.perf_counter``); the world's ``render_seconds`` /
@@ -41,7 +41,7 @@ class StereoPerception:
         self.pipeline = StereoPipeline(
             rig.K, rig.baseline, rig.mount_pose_robot(0.0), cfg, noise=noise
         )
-        self.last_frame = None
+        self.last_pair = None
         self.last_estimate: Estimate | None = None
         self.perception_seconds = 0.0
 
@@ -58,5 +58,18 @@ class StereoPerception:
         t0 = time.perf_counter()
         est = self.pipeline.process(frame.left, frame.right, frame.mask)
         self.perception_seconds += time.perf_counter() - t0
-        self.last_frame, self.last_estimate = frame, est
+        self.last_pair, self.last_estimate = frame, est
         return est.x, est.y, est.valid
+
+    # what recorders draw: the detection box, the matched disparity, why nothing was found
+    @property
+    def last_box(self):
+        return None if self.last_estimate is None else self.last_estimate.box
+
+    @property
+    def last_disparity(self):
+        return self.pipeline.last_disparity
+
+    @property
+    def last_reason(self) -> str:
+        return "" if self.last_estimate is None else self.last_estimate.reason

@@ -21,6 +21,8 @@ converted to OpenCV's BGR order on disk.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO
@@ -34,6 +36,7 @@ from stereotrack.sim.worlds.camera import StereoFrame, StereoRig
 
 __all__ = [
     "FrameDumper",
+    "PersonMark",
     "colorize_disparity",
     "draw_overlay",
     "mask_box",
@@ -77,6 +80,20 @@ def mask_box(mask: np.ndarray | None) -> tuple[int, int, int, int] | None:
     return int(cols[0]), int(rows[0]), int(cols[-1]), int(rows[-1])
 
 
+@dataclass(frozen=True)
+class PersonMark:
+    """One person drawn on the overlay: an image box ``(x0, y0, x1, y1)`` [px, inclusive] and
+    what it is. ``track_id`` -1 marks a detection (thin green), otherwise a track (yellow,
+    labelled with its id; the target's red and thick, labelled ``T<id>``)."""
+
+    box: tuple[float, float, float, float]
+    track_id: int = -1
+    target: bool = False
+
+
+_GREEN, _YELLOW, _RED = (0, 255, 0), (255, 220, 0), (255, 40, 40)
+
+
 def draw_overlay(
     frame: StereoFrame,
     rig: StereoRig,
@@ -84,6 +101,7 @@ def draw_overlay(
     box: tuple[float, float, float, float] | None = None,
     estimate_px: tuple[float, float] | None = None,
     text: str = "",
+    people: Sequence[PersonMark] = (),
 ) -> np.ndarray:
     """The left image annotated for humans (H×W×3 uint8 RGB, a copy).
 
@@ -93,20 +111,35 @@ def draw_overlay(
         box: detection box ``(x0, y0, x1, y1)`` [px, inclusive], drawn in green.
         estimate_px: the estimate's image position ``(u, v)`` [px], drawn as a red cross.
         text: drawn top-left, one line per ``\\n``, white on a dark band.
+        people: every detection and track of a multi-person run (:class:`PersonMark`),
+            drawn under the estimate's cross.
     """
     img = np.ascontiguousarray(np.array(frame.left, dtype=np.uint8, copy=True))
     scale = max(rig.width, rig.height) / 640.0
     thick = max(1, round(2 * scale))
+    font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.45 * max(scale, 0.6)
     if box is not None:
         x0, y0, x1, y1 = (round(float(c)) for c in box)
-        cv2.rectangle(img, (x0, y0), (x1, y1), (0, 255, 0), thick)
+        cv2.rectangle(img, (x0, y0), (x1, y1), _GREEN, thick)
+    # detections first, then tracks, the target last: the target's box is never hidden
+    for mark in sorted(people, key=lambda m: (m.track_id >= 0, m.target)):
+        x0, y0, x1, y1 = (round(float(c)) for c in mark.box)
+        if mark.track_id < 0:
+            cv2.rectangle(img, (x0, y0), (x1, y1), _GREEN, max(1, thick // 2))
+            continue
+        color = _RED if mark.target else _YELLOW
+        cv2.rectangle(img, (x0, y0), (x1, y1), color, 2 * thick if mark.target else thick)
+        label = f"T{mark.track_id}" if mark.target else str(mark.track_id)
+        (tw, th), base = cv2.getTextSize(label, font, fs, 1)
+        ty = max(y0, th + base + 2)
+        cv2.rectangle(img, (x0, ty - th - base - 2), (x0 + tw + 4, ty), color, -1)
+        cv2.putText(img, label, (x0 + 2, ty - base), font, fs, (0, 0, 0), 1, cv2.LINE_AA)
     if estimate_px is not None:
         u, v = (float(c) for c in estimate_px)
         if np.isfinite(u) and np.isfinite(v):
             size = max(5, round(14 * scale))
             cv2.drawMarker(img, (round(u), round(v)), (255, 0, 0), cv2.MARKER_CROSS, size, thick)
     if text:
-        font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.45 * max(scale, 0.6)
         y = 0
         for line in text.splitlines():
             (tw, th), base = cv2.getTextSize(line, font, fs, 1)

@@ -10,8 +10,18 @@ import numpy as np
 
 from stereotrack.perception.calib import StereoCalibration
 from stereotrack.perception.dispio import preview_image
-from stereotrack.sim.output.frames import FrameDumper, draw_overlay, mask_box, true_disparity
+from stereotrack.sim.output.frames import (
+    FrameDumper,
+    PersonMark,
+    draw_overlay,
+    mask_box,
+    true_disparity,
+)
 from stereotrack.sim.output.video import VideoWriter, panels
+
+
+BODY_HEIGHT = 1.75  # [m] the box drawn around a tracked person: an adult's height
+BODY_RADIUS = 0.25  # [m] and half a shoulder width
 
 
 class FrameRecorder:
@@ -46,12 +56,15 @@ class FrameRecorder:
         frames_dir: Path | None = None,
     ) -> None:
         self.world = world
-        self.perception = perception if hasattr(perception, "last_frame") else None
+        # a stage that renders (stereo) lends its frames; one that tracks people, its tracks
+        self.perception = perception if hasattr(perception, "last_pair") else None
+        self.people = perception if hasattr(perception, "last_people") else None
         rig = world.rig
         self.rig = rig
         mount = rig.mount_pose_robot(world.robot.wheel_radius)
         self._inv_mount = np.linalg.inv(mount)
         self._eye_z = mount[2, 3]  # camera height in the robot frame [m]
+        self._inv_footprint = np.linalg.inv(rig.mount_pose_robot(0.0))  # floor at z = 0
         self.dumper = None
         self.video = None
         self._top = float(ndisp) if ndisp else None  # [px] the disparity colour scale
@@ -72,7 +85,7 @@ class FrameRecorder:
         """One perception update: ``truth_xy`` the human in the robot frame [m], ``est`` the
         perceived (est_x, est_y, valid)."""
         stage = self.perception
-        frame = stage.last_frame if stage is not None else self.world.render_stereo()
+        frame = stage.last_pair if stage is not None else self.world.render_stereo()
         est_x, est_y, valid = est
         estimate_px = None
         text = f"t={t:6.2f}s  no estimate"
@@ -82,22 +95,61 @@ class FrameRecorder:
             if cam[2] > 0:
                 estimate_px = tuple(self.rig.project(cam[None, :3])[0])
             text = f"t={t:6.2f}s  range {np.hypot(est_x, est_y):5.2f} m"
+        marks = self._people_marks() if self.people is not None else []
         if stage is not None:  # what stereo perception saw: its detection and disparity
-            estimate = stage.last_estimate
-            box, disparity = estimate.box, stage.pipeline.last_disparity
-            if not valid:
-                text += f" ({estimate.reason})"
+            box, disparity = stage.last_box, stage.last_disparity
+            if not valid and stage.last_reason:
+                text += f" ({stage.last_reason})"
         else:  # ground truth: the human's mask and the true disparity f·B/Z
             box, disparity = mask_box(frame.mask), true_disparity(frame, self.rig)
+        if marks:  # people are drawn one by one, not as the single target's box
+            box = None
         if disparity is None:  # nothing matched this frame (e.g. the target not detected)
             disparity = np.full((self.rig.height, self.rig.width), np.nan, np.float32)
-        overlay = draw_overlay(frame, self.rig, box=box, estimate_px=estimate_px, text=text)
+        overlay = draw_overlay(
+            frame, self.rig, box=box, estimate_px=estimate_px, text=text, people=marks
+        )
         if self.dumper is not None:
             self.dumper.add(frame, self._index, truth_xy, overlay=overlay, disparity=disparity)
         if self.video is not None:
             preview = preview_image(disparity, self._top)
             self.video.write(panels(overlay, frame.right, preview))
         self._index += 1
+
+    def _people_marks(self) -> list[PersonMark]:
+        """Every detection (its image box, else the projected body) and every track, the
+        target marked."""
+        stage = self.people
+        marks = []
+        for seen in stage.last_detections:
+            box = seen.box if seen.box is not None else self._body_box(seen.x, seen.y)
+            if box is not None:
+                marks.append(PersonMark(box))
+        frame = stage.last_people
+        for tr in frame.tracks if frame is not None else ():
+            box = self._body_box(tr.x, tr.y)
+            if box is not None:
+                marks.append(PersonMark(box, tr.id, tr.is_target))
+        return marks
+
+    def _body_box(self, x: float, y: float) -> tuple[float, float, float, float] | None:
+        """The image box of an upright body (:data:`BODY_HEIGHT` × 2 :data:`BODY_RADIUS`)
+        standing at (x, y) [m] in the robot frame; None when it is not in front of the
+        camera or entirely outside the image."""
+        corners = np.array(
+            [[x + dx, y + dy, z, 1.0] for dx in (-BODY_RADIUS, BODY_RADIUS)
+             for dy in (-BODY_RADIUS, BODY_RADIUS) for z in (0.0, BODY_HEIGHT)]
+        )  # fmt: skip
+        cam = (self._inv_footprint @ corners.T).T[:, :3]
+        if (cam[:, 2] < 0.1).any():
+            return None
+        uv = self.rig.project(cam)
+        x0, y0 = uv.min(axis=0)
+        x1, y1 = uv.max(axis=0)
+        w, h = self.rig.width - 1, self.rig.height - 1
+        if x1 < 0 or y1 < 0 or x0 > w or y0 > h:
+            return None
+        return max(x0, 0.0), max(y0, 0.0), min(x1, w), min(y1, h)
 
     def close(self) -> None:
         if self.dumper is not None:

@@ -12,6 +12,7 @@ from stereotrack.perception.calib import StereoCalibration
 from stereotrack.perception.dispio import read_disparity
 from stereotrack.sim.output.frames import (
     FrameDumper,
+    PersonMark,
     colorize_disparity,
     draw_overlay,
     mask_box,
@@ -136,3 +137,26 @@ def test_overlay_draws_box_cross_and_text():
     assert np.array_equal(img[10, 50], [255, 0, 0])  # red cross centre
     assert (img[:8, :20] != 128).any()  # text top-left
     assert np.array_equal(draw_overlay(fr, RIG), fr.left)
+
+
+def test_overlay_draws_every_detection_track_and_the_target():
+    rig = StereoRig(width=160, height=120)
+    fr = StereoFrame(
+        t=0.0, left=np.full((120, 160, 3), 128, np.uint8), right=np.zeros((120, 160, 3), np.uint8),
+        depth=np.full((120, 160), np.inf, np.float32), mask=None, T_world_left=np.eye(4),
+    )  # fmt: skip
+    people = [
+        PersonMark((10, 30, 40, 110)),  # a detection without a track
+        PersonMark((60, 30, 90, 110), track_id=4),
+        PersonMark((100, 30, 130, 110), track_id=7, target=True),
+        PersonMark((100, 30, 130, 110)),  # the target's detection: drawn under its track
+    ]
+    img = draw_overlay(fr, rig, people=people)
+    assert np.array_equal(img[70, 10], [0, 255, 0])  # detection: green
+    assert np.array_equal(img[70, 60], [255, 220, 0])  # track: yellow
+    assert np.array_equal(img[70, 100], [255, 40, 40])  # target: red, on top
+    assert np.array_equal(img[70, 25], [128, 128, 128])  # inside boxes: untouched
+    # the labels: a filled tag over each track's top-left corner, none over the detection
+    assert (img[22:30, 61:70] != 128).any(axis=-1).all()
+    assert (img[22:30, 101:110] != 128).any(axis=-1).all()
+    assert (img[22:30, 12:20] == 128).all()
