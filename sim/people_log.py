@@ -1,22 +1,27 @@
 """What a run records about the people in it: ``people.csv`` (everyone's pose at the perception
-rate, world frame) and, from the same ground truth, whether the robot followed the right
-person (the summary's ``identity`` block)."""
+rate, world frame), ``tracks.csv`` (the tracker's people, robot frame) and, from the ground
+truth, whether the robot followed the right person (the summary's ``identity`` block)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
 from stereotrack.control.errors import to_robot_frame
-from stereotrack.perception.people.track import identity_metrics
+from stereotrack.perception.people.track import TrackReport, identity_metrics
 from stereotrack.sim.results import IdentitySummary
 
 PEOPLE_COLUMNS = ("t", "id", "x", "y", "yaw")
 """people.csv: time [s], person id (0 the target, 1… the distractors), position [m] and facing
 [rad, CCW from +x] in the world frame."""
+
+TRACK_COLUMNS = ("t", "track_id", "x", "y", "vx", "vy", "is_target")
+"""tracks.csv: time [s], the tracker's track id, its position [m] and velocity [m/s] in the
+robot frame (x forward, y left) at that frame, and 1 for the track followed (else 0)."""
 
 
 def fully_visible(
@@ -47,6 +52,7 @@ class PeopleLog:
 
     Args:
         out_dir: the run folder, or None. world: a world with ``people_states()``.
+        tracks: also write ``tracks.csv`` (a run whose perception tracks people).
         radii: each person's body radius [m] by id. hfov: the camera's [rad].
         range_max: [m] beyond this the target does not count as visible.
     """
@@ -58,12 +64,17 @@ class PeopleLog:
         radii: list[float],
         hfov: float,
         range_max: float,
+        tracks: bool = False,
     ) -> None:
         self.world, self.radii, self.hfov, self.range_max = world, radii, hfov, range_max
         self._f: TextIO | None = None
+        self._tracks: TextIO | None = None
         if out_dir is not None:
             self._f = open(out_dir / "people.csv", "w", newline="\n", encoding="ascii")
             self._f.write(",".join(PEOPLE_COLUMNS) + "\n")
+            if tracks:
+                self._tracks = open(out_dir / "tracks.csv", "w", newline="\n", encoding="ascii")
+                self._tracks.write(",".join(TRACK_COLUMNS) + "\n")
         self._t: list[float] = []
         self._est: list[tuple[float, float, float]] = []
         self._rel: list[list[tuple[float, float]]] = []
@@ -83,13 +94,23 @@ class PeopleLog:
         self._rel.append(rel)
         self._visible.append(fully_visible(rel, self.radii[: len(rel)], self.hfov, self.range_max))
 
+    def record_tracks(self, t: float, tracks: Sequence[TrackReport]) -> None:
+        """The tracker's people at a perception update (tracks.csv)."""
+        if self._tracks is not None:
+            self._tracks.write("".join(
+                f"{t:.12g},{r.id},{r.x:.12g},{r.y:.12g},{r.vx:.12g},{r.vy:.12g},{int(r.is_target)}\n"
+                for r in tracks
+            ))  # fmt: skip
+
     def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
+        for f in (self._f, self._tracks):
+            if f is not None:
+                f.flush()
 
     def close(self) -> None:
-        if self._f is not None:
-            self._f.close()
+        for f in (self._f, self._tracks):
+            if f is not None:
+                f.close()
 
     def summary(self, people_collisions: int, furniture_collisions: int | None) -> IdentitySummary:
         """The identity block from what was recorded."""

@@ -80,8 +80,8 @@ def run(
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
         stream = CsvStream(out_dir / "trajectory.csv")
-    people = PeopleLog(out_dir, world, loop.radii, loop.hfov, loop.range_max)
     tracked = hasattr(perceive, "last_people")  # a stage that tracks people
+    people = PeopleLog(out_dir, world, loop.radii, loop.hfov, loop.range_max, tracks=tracked)
     bar = _progress_bar(n_steps, progress)
 
     rows: list[tuple] = []
@@ -123,6 +123,7 @@ def run(
                 if tracked:
                     clearance = perceive.clearance
                     track_id = perceive.last_people.target.track_id if valid else -1
+                    people.record_tracks(t, perceive.last_people.tracks)
                 people.record(t, (x, y, th), (est_x, est_y, valid))
                 v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom, clearance)
                 e_d, e_phi, mode = follower.e_d, follower.e_phi, MODE_CODES[follower.mode]

@@ -17,7 +17,10 @@ topic                                     type                            rate
 /stereo/disparity                         sensor_msgs/Image (32FC1, px;   per frame
                                           NaN = invalid)
 /people/<id>/truth                        geometry_msgs/PointStamped      per frame (world)
-/people/<id>/estimate                     geometry_msgs/PointStamped      per frame
+/people/target/estimate                   geometry_msgs/PointStamped      per frame
+                                                                          (base_footprint)
+/people/tracks                            geometry_msgs/PoseArray         per frame, when
+                                                                          tracking
                                                                           (base_footprint)
 /people/markers                           visualization_msgs/MarkerArray  per frame
 /tf                                       tf2_msgs/TFMessage              per control step
@@ -26,9 +29,11 @@ topic                                     type                            rate
 /cmd_vel                                  geometry_msgs/Twist             per control step
 ========================================  ==============================  ===================
 
-The people are what the caller gives (:class:`Person`: the true people in the world frame;
-:class:`Track`: the tracker's people in the robot frame): today the target and the single
-estimate of it.
+The people are what the caller gives: :class:`Person`, the true people in the world frame
+(``<id>`` is ``target`` for the person followed, ``person_<n>`` for the n-th distractor, from
+people.csv), the estimate the controller followed, and :class:`Track`, the tracker's people in
+the robot frame (tracks.csv; each a pose in ``/people/tracks``, heading along its velocity,
+and a labelled cylinder in the markers, the followed one labelled ``target``).
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from stereotrack.perception.calib import StereoCalibration, load_calibration
 from stereotrack.perception.dispio import read_disparity
 from stereotrack.sim.worlds.camera import StereoRig
 
-__all__ = ["McapRecorder", "Person", "RunRecord", "Track", "export_mcap"]
+__all__ = ["McapRecorder", "Person", "RunRecord", "Track", "export_mcap", "person_name"]
 
 LEFT_OPTICAL, RIGHT_OPTICAL = "left_camera_optical_frame", "right_camera_optical_frame"
 TOPICS = {
@@ -59,6 +64,8 @@ TOPICS = {
     "right_info": "/stereo/right/camera_info",
     "disparity": "/stereo/disparity",
     "markers": "/people/markers",
+    "estimate": "/people/target/estimate",
+    "tracks": "/people/tracks",
     "tf": "/tf",
     "tf_static": "/tf_static",
     "odom": "/odom",
@@ -71,6 +78,7 @@ _TYPES = {
     "right_info": "sensor_msgs/msg/CameraInfo",
     "disparity": "sensor_msgs/msg/Image",
     "markers": "visualization_msgs/msg/MarkerArray",
+    "tracks": "geometry_msgs/msg/PoseArray",
     "tf": "tf2_msgs/msg/TFMessage",
     "tf_static": "tf2_msgs/msg/TFMessage",
     "odom": "nav_msgs/msg/Odometry",
@@ -94,12 +102,21 @@ class Person:
 
 @dataclass(frozen=True)
 class Track:
-    """A person as the robot's perception or tracker has it: ``id`` and position (x, y) [m]
-    in the robot frame (base_footprint, REP-103: x forward, y left)."""
+    """A person as the robot's perception or tracker has it: ``id``, position (x, y) [m] and
+    velocity (vx, vy) [m/s] in the robot frame (base_footprint, REP-103: x forward, y left),
+    and whether the controller follows it."""
 
     id: str
     x: float
     y: float
+    vx: float = 0.0
+    vy: float = 0.0
+    is_target: bool = False
+
+
+def person_name(person_id: int) -> str:
+    """The topic name of people.csv's person ``person_id``: 0 is the target."""
+    return "target" if person_id == 0 else f"person_{person_id}"
 
 
 @cache
@@ -330,10 +347,12 @@ class McapRecorder:
         right_png: bytes | None = None,
         disparity: np.ndarray | None = None,
         people: Sequence[Person] = (),
-        tracks: Sequence[Track] = (),
+        estimate: Track | None = None,
+        tracks: Sequence[Track] | None = None,
     ) -> None:
         """One camera frame: the PNG-encoded images, the disparity [px] (NaN invalid), the
-        true people and the tracks (see the module doc for the topics)."""
+        true people, the estimate followed and the tracker's people (None: no tracker; see
+        the module doc for the topics)."""
         ns = _ns(t)
         if not self._static_written:
             self._write_static(ns)
@@ -376,14 +395,26 @@ class McapRecorder:
                 point=make(P, x=float(person.x), y=float(person.y)),
             )
             self._write(f"/people/{person.id}/truth", POINT, ns, msg)
-        for track in tracks:
+        if estimate is not None:
             msg = make(
                 POINT,
                 header=_header(ns, "base_footprint"),
-                point=make(P, x=float(track.x), y=float(track.y)),
+                point=make(P, x=float(estimate.x), y=float(estimate.y)),
             )
-            self._write(f"/people/{track.id}/estimate", POINT, ns, msg)
-        self._write(TOPICS["markers"], _TYPES["markers"], ns, self._markers(ns, people, tracks))
+            self._write(TOPICS["estimate"], POINT, ns, msg)
+        if tracks is not None:
+            poses = [
+                make(
+                    "geometry_msgs/msg/Pose",
+                    position=make(P, x=float(tr.x), y=float(tr.y)),
+                    orientation=_quat(math.atan2(tr.vy, tr.vx)),
+                )
+                for tr in tracks
+            ]
+            msg = make(_TYPES["tracks"], header=_header(ns, "base_footprint"), poses=poses)
+            self._write(TOPICS["tracks"], _TYPES["tracks"], ns, msg)
+        shown = tracks if tracks is not None else [estimate] if estimate is not None else []
+        self._write(TOPICS["markers"], _TYPES["markers"], ns, self._markers(ns, people, shown))
 
     def _camera_info(self, ns: int, side: str, frame_id: str):
         c = self.calib
@@ -447,6 +478,8 @@ class RunRecord:
     calib: StereoCalibration | None = None  # frames/calib.yaml
     frames: list[tuple[int, float]] = field(default_factory=list)  # (frame, t) of frames/
     frames_dir: Path | None = None
+    people_at: dict[int, list[Person]] | None = None  # people.csv by trajectory row
+    tracks_at: dict[int, list[Track]] | None = None  # tracks.csv by trajectory row
 
     @classmethod
     def read(
@@ -512,6 +545,21 @@ class RunRecord:
                     "steps of trajectory.csv"
                 )
             rec.perception_rows = rows
+        t = columns["t"]
+        people = _read_rows(root / "people.csv", ("t", "id", "x", "y", "yaw"), t)
+        if people is not None:
+            rec.people_at = {
+                k: [Person(person_name(int(r[1])), r[2], r[3], r[4]) for r in rs]
+                for k, rs in people.items()
+            }
+        tracks = _read_rows(
+            root / "tracks.csv", ("t", "track_id", "x", "y", "vx", "vy", "is_target"), t
+        )
+        if tracks is not None:
+            rec.tracks_at = {
+                k: [Track(str(int(r[1])), r[2], r[3], r[4], r[5], r[6] == 1.0) for r in rs]
+                for k, rs in tracks.items()
+            }
         return rec
 
     def mounts(self) -> tuple[np.ndarray, np.ndarray]:
@@ -537,7 +585,10 @@ class RunRecord:
         return rig.mount_pose_robot(0.0), rig.baseline
 
     def people(self, row: int) -> list[Person]:
-        """The true people at a trajectory row: today the target (heading from its motion)."""
+        """The true people at a trajectory row: people.csv's, else the target alone (heading
+        from its motion)."""
+        if self.people_at is not None:
+            return self.people_at.get(row, [])
         c = self.columns
         x, y = c["target_x"], c["target_y"]
         j = min(row + 1, len(x) - 1)
@@ -545,10 +596,46 @@ class RunRecord:
         yaw = math.atan2(y[j] - y[i], x[j] - x[i]) if (x[j], y[j]) != (x[i], y[i]) else math.nan
         return [Person("target", float(x[row]), float(y[row]), yaw)]
 
-    def tracks(self, row: int) -> list[Track]:
-        """Perception's people at a trajectory row: today the estimate of the target."""
+    def estimate(self, row: int) -> Track:
+        """The estimate the controller followed at a trajectory row (NaN when none)."""
         c = self.columns
-        return [Track("target", float(c["est_x"][row]), float(c["est_y"][row]))]
+        return Track("target", float(c["est_x"][row]), float(c["est_y"][row]), is_target=True)
+
+    def tracks(self, row: int) -> list[Track] | None:
+        """The tracker's people at a trajectory row (tracks.csv); None for a run without one."""
+        if self.tracks_at is None:
+            return None
+        return self.tracks_at.get(row, [])
+
+
+def _read_rows(
+    path: Path, columns: tuple[str, ...], t: np.ndarray
+) -> dict[int, list[list[float]]] | None:
+    """A run's per-frame CSV (people.csv, tracks.csv) grouped by the trajectory row at its
+    time; None when the file is absent. One-line errors name the file."""
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, [])
+        if tuple(header) != columns:
+            raise RunFolderError(f"{path}: expected the columns {','.join(columns)}")
+        try:
+            rows = [[float(v) for v in row] for row in reader]
+        except ValueError:
+            raise RunFolderError(f"{path}: not a number in a row") from None
+    out: dict[int, list[list[float]]] = {}
+    if not rows:
+        return out
+    if any(len(r) != len(columns) for r in rows):
+        raise RunFolderError(f"{path}: a row without {len(columns)} values")
+    times = np.array([r[0] for r in rows])
+    k = np.clip(np.searchsorted(t, times - 1e-9), 0, max(len(t) - 1, 0))
+    if len(t) == 0 or not np.allclose(t[k], times, atol=1e-9):
+        raise RunFolderError(f"{path}: times that are not control steps of trajectory.csv")
+    for row, r in zip(k.tolist(), rows, strict=True):
+        out.setdefault(row, []).append(r)
+    return out
 
 
 _MARKER = "visualization_msgs/msg/Marker"
@@ -594,7 +681,9 @@ def _person_markers(header, group: str, first_id: int, item, rgba) -> list:
             pose=label,
             scale=make(vec, z=0.2),
             color=make(colour, r=1.0, g=1.0, b=1.0, a=1.0),
-            text=f"{group}: {item.id}",
+            text=f"target {item.id}"
+            if getattr(item, "is_target", False)
+            else f"{group}: {item.id}",
         ),
     ]
 
@@ -644,7 +733,9 @@ def export_mcap(
                 dpath = fdir / "disparity" / name
                 if dpath.is_file():
                     images["disparity"] = _disparity(dpath)
-            mc.frame(t, people=rec.people(k), tracks=rec.tracks(k), **images)
+            mc.frame(
+                t, people=rec.people(k), estimate=rec.estimate(k), tracks=rec.tracks(k), **images
+            )
         return dict(mc.counts)
 
 

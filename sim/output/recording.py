@@ -19,7 +19,6 @@ from stereotrack.sim.output.frames import (
 )
 from stereotrack.sim.output.video import VideoWriter, panels
 
-
 BODY_HEIGHT = 1.75  # [m] the box drawn around a tracked person: an adult's height
 BODY_RADIUS = 0.25  # [m] and half a shoulder width
 

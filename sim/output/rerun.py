@@ -96,7 +96,9 @@ def export_rerun(
         )
         ct, st = math.cos(th), math.sin(th)
         rx, ry = float(c["robot_x"][k]), float(c["robot_y"][k])
-        tracks = [tr for tr in rec.tracks(k) if math.isfinite(tr.x) and math.isfinite(tr.y)]
+        tracks = rec.tracks(k)
+        tracks = [rec.estimate(k)] if tracks is None else tracks
+        tracks = [tr for tr in tracks if math.isfinite(tr.x) and math.isfinite(tr.y)]
         stream.log(
             "world/people/estimates",
             rr.Points3D(

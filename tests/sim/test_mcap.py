@@ -206,3 +206,41 @@ def test_rerun_recording(run, tmp_path):
                    "/world/robot/left_camera/depth", "/world/people/truth",
                    "/world/people/estimates", "/plots/est_x"):  # fmt: skip
         assert rows[entity] == 60, entity
+
+
+def test_people_run_has_everyone_and_the_tracks(tmp_path):
+    """A multi-person run: every person's truth from people.csv, the tracker's people from
+    tracks.csv, the followed one labelled as the target."""
+    out, mcap = tmp_path / "crowd", tmp_path / "crowd.mcap"
+    assert main(["run", "follow_crowd", "--world", "model", "--perception", "noisy",
+                 "--duration", "2", "--mcap", str(mcap), "--out", str(out),
+                 "--no-plots"]) == 0  # fmt: skip
+    topics = read_mcap(mcap)
+    with open(out / "people.csv", newline="") as f:
+        people = list(csv.DictReader(f))
+    ids = sorted({int(r["id"]) for r in people})
+    assert ids == [0, 1, 2, 3]
+    traj = read_csv(out / "trajectory.csv")
+    n_frames = len(np.arange(0, len(traj["t"]), 4))
+    for pid in ids:
+        name = "target" if pid == 0 else f"person_{pid}"
+        msgs = topics[f"/people/{name}/truth"]
+        want = [(float(r["x"]), float(r["y"])) for r in people if int(r["id"]) == pid]
+        assert len(msgs) == n_frames == len(want)
+        assert [(m.point.x, m.point.y) for _, _, m in msgs] == want  # people.csv's values
+    with open(out / "tracks.csv", newline="") as f:
+        tracks = list(csv.DictReader(f))
+    assert tracks and {r["is_target"] for r in tracks} == {"0", "1"}
+    by_t = defaultdict(list)
+    for r in tracks:
+        by_t[round(float(r["t"]) * 1e9)].append(r)
+    msgs = topics["/people/tracks"]
+    assert len(msgs) == n_frames
+    for _, ns, m in msgs:
+        assert m.header.frame_id == "base_footprint"
+        want = [(float(r["x"]), float(r["y"])) for r in by_t.get(ns, [])]
+        assert [(p.position.x, p.position.y) for p in m.poses] == want
+    labels = [mk.text for mk in topics["/people/markers"][-1][2].markers if mk.type == 9]
+    target = [r["track_id"] for r in by_t[max(by_t)] if r["is_target"] == "1"]
+    assert [f"target {target[0]}"] == [s for s in labels if s.startswith("target")]
+    assert sum(s.startswith("truth") for s in labels) == 4
