@@ -52,11 +52,14 @@ class SafetyParams:
     """Never drive into anyone (in section ``[controller]``). The clearance is the distance
     from the axle midpoint to the nearest obstacle point ahead within ``corridor`` of the
     robot's axis: anyone or anything the sensors see, except the person followed unless they
-    are nearer than ``stop_distance`` (keeping the distance to them is the distance
+    are nearer than ``slow_distance`` (keeping the distance to them is the distance
     controller's job). Below ``slow_distance`` the forward speed command is scaled down
-    linearly, to 0 at ``stop_distance``, and it resumes as the path clears. Turning on the
-    spot stays allowed. With the defaults a robot whose front is 0.18 m ahead of its axle
-    stops with a person crossing its path at least a body radius (0.3 m) clear of it."""
+    linearly, to 0 at ``stop_distance``, and never above the speed from which braking at
+    ``brake_decel`` stops it by ``stop_distance``; it resumes as the path clears. Turning on
+    the spot stays allowed. A forward-looking camera does not see behind the robot, so it
+    never reverses faster than ``reverse_speed`` (people step out of its way). With the
+    defaults a robot whose front is 0.18 m ahead of its axle stops with a person crossing its
+    path at least a body radius (0.3 m) clear of it."""
 
     stop_distance: StrictFloat = Field(
         0.5, ge=0, description="[m] clearance at which the robot stops moving forward"
@@ -66,6 +69,12 @@ class SafetyParams:
     )
     corridor: StrictFloat = Field(
         0.3, gt=0, description="[m] half width of the path ahead that is watched"
+    )
+    brake_decel: StrictFloat = Field(
+        1.5, gt=0, description="[m/s²] deceleration the forward speed limit allows for"
+    )
+    reverse_speed: StrictFloat = Field(
+        0.3, gt=0, description="[m/s] fastest reversing (nothing watches behind the robot)"
     )
 
     @model_validator(mode="after")
@@ -84,6 +93,13 @@ class SafetyParams:
         if clearance <= self.stop_distance:
             return 0.0
         return (clearance - self.stop_distance) / (self.slow_distance - self.stop_distance)
+
+    def speed_limit(self, clearance: float) -> float:
+        """The fastest forward speed [m/s] from which the robot still stops, braking at
+        ``brake_decel``, before ``stop_distance``: √(2·a·(clearance − stop_distance))."""
+        if not clearance < math.inf:  # also NaN: nothing seen
+            return math.inf
+        return math.sqrt(2.0 * self.brake_decel * max(0.0, clearance - self.stop_distance))
 
 
 class TargetFollower:
@@ -145,8 +161,12 @@ class TargetFollower:
             self.e_d = self.e_phi = math.nan
             self.v_ref = 0.0
             self.omega_ref = self._turn * self.search_rate
-        if self.safety is not None and self.v_ref > 0.0:
-            self.v_ref *= self.safety.speed_factor(clearance)
+        if self.safety is not None:
+            if self.v_ref > 0.0:
+                v = self.v_ref * self.safety.speed_factor(clearance)
+                self.v_ref = min(v, self.safety.speed_limit(clearance))
+            else:
+                self.v_ref = max(self.v_ref, -self.safety.reverse_speed)
         return self.v_ref, self.omega_ref
 
     def _remember(self, t: float, robot_xy: tuple[float, float]) -> None:

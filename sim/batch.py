@@ -270,7 +270,7 @@ def unsupported_reason(cfg: ScenarioConfig) -> str | None:
         return f"world {cfg.world!r} (only the model world is batched)"
     if cfg.perception not in ("ideal", "noisy"):
         return f"perception {cfg.perception!r} (only ideal and noisy are batched)"
-    if cfg.tracker.enabled or cfg.scene.people:
+    if cfg.tracker.enabled or cfg.scene.people or cfg.scene.crowd.count:
         return "people (the tracker runs one run at a time)"
     if cfg.filter.enabled:
         return "the Kalman filter (filter.enabled)"

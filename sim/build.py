@@ -26,8 +26,9 @@ from stereotrack.perception.stage import PerceptionStage
 from stereotrack.sim.config.schema import ScenarioConfig
 from stereotrack.sim.errors import ConfigError
 from stereotrack.sim.people_stage import AnalyticPeopleStage
+from stereotrack.sim.worlds.crowd import crowd_routes
 from stereotrack.sim.worlds.model import ModelWorld, PeopleModelWorld
-from stereotrack.sim.worlds.people import Person
+from stereotrack.sim.worlds.people import Person, PersonParams
 from stereotrack.sim.worlds.protocol import TargetPath, World
 from stereotrack.sim.worlds.targets import Sidestep
 
@@ -40,6 +41,24 @@ def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.
     perception_rng, noise_rng = rng.spawn(2)
     (scene_rng,) = rng.spawn(1)
     return perception_rng, noise_rng, scene_rng
+
+
+def crowd_generator(seed: int) -> np.random.Generator:
+    """The crowd's routes' generator: the fourth child of ``default_rng(seed)`` (after
+    :func:`generators`' three, whose streams it leaves unchanged)."""
+    return np.random.default_rng(seed).spawn(4)[3]
+
+
+def scene_people(cfg: ScenarioConfig) -> list[Person]:
+    """The people besides the target, by id from 1: ``[[scene.people]]`` in order, then the
+    ``[scene.crowd]`` walkers (their routes drawn from :func:`crowd_generator`)."""
+    people = [Person(d.route, d) for d in cfg.scene.people]
+    crowd = cfg.scene.crowd
+    if crowd.count:
+        start = (cfg.start.x, cfg.start.y)
+        routes = crowd_routes(crowd, make_target(cfg), start, crowd_generator(cfg.seed))
+        people += [Person(route, PersonParams()) for route in routes]
+    return people
 
 
 def make_target(cfg: ScenarioConfig) -> TargetPath:
@@ -63,7 +82,7 @@ def with_people(cfg: ScenarioConfig) -> bool:
     """Whether the run has people to track or to show: the tracker is on, or the scene has
     distractors or a room."""
     s = cfg.scene
-    return cfg.tracker.enabled or bool(s.people) or s.room.layout != "none"
+    return cfg.tracker.enabled or bool(s.people) or s.crowd.count > 0 or s.room.layout != "none"
 
 
 def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None) -> World:
@@ -71,7 +90,7 @@ def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None
     and furnishes the room (default: the run's scene generator, :func:`generators`)."""
     start = (cfg.start.x, cfg.start.y, cfg.start.theta)
     target = make_target(cfg)
-    distractors = [Person(d.route, d) for d in cfg.scene.people]
+    distractors = scene_people(cfg)
     if cfg.world == "model":
         if not with_people(cfg):
             return ModelWorld(cfg.robot, target, start, cfg.rates.physics)
@@ -166,7 +185,7 @@ def make_people_perception(
     )  # fmt: skip
     seen = dataclasses.replace(noise.people, footprint_sigma=0.0) if ideal else noise.people
     detector = AnalyticPeople(seen, model, cfg.camera.hfov, rng, 0, cfg.tracker.appearance)
-    look = [cfg.scene.human, *cfg.scene.people]
+    look = [cfg.scene.human, *(p.params for p in scene_people(cfg))]
     for pid, person in enumerate(look):
         if person.same_clothes_as is not None:  # a look-alike in the scene looks alike here too
             detector.dress(pid, detector.clothing(person.same_clothes_as))
@@ -223,7 +242,7 @@ def build(cfg: ScenarioConfig) -> Parts:
         load_controller(c.distance_fis, "distance_fis"),
         load_controller(c.angle_fis, "angle_fis"),
         c,
-        c,
+        c if cfg.tracker.enabled else None,  # the safety needs perception that sees people
     )
     odometry = Odometry(cfg.robot)
     world = make_world(cfg, scene_rng)
@@ -244,7 +263,7 @@ def build(cfg: ScenarioConfig) -> Parts:
         seed=cfg.seed,
         world=cfg.world,
         perception=cfg.perception,
-        radii=[p.radius for p in (cfg.scene.human, *cfg.scene.people)],
+        radii=[p.radius for p in (cfg.scene.human, *(q.params for q in scene_people(cfg)))],
         hfov=cfg.camera.hfov,
         range_max=cfg.noise.people.range_max,
     )

@@ -15,6 +15,10 @@ from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, slug, toml_value
 REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_error",
                   "rms_bearing_error_deg", "valid_fraction", "lost_events",
                   "perception.range_rmse")  # fmt: skip
+IDENTITY_METRICS = ("identity.wrong_follow_time", "identity.identity_switches",
+                    "identity.reacquire_time_max", "identity.not_reacquired",
+                    "identity.people_collisions")  # fmt: skip
+"""Reported too when the sweep's runs tracked people."""
 
 
 def t_interval(values: list[float]) -> tuple[float, float, float]:
@@ -66,6 +70,9 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
     plot_dir.mkdir(exist_ok=True)
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] == "failed"]
+    metrics = REPORT_METRICS
+    if any(r.get("identity.wrong_follow_time") is not None for r in ok):
+        metrics += IDENTITY_METRICS
     lines = [
         f"# Sweep {spec.path.name}",
         "",
@@ -83,12 +90,12 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
     for key in spec.grid:
         groups = _groups(rows, key, spec)
         lines += [f"## `{key}`", "", f"![{key}](plots/{slug(key)}.png)", ""]
-        lines.append("| runs | " + key + " | " + " | ".join(REPORT_METRICS) + " |")
-        lines.append("|---" * (2 + len(REPORT_METRICS)) + "|")
-        stats_by_metric: dict[str, dict] = {m: {} for m in REPORT_METRICS}
+        lines.append("| runs | " + key + " | " + " | ".join(metrics) + " |")
+        lines.append("|---" * (2 + len(metrics)) + "|")
+        stats_by_metric: dict[str, dict] = {m: {} for m in metrics}
         for (scen, value), members in groups.items():
             cells = []
-            for m in REPORT_METRICS:
+            for m in metrics:
                 vals = [r[m] for r in members if r[m] is not None]
                 if not vals:
                     cells.append("– (n=0)")
@@ -145,8 +152,14 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
         xs = {v: float(i) for i, v in enumerate(values)}
         numeric = False
     scenarios = list(dict.fromkeys(s for s, _ in groups))
-    fig, axes = plt.subplots(1, len(REPORT_METRICS), figsize=(3.2 * len(REPORT_METRICS), 3.4))
-    for ax, m in zip(axes, REPORT_METRICS, strict=True):
+    metrics = list(stats_by_metric)
+    cols = min(len(metrics), len(REPORT_METRICS))
+    rows = math.ceil(len(metrics) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[len(metrics) :]:
+        ax.set_visible(False)
+    for ax, m in zip(axes, metrics, strict=False):
         for scen in scenarios:
             pts = [(xs[v], *stats_by_metric[m][(s, v)]) for s, v in groups
                    if s == scen and (s, v) in stats_by_metric[m]]  # fmt: skip

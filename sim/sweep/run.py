@@ -28,22 +28,26 @@ from tqdm import tqdm
 
 from stereotrack.sim import batch, runner
 from stereotrack.sim.build import build
-from stereotrack.sim.results import PerceptionSummary, RunSummary
+from stereotrack.sim.results import IdentitySummary, PerceptionSummary, RunSummary
 from stereotrack.sim.sweep.executors import make_executor
 from stereotrack.sim.sweep.report import write_report
 from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, plan, toml_value
 
 METRICS = tuple(k for k in RunSummary.__dataclass_fields__ if k not in ("seed", "wall_time", "d_d"))
-METRICS = tuple(
-    k
-    for name in METRICS
-    for k in (
-        [f"perception.{f.name}" for f in dataclasses.fields(PerceptionSummary)]
-        if name == "perception"
-        else [name]
-    )
-)
-"""Summary figures copied into results.csv (``perception.*`` flattened), in RunSummary's order."""
+_FLAT = {
+    "perception": [f"perception.{f.name}" for f in dataclasses.fields(PerceptionSummary)],
+    "identity": [
+        *(
+            f"identity.{f.name}"
+            for f in dataclasses.fields(IdentitySummary)
+            if f.name != "reacquire_times"
+        ),
+        "identity.reacquire_time_max",
+    ],
+}
+METRICS = tuple(k for name in METRICS for k in _FLAT.get(name, [name]))
+"""Summary figures copied into results.csv (``perception.*`` and ``identity.*`` flattened as
+:meth:`RunSummary.flat` names them), in RunSummary's order."""
 TIMING = ("wall_time",)
 """The only results.csv columns that differ between repeats of the same sweep."""
 

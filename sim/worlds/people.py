@@ -36,8 +36,14 @@ from stereotrack.sim.worlds.protocol import TargetPath
 ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
-STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint (its corners swing 0.07 m out
-# beyond its sides when it turns on the spot)
+STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
+ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
+# steering corrections swing them by less than STILL_MARGIN)
+STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
+RETURN_SPEED = 0.3  # m/s: and how fast they drift back onto their path afterwards
+PATIENCE = 2.0  # s: waiting this long for a robot that stands in the way, a person walks round it
+DETOUR_SPEED = 0.8  # m/s: walking round it
+DETOUR_LOOKAHEAD = 15.0  # s: of their path ahead, to where it leaves the robot's way
 
 
 @params_dataclass(frozen=True, config=PARAMS)
@@ -140,6 +146,10 @@ class PersonMotion:
         self.walked = 0.0
         self.moving = False
         self.waiting = False
+        self._off = (0.0, 0.0)  # [m] where they stepped aside from their path
+        self._stuck = 0.0  # [s] waited for a robot that stands still
+        self._rejoin: float | None = None  # walking round a robot: the path time to rejoin at
+        self._side = 0.0  # and which way round (+1 counter-clockwise; 0 not chosen yet)
 
     @property
     def clock(self) -> float:
@@ -153,29 +163,56 @@ class PersonMotion:
         A yielding person waits while their next step would come within ``radius +
         clearance`` of the robot's footprint, closer than they are, and the robot is moving;
         in front of a robot that has stopped (for them) they walk on as long as the step keeps
-        ``STILL_MARGIN`` from it (clear of its corners if it turns on the spot), so that the
-        two never wait for each other."""
+        ``STILL_MARGIN`` from it, and after ``PATIENCE`` of waiting for a robot that does not
+        move they walk round it (outside the circle its corners sweep, ``STILL_MARGIN``
+        clear), so that the two never wait for each other. A robot
+        turning on the spot is kept ``STILL_MARGIN`` from the circle its corners sweep, and
+        someone caught inside that circle steps back out (then drifts back onto their
+        path)."""
         dt = t - self.time
         self.time = t
-        nx, ny = self.path.position(t - self.delay)
+        ox, oy = self._off
+        off = math.hypot(ox, oy)
+        if off > 0.0:  # drift back onto the path
+            keep = max(0.0, off - RETURN_SPEED * dt) / off
+            ox, oy = ox * keep, oy * keep
+        px, py = self.path.position(t - self.delay)
+        nx, ny = px + ox, py + oy
         self.waiting = False
+        if self._rejoin is not None and robot_pose is not None:  # walking round the robot
+            self._last_pose = robot_pose
+            self._detour(t, dt, robot_pose)
+            return
         if self.yields and robot_pose is not None:
             last, self._last_pose = self._last_pose, robot_pose
-            moving = (
-                last is not None
-                and dt > 0
-                and (
-                    math.hypot(robot_pose[0] - last[0], robot_pose[1] - last[1]) > ROBOT_STILL * dt
-                )
-            )
-            ahead = footprint_distance(nx, ny, robot_pose, self.footprint)
+            moving = turning = False
+            if last is not None and dt > 0:
+                dx, dy = robot_pose[0] - last[0], robot_pose[1] - last[1]
+                moving = math.hypot(dx, dy) > ROBOT_STILL * dt
+                turning = abs(_wrap(robot_pose[2] - last[2])) > ROBOT_TURNING * dt
+            if turning:  # out of the circle its corners sweep
+                inside = self.radius + STILL_MARGIN - self._swept_gap(self.x, self.y, robot_pose)
+                if inside > 0.0:
+                    self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
+                    return
+            # a robot turning on the spot: the disc its corners sweep; else its footprint
+            gap = self._swept_gap if not moving and turning else self._footprint_gap
+
+            ahead = gap(nx, ny, robot_pose)
             near = self.keep if moving else self.radius + STILL_MARGIN
-            if ahead < near and ahead < footprint_distance(
-                self.x, self.y, robot_pose, self.footprint
-            ):
+            if ahead < near and ahead < gap(self.x, self.y, robot_pose):
+                self._stuck = 0.0 if moving else self._stuck + dt
+                if self._stuck >= PATIENCE:  # walk round a robot that waits for them
+                    self._rejoin = self._rejoin_time(robot_pose)
+                if self._rejoin is not None:
+                    self._off, self._side = (0.0, 0.0), 0.0
+                    self._detour(t, dt, robot_pose)
+                    return
                 self.delay += dt
                 self.waiting, self.moving = True, False
                 return
+            self._stuck = 0.0
+        self._off = (ox, oy)
         step = math.hypot(nx - self.x, ny - self.y)
         self.walked += step
         self.moving = dt > 0 and step > MOVING_SPEED * dt
@@ -186,6 +223,82 @@ class PersonMotion:
 
     def state(self, pid: int) -> PersonState:
         return PersonState(pid, self.x, self.y, self.yaw, self.moving)
+
+    def _rejoin_time(self, pose: tuple[float, float, float]) -> float | None:
+        """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path
+        is out of the detour circle round the robot (None if it never is)."""
+        ring = self._ring() + 0.05
+        clock = self.clock
+        for k in range(1, round(DETOUR_LOOKAHEAD / 0.1) + 1):
+            x, y = self.path.position(clock + 0.1 * k)
+            if math.hypot(x - pose[0], y - pose[1]) >= ring:
+                return clock + 0.1 * k
+        return None
+
+    def _ring(self) -> float:
+        """Radius [m] of the circle round the robot's centre a detour keeps outside: the
+        circle its corners sweep, ``radius + STILL_MARGIN`` clear."""
+        ahead, behind, side = self.footprint
+        return math.hypot(max(ahead, behind), side) + self.radius + STILL_MARGIN
+
+    def _detour(self, t: float, dt: float, pose: tuple[float, float, float]) -> None:
+        """One step (``DETOUR_SPEED``·dt) round the robot towards where the path leaves the
+        detour circle: straight where that keeps out of the circle, else along it; the path
+        clock waits, and jumps to the rejoin time on arrival."""
+        tx, ty = self.path.position(self._rejoin)
+        cx, cy = pose[0], pose[1]
+        ring, limit = self._ring(), DETOUR_SPEED * dt
+        x0, y0 = self.x, self.y
+        a, r = math.atan2(y0 - cy, x0 - cx), math.hypot(x0 - cx, y0 - cy)
+        dx, dy = tx - x0, ty - y0
+        d = math.hypot(dx, dy)
+        if d <= limit:  # arrived: back on the path
+            x, y = tx, ty
+            self.delay = t - self._rejoin
+            self._rejoin, self._stuck = None, 0.0
+        elif r < ring - 1e-6:  # inside the circle: out first, radially
+            r = min(ring, r + limit)
+            x, y = cx + r * math.cos(a), cy + r * math.sin(a)
+            self.delay += dt
+        elif math.hypot(x0 + dx * limit / d - cx, y0 + dy * limit / d - cy) >= ring:
+            x, y = x0 + dx * limit / d, y0 + dy * limit / d
+            self.delay += dt
+        else:  # along the circle, the shorter way round (the side kept once chosen)
+            turn = _wrap(math.atan2(ty - cy, tx - cx) - a)
+            if self._side == 0.0:
+                self._side = math.copysign(1.0, turn)
+            r = max(r, ring)
+            a += self._side * min(limit / r, abs(turn) if turn * self._side > 0 else limit / r)
+            x, y = cx + r * math.cos(a), cy + r * math.sin(a)
+            self.delay += dt
+        step = math.hypot(x - x0, y - y0)
+        if step > 0.0:
+            heading = math.atan2(y - y0, x - x0)
+            turn, lim = _wrap(heading - self.yaw), self.turn_rate * dt
+            self.yaw = _wrap(self.yaw + max(-lim, min(lim, turn)))
+        self.x, self.y = x, y
+        self.walked += step
+        self.waiting, self.moving = False, dt > 0 and step > MOVING_SPEED * dt
+
+    def _step_back(self, step: float, pose: tuple[float, float, float], dt: float) -> None:
+        """Step ``step`` [m] straight away from the robot's centre; the path waits."""
+        dx, dy = self.x - pose[0], self.y - pose[1]
+        d = math.hypot(dx, dy)
+        ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(pose[2]), math.cos(pose[2]))
+        self.x, self.y = self.x + ux * step, self.y + uy * step
+        ox, oy = self._off
+        self._off = (ox + ux * step, oy + uy * step)
+        self.delay += dt
+        self.walked += step
+        self.waiting, self.moving = True, dt > 0 and step > MOVING_SPEED * dt
+
+    def _footprint_gap(self, x: float, y: float, pose: tuple[float, float, float]) -> float:
+        return footprint_distance(x, y, pose, self.footprint)
+
+    def _swept_gap(self, x: float, y: float, pose: tuple[float, float, float]) -> float:
+        ahead, behind, side = self.footprint
+        reach = math.hypot(max(ahead, behind), side)
+        return max(0.0, math.hypot(x - pose[0], y - pose[1]) - reach)
 
 
 def person_motions(people: Sequence[Person]) -> list[PersonMotion]:

@@ -11,6 +11,7 @@ from pydantic.dataclasses import dataclass
 
 from stereotrack.perception.scene import CrossingSchedule
 from stereotrack.sim.params import PARAMS
+from stereotrack.sim.worlds.crowd import CrowdParams
 from stereotrack.sim.worlds.people import PersonParams
 from stereotrack.sim.worlds.room import RoomParams
 from stereotrack.sim.worlds.targets import PathConfig, Point, SidestepParams
@@ -98,16 +99,17 @@ class CrossingParams(CrossingSchedule):
 @dataclass(frozen=True, config=PARAMS)
 class SceneParams:
     """Everything in the world besides the robot: the target's body (``human``), other people
-    (``people``, ids 1, 2, … in their order), the room round them (``room``), obstacles.
-    ``clutter``: that many boxes of the proxy's
-    hue and texture, sized like a torso, at a torso's height, turned at random, placed
-    uniformly over the ring ``clutter_ring`` = [inner, outer] around the robot's start from the
-    run's scene generator; visual only, PyBullet only. ``wheel_friction`` is μ between the
+    (``people``, ids 1, 2, … in their order, then the ``crowd``'s random walkers), the room
+    round them (``room``), obstacles. ``clutter``: that many boxes of the proxy's hue and
+    texture, sized like a torso, at a torso's height, turned at random, placed uniformly over
+    the ring ``clutter_ring`` = [inner, outer] around the robot's start from the run's scene
+    generator; visual only, PyBullet only. ``wheel_friction`` is μ between the
     wheels and the floor, ``caster_friction`` that of the passive ball casters (≈ 0: they
     slide as a ball caster rolls)."""
 
     human: HumanParams = Field(default_factory=HumanParams)
     people: list[DistractorParams] = Field(default_factory=list)
+    crowd: CrowdParams = Field(default_factory=CrowdParams)
     room: RoomParams = Field(default_factory=RoomParams)
     obstacles: list[ObstacleParams] = Field(default_factory=list)
     wheel_friction: StrictFloat = Field(1.0, gt=0, le=5.0, description="[-] μ")

@@ -54,3 +54,35 @@ def test_references_are_always_finite(inputs):
     for k, (x, y, valid) in enumerate(inputs):
         v, w = f.update(0.1 * k, x, y, valid)
         assert math.isfinite(v) and math.isfinite(w)
+
+
+def safe_follower(**kw):
+    from stereotrack.control.follower import SafetyParams
+
+    return TargetFollower(
+        DIST, ANGLE, FollowerParams(d_d=1.0, hold_time=0.5, search_rate=0.8),
+        SafetyParams(**kw),
+    )  # fmt: skip
+
+
+def test_safety_slows_then_stops_forward_and_resumes():
+    """Below slow_distance the forward command is scaled linearly to 0 at stop_distance, and
+    capped at √(2·a·(c − stop)), the speed that still stops in time; it resumes once clear."""
+    free = follower().update(0.0, 4.0, 0.0, True)[0]  # far ahead: full speed forward
+    f = safe_follower(stop_distance=0.5, slow_distance=0.9, brake_decel=1.5)
+    for c in (math.inf, 2.0, 0.8, 0.6, 0.5, 0.3):
+        v, w = f.update(0.0, 4.0, 0.0, True, clearance=c)
+        linear = 1.0 if c >= 0.9 else max(0.0, (c - 0.5) / 0.4)
+        want = min(free * linear, math.sqrt(2 * 1.5 * max(0.0, c - 0.5)))
+        assert v == pytest.approx(want), c
+        assert w == pytest.approx(ANGLE(0.0))  # turning is never limited
+    assert f.update(0.1, 4.0, 0.0, True, clearance=math.inf)[0] == pytest.approx(free)
+
+
+def test_safety_caps_reversing_and_without_it_the_paper_law_is_unchanged():
+    """Too close: eq. 17 reverses; nothing watches behind, so reversing is capped."""
+    raw = follower().update(0.0, 0.2, 0.0, True)[0]
+    assert raw < -0.3  # the paper's law backs off fast
+    v = safe_follower(reverse_speed=0.3).update(0.0, 0.2, 0.0, True)[0]
+    assert v == pytest.approx(-0.3)
+    assert safe_follower(reverse_speed=5.0).update(0.0, 0.2, 0.0, True)[0] == raw

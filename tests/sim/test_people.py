@@ -10,6 +10,8 @@ import pydantic
 import pytest
 
 from stereotrack.sim.worlds.people import (
+    DETOUR_SPEED,
+    PATIENCE,
     ROBOT_FOOTPRINT,
     STILL_MARGIN,
     Person,
@@ -68,13 +70,13 @@ def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     assert who.yields
     parked = (0.0, 0.0, 0.3)
 
-    def robot(t):  # parked across the path for 5 s, then gone
-        return parked if t < 5.0 else (0.0, 10.0, 0.0)
+    def robot(t):  # parked across the path for 1.5 s after they reach it, then gone
+        return parked if t < 4.5 else (0.0, 10.0, 0.0)
 
     rows = run(who, 14.0, robot)
     t, x, y, clock, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 4], rows[:, 6]
     gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
-    blocked = t < 5.0
+    blocked = t < 4.5
     near = params.radius + STILL_MARGIN
     assert gap[blocked].min() >= near - 1.0 * DT  # never touching it
     assert gap[blocked].min() < near + 0.01  # it did walk up to it
@@ -82,9 +84,24 @@ def test_a_distractor_waits_for_a_robot_in_its_way_and_walks_on():
     assert (np.diff(clock[blocked & (waiting > 0)]) == 0).all()  # its clock stopped
     waited = t[-1] - clock[-1]
     first = t[waiting > 0][0]
-    assert waited == pytest.approx(5.0 - first, abs=2 * DT)  # from walking up until it left
+    assert waited == pytest.approx(4.5 - first, abs=2 * DT)  # from walking up until it left
+    assert waited < PATIENCE
     assert (x[-1], y[-1]) == pytest.approx(LINE.position(clock[-1]))
     assert x[-1] == pytest.approx(4.0)  # it got to the end of its path, late
+
+
+def test_a_distractor_walks_round_a_robot_that_stays_in_the_way():
+    """A robot parked on the path for good: after PATIENCE the person walks round it, never
+    touching it and clear of the circle its corners sweep, and gets to the end of the path."""
+    who = person_motions([Person(LINE), Person(LINE, PersonParams())])[1]
+    parked = (0.0, 0.0, 0.3)
+    rows = run(who, 14.0, robot=lambda t: parked)
+    t, x, y, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 6]
+    gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
+    assert gap.min() >= who.radius  # never touching
+    assert waiting.sum() * DT == pytest.approx(PATIENCE, abs=2 * DT)
+    assert np.hypot(np.diff(x), np.diff(y)).max() <= 2 * DETOUR_SPEED * DT + 1e-12  # no jumps
+    assert (x[-1], y[-1]) == pytest.approx((4.0, 0.0), abs=1e-6)  # and back on its path
 
 
 def test_a_distractor_keeps_its_clearance_from_a_moving_robot():
@@ -165,3 +182,54 @@ def test_person_params_are_checked():
     with pytest.raises(pydantic.ValidationError):
         PersonParams(radius=float("inf"))
     assert PersonParams(height=1).height == 1.0
+
+
+def test_a_person_steps_out_of_the_circle_a_turning_robot_sweeps():
+    """A robot spinning on the spot beside a standing person: its corners would reach them;
+    they step back out of the swept circle, never touch it, and drift back once it has gone."""
+    stand = PolylinePath(waypoints=[(0.45, 0.0), (0.45, 0.01)], speed=0.01, loop=False)
+    who = PersonMotion(stand, yields=True, radius=0.22, clearance=0.15, turn_rate=4.0)
+    ahead, behind, side = ROBOT_FOOTPRINT
+    reach = math.hypot(max(ahead, behind), side)
+    assert 0.45 - reach < 0.22  # the corners would hit them
+
+    def robot(t):  # spins at 1 rad/s for 5 s, then drives away
+        return (-0.5 * max(0.0, t - 5.0), 0.0, min(t, 5.0))
+
+    rows = run(who, 12.0, robot)
+    for t, x, y in rows[:, :3]:
+        assert footprint_distance(x, y, robot(t)) >= 0.22  # never touched
+    spinning = rows[:, 0] < 5.0
+    assert math.hypot(*rows[spinning][-1, 1:3]) >= reach + 0.22 + STILL_MARGIN - 1e-9
+    assert math.hypot(rows[-1, 1] - 0.45, rows[-1, 2] - 0.01) < 1e-6  # back on their path
+
+
+def test_crowd_routes_are_drawn_from_the_seed_inside_the_area():
+    from stereotrack.sim.build import scene_people
+    from stereotrack.sim.config import load_scenario
+
+    def crowd(seed, count):
+        cfg = load_scenario(
+            "follow_crowd", ['world="model"', f"seed={seed}", f"scene.crowd.count={count}"]
+        )
+        return cfg, scene_people(cfg)[len(cfg.scene.people):]
+
+    cfg, a = crowd(3, 6)
+    _, b = crowd(3, 6)
+    _, c = crowd(4, 6)
+    assert len(a) == 6 and [p.path for p in a] == [p.path for p in b]  # same seed, same crowd
+    assert [p.path for p in a] != [p.path for p in c]
+    target = cfg.target
+    xs, ys = zip(*(target.position(t) for t in np.linspace(0, 120, 241)), strict=True)
+    m = cfg.scene.crowd.margin
+    for p in a:
+        for wx, wy in p.path.waypoints:
+            assert min(xs) - m <= wx <= max(xs) + m and min(ys) - m <= wy <= max(ys) + m
+        lo, hi = cfg.scene.crowd.speed
+        assert lo <= p.path.speed <= hi and p.path.loop
+        x0, y0 = p.path.position(0.0)
+        assert math.dist((x0, y0), target.position(0.0)) >= cfg.scene.crowd.keep_out
+        assert math.dist((x0, y0), (cfg.start.x, cfg.start.y)) >= cfg.scene.crowd.keep_out
+    # the crowd leaves the other people, and the run's other random streams, as they were
+    _, none = crowd(3, 0)
+    assert none == []
