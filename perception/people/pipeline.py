@@ -1,0 +1,520 @@
+"""Every person in a rectified stereo pair: position, range, bearing and σ, from geometry.
+
+1. Coarse pass: the full frame matched at 1/``coarse.scale`` resolution over the full
+   disparity range → the floor plane and person candidates (:class:`.detect.PeopleDetector`
+   with the lenient ``coarse.gates``). With predicted positions from a tracker the coarse pass
+   may run only every ``coarse_every`` frames; a prediction that no candidate explains adds
+   a candidate of its own (the person's box at the predicted range).
+2. Fine pass, per candidate: its box, widened by ``roi_margin``, matched at full resolution
+   (coarser for a near person, see ``match_disparity``) in a band of disparities around the
+   candidate's own; detection again with the full gates.
+3. Range: the torso's pixels (a band of the height above the floor), their median disparity
+   refined to sub-pixel on the images themselves (:func:`refine_disparity`). Bearing: the
+   torso's points' median bearing. The controller wants the body's centre on the floor: the
+   torso's surface point is pushed a body offset further along the horizontal viewing ray
+   (:func:`.detect.body_offset`: larger seen from the side, told apart by the torso's width).
+4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
+   σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
+   ray for the body offset's spread (orientation, pose, build).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import cv2
+import numpy as np
+from pydantic import ConfigDict, Field, StrictFloat, StrictInt
+from pydantic.dataclasses import dataclass as params_dataclass
+
+from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.people.detect import (
+    FloorPlane,
+    GateParams,
+    PeopleDetector,
+    PeopleDetectorParams,
+    PersonDetection,
+    StereoGeometry,
+    body_offset,
+    det_cut,
+    quantiles,
+    stats_width,
+)
+from stereotrack.perception.stereo.matcher import (
+    DisparityMatcher,
+    MatcherConfig,
+    refine_disparity,
+    to_gray,
+)
+
+_PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+Scale = Literal[1, 2, 4]
+"""A matching scale: the images are matched at 1/scale of their resolution."""
+
+
+def _coarse_gates() -> GateParams:
+    """The coarse pass keeps anything that could hold a person: lower, narrower, wider and
+    deeper than one, and without the head and fill tests (a head is a few pixels at half
+    resolution)."""
+    return GateParams(
+        min_points=120, min_height=0.9, max_height=2.6, min_upright=0.5, min_width=0.08,
+        max_width=2.0, max_depth=2.0, max_head_ratio=100.0, min_fill=0.0, min_shape=0.0,
+        min_compact=0.0,
+    )  # fmt: skip
+
+
+@params_dataclass(frozen=True, config=_PARAMS)
+class CoarseParams:
+    """The coarse pass (section ``[people.coarse]``): the full frame at low resolution, for
+    recall (the fine pass decides). Its pixel tests are gentler than the fine pass's: at half
+    resolution a person side-on at 6 m is four pixels wide, and the two-sided correlation
+    and the rim erosion would leave nothing of them."""
+
+    scale: Scale = Field(2, description="[-] matching scale of the full frame")
+    gates: GateParams = Field(default_factory=_coarse_gates)
+    min_zncc: StrictFloat = Field(
+        -1.0, ge=-1, le=1, description="[-] the two-sided correlation test (−1: none)"
+    )
+    erode: StrictInt = Field(0, ge=0, description="[px] rim erosion, at the coarse scale")
+
+
+@params_dataclass(frozen=True, config=_PARAMS)
+class PeoplePipelineParams:
+    """The people pipeline (section ``[people]``)."""
+
+    matcher: MatcherConfig = Field(default_factory=MatcherConfig)
+    detector: PeopleDetectorParams = Field(default_factory=PeopleDetectorParams)
+    coarse: CoarseParams = Field(default_factory=CoarseParams)
+    coarse_every: StrictInt = Field(
+        1, ge=1, description="[frames] with predictions, the coarse pass runs every k-th frame"
+    )
+    roi_margin: StrictFloat = Field(
+        0.3, ge=0, description="[m] the fine pass matches this much beside a candidate"
+    )
+    band_margin: StrictFloat = Field(
+        3.0, ge=0, description="[px] the fine band reaches this far beyond a candidate's"
+    )
+    match_disparity: StrictFloat = Field(
+        16.0, gt=0, description="[px] fine scale: the coarsest keeping the disparity above this"
+    )
+    max_scale: Scale = Field(1, description="[-] the fine pass's coarsest matching scale")
+    refine: bool = Field(True, description="[-] refine the torso's disparity to sub-pixel")
+    refine_window: StrictFloat = Field(
+        1.0, ge=0, description="[px] refine a torso whose disparities span at most this"
+    )
+    refine_margin: StrictInt = Field(
+        3, ge=0, description="[px] refine on torso pixels at least this far inside the body"
+    )
+    refine_max_pixels: StrictInt = Field(
+        2000, ge=0, description="[-] refine on at most about this many pixels (0: all)"
+    )
+    min_torso_points: StrictInt = Field(
+        30, ge=1, description="[-] fewest torso points for the torso's range (else all points)"
+    )
+    sigma_d: StrictFloat = Field(0.25, gt=0, description="[px] the error model's disparity noise")
+    sigma_u: StrictFloat = Field(0.25, gt=0, description="[px] the error model's column noise")
+    offset_sigma: StrictFloat = Field(
+        0.04, ge=0, description="[m] spread of the body offset, in the covariance along the ray"
+    )
+    predicted_height: StrictFloat = Field(
+        2.2, gt=0, description="[m] a predicted person's box reaches this high"
+    )
+    predicted_radius: StrictFloat = Field(
+        0.6, gt=0, description="[m] a predicted person's box reaches this far around the centre"
+    )
+    associate: StrictFloat = Field(
+        0.6, gt=0, description="[m] a candidate this near a prediction is that person"
+    )
+    dedupe: StrictFloat = Field(
+        0.3, gt=0, description="[m] two fine detections this near are one person"
+    )
+
+
+@dataclass(frozen=True)
+class PersonEstimate:
+    """One person: the centre (x, y) [m] on the floor in the footprint frame (REP-103), the
+    torso surface point it came from, the refined torso disparity [px], σ of range [m] and
+    bearing [rad] from the error model, and the 2×2 covariance [m²] of (x, y) with the body
+    offset's spread along the ray. ``detection`` holds the pixels (``mask``, ``torso``,
+    ``upper``, ``lower``) for appearance."""
+
+    detection: PersonDetection
+    x: float
+    y: float
+    surface_x: float
+    surface_y: float
+    disparity: float
+    refined: bool
+    sigma_range: float
+    sigma_bearing: float
+    covariance: tuple[tuple[float, float], tuple[float, float]]
+    n_torso: int
+
+    @property
+    def range(self) -> float:
+        return math.hypot(self.x, self.y)
+
+    @property
+    def bearing(self) -> float:
+        return math.atan2(self.y, self.x)
+
+    @property
+    def box(self) -> tuple[int, int, int, int]:
+        return self.detection.box
+
+
+@dataclass
+class _Roi:
+    """A fine-pass job: the full-resolution box, the disparity band [px] and the position it
+    is expected at (for choosing among what the box holds)."""
+
+    box: tuple[int, int, int, int]
+    d_low: float
+    d_high: float
+    expect: tuple[float, float]
+    timing: dict = field(default_factory=dict)
+
+
+class PeoplePipeline:
+    """A rectified stereo pair → every person in it (:class:`PersonEstimate`, nearest first).
+
+    Args:
+        K: 3×3 intrinsics of the rectified left camera [px]. baseline: B [m].
+        T_robot_cam: 4×4 footprint-from-left-camera transform (z up from the floor).
+        params: the parameters. doffs: cx_right − cx_left [px] (Z = f·B/(d + doffs)).
+    """
+
+    def __init__(
+        self,
+        K: np.ndarray,
+        baseline: float,
+        T_robot_cam: np.ndarray,
+        params: PeoplePipelineParams | None = None,
+        doffs: float = 0.0,
+    ) -> None:
+        self.params = p = params or PeoplePipelineParams()
+        self.geometry = StereoGeometry(np.asarray(K, float), float(baseline),
+                                       np.asarray(T_robot_cam, float), float(doffs))  # fmt: skip
+        self.error_model = StereoErrorModel(self.geometry.f, self.geometry.baseline,
+                                            p.sigma_d, p.sigma_u)  # fmt: skip
+        m = p.matcher
+        self.matcher = DisparityMatcher(m)
+        s = p.coarse.scale
+        lo = math.floor(m.min_disparity / s)
+        n = 16 * math.ceil((math.ceil(m.max_disparity / s) - lo) / 16)
+        self.coarse_matcher = DisparityMatcher(
+            MatcherConfig(**{**_fields(m), "min_disparity": lo, "num_disparities": n})
+        )
+        self.detector = PeopleDetector(p.detector)
+        self.coarse_detector = PeopleDetector(
+            dataclasses.replace(p.detector, min_zncc=p.coarse.min_zncc, erode=p.coarse.erode)
+        )
+        self.floor: FloorPlane | None = None
+        self.frame = 0
+        self.last_coarse: list[PersonDetection] = []
+        self.last_coarse_disparity: np.ndarray | None = None
+        self.last_rois: list[tuple[int, int, int, int]] = []
+
+    # ------------------------------------------------------------------ public
+    def process(
+        self,
+        left_rgb: np.ndarray,
+        right_rgb: np.ndarray,
+        predictions: list[tuple[float, float]] | None = None,
+    ) -> list[PersonEstimate]:
+        """One rectified pair (H×W×3 uint8 RGB, or grey) → the people in it, nearest first.
+
+        ``predictions``: footprint-frame (x, y) [m] where a tracker expects people; each is
+        looked for even if the coarse pass misses it, and with them the coarse pass runs only
+        every ``coarse_every`` frames."""
+        p = self.params
+        left, right = to_gray(left_rgb), to_gray(right_rgb)
+        shape = left.shape
+        run_coarse = not predictions or self.frame % p.coarse_every == 0 or self.floor is None
+        self.frame += 1
+        rois: list[_Roi] = []
+        if run_coarse:
+            self.last_coarse = self._coarse(left, right)
+            rois = [self._roi_of(det, shape) for det in self.last_coarse]
+        for pred in predictions or ():
+            if any(
+                math.hypot(r.expect[0] - pred[0], r.expect[1] - pred[1]) <= p.associate
+                for r in rois
+            ):
+                continue
+            roi = self._roi_at(pred, shape)
+            if roi is not None:
+                rois.append(roi)
+        self.last_rois = [r.box for r in rois]
+        found: list[PersonDetection] = []
+        for roi in rois:
+            det = self._fine(left, right, roi, shape)
+            if det is not None:
+                found.append(det)
+        found = self._dedupe(found)
+        estimates = [self._estimate(left, right, det) for det in found]
+        estimates.sort(key=lambda e: e.range)
+        return estimates
+
+    def estimate_mask(
+        self,
+        left_rgb: np.ndarray,
+        right_rgb: np.ndarray,
+        mask: np.ndarray,
+        height: float | None = None,
+    ) -> PersonEstimate | None:
+        """The range and bearing of a person given their pixels (e.g. the simulator's
+        ground-truth mask): the mask's box matched at full resolution over the full range,
+        the torso band of ``height`` (None: the mask's own top above the floor), then as for
+        a detection. None when the mask has too few matched pixels."""
+        left, right = to_gray(left_rgb), to_gray(right_rgb)
+        ys, xs = np.nonzero(mask)
+        if xs.size == 0:
+            return None
+        box = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+        disp = self.matcher.compute(left, right, roi=box)
+        ok = mask & np.isfinite(disp) & (disp > 0)
+        rows, cols = np.nonzero(ok)
+        if rows.size < self.params.min_torso_points:
+            return None
+        d = disp[rows, cols].astype(np.float64)
+        xyz = self.geometry.points(cols.astype(float), rows.astype(float), d)
+        floor = self.floor or FloorPlane()
+        h = floor.height(xyz)
+        from stereotrack.perception.people.detect import Cloud, cluster_stats
+
+        cloud = Cloud(xyz[:, 0], xyz[:, 1], h, d, cols.astype(float), rows.astype(float),
+                      rows, cols)  # fmt: skip
+        dp = self.params.detector
+        stats = cluster_stats(cloud, self.geometry.origin, dp, (0, 0, mask.shape[1] - 1,
+                                                              mask.shape[0] - 1))  # fmt: skip
+        top = height if height is not None else stats.top
+        lo, hi = dp.torso
+        torso = (h >= lo * top) & (h <= hi * top)
+        det = PersonDetection(
+            mask=ok, box=box, torso=ok, upper=ok, lower=ok, x=math.nan, y=math.nan,
+            height=top, disparity=math.nan, sigma_xy=(math.nan, math.nan), stats=stats,
+            points=cloud, torso_points=torso, scale=1,
+        )  # fmt: skip
+        return self._estimate(left, right, det)
+
+    # ------------------------------------------------------------------ the passes
+    def _coarse(self, left: np.ndarray, right: np.ndarray) -> list[PersonDetection]:
+        s = self.params.coarse.scale
+        h, w = left.shape
+        if s > 1:
+            ls, rs = (cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
+                                 interpolation=cv2.INTER_AREA) for img in (left, right))  # fmt: skip
+        else:
+            ls, rs = left, right
+        disp = self.coarse_matcher.compute(ls, rs)
+        self.last_coarse_disparity = disp
+        det = self.coarse_detector
+        cloud, self.floor = det.candidates(disp, ls, rs, self.geometry, scale=s)
+        return det.detect(cloud, self.geometry, left.shape, scale=s, gates=self.params.coarse.gates)
+
+    def _roi_of(self, det: PersonDetection, shape: tuple[int, int]) -> _Roi:
+        """The fine-pass job of a coarse candidate: its box widened by ``roi_margin`` at its
+        range (and to the floor and above its head), its disparity range widened by
+        ``band_margin``."""
+        p = self.params
+        st = det.stats
+        margin_px = p.roi_margin * self.geometry.f / max(st.range, 0.3)
+        x0, y0, x1, y1 = det.box
+        box = (
+            max(0, int(x0 - margin_px)), max(0, int(y0 - 0.5 * margin_px)),
+            min(shape[1] - 1, int(x1 + margin_px)), min(shape[0] - 1, int(y1 + 0.5 * margin_px)),
+        )  # fmt: skip
+        return _Roi(box, st.d_low - p.band_margin, st.d_high + p.band_margin, (det.x, det.y))
+
+    def _roi_at(self, pred: tuple[float, float], shape: tuple[int, int]) -> _Roi | None:
+        """The fine-pass job of a predicted position: the projection of a box
+        ±``predicted_radius`` around it, from the floor to ``predicted_height``."""
+        p, g = self.params, self.geometry
+        r = p.predicted_radius
+        corners = np.array(
+            [[pred[0] + dx, pred[1] + dy, z] for dx in (-r, r) for dy in (-r, r)
+             for z in (0.0, p.predicted_height)]
+        )  # fmt: skip
+        T_cam_robot = np.linalg.inv(g.T_robot_cam)
+        cam = corners @ T_cam_robot[:3, :3].T + T_cam_robot[:3, 3]
+        if np.any(cam[:, 2] <= 0.1):
+            return None
+        u = g.K[0, 0] * cam[:, 0] / cam[:, 2] + g.K[0, 2]
+        v = g.K[1, 1] * cam[:, 1] / cam[:, 2] + g.K[1, 2]
+        x0, x1 = max(0, int(u.min())), min(shape[1] - 1, int(math.ceil(u.max())))
+        y0, y1 = max(0, int(v.min())), min(shape[0] - 1, int(math.ceil(v.max())))
+        if x1 <= x0 or y1 <= y0:
+            return None
+        d = g.fb / cam[:, 2] - g.doffs
+        return _Roi((x0, y0, x1, y1), float(d.min()) - p.band_margin,
+                    float(d.max()) + p.band_margin, (float(pred[0]), float(pred[1])))  # fmt: skip
+
+    def _fine(
+        self, left: np.ndarray, right: np.ndarray, roi: _Roi, shape: tuple[int, int]
+    ) -> PersonDetection | None:
+        """Match the job's box in its band and detect there; the detection nearest to where
+        the job expects a person (None: nothing passes the gates)."""
+        p, m = self.params, self.params.matcher
+        d_mid = 0.5 * (roi.d_low + roi.d_high)
+        s = 1
+        while 2 * s <= p.max_scale and d_mid / (2 * s) >= p.match_disparity:
+            s *= 2
+        lo = max(math.floor(roi.d_low / s), math.floor(m.min_disparity / s))
+        hi = min(math.ceil(roi.d_high / s) + 1, math.ceil(m.max_disparity / s))
+        if hi <= lo:
+            return None
+        n = 16 * math.ceil((hi - lo) / 16)
+        h, w = shape
+        x0, y0, x1, y1 = roi.box
+        if s > 1:
+            ls, rs = (cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
+                                 interpolation=cv2.INTER_AREA) for img in (left, right))  # fmt: skip
+            box_s = (x0 // s, y0 // s, min(x1 // s, w // s - 1), min(y1 // s, h // s - 1))
+        else:
+            ls, rs, box_s = left, right, roi.box
+        disp = self.matcher.compute(ls, rs, roi=box_s, disparities=(lo, n))
+        # a value at the band's ends may be a clamped cost minimum of something outside it
+        with np.errstate(invalid="ignore"):
+            if lo * s > m.min_disparity:
+                disp[disp < lo + 1] = np.nan
+            if lo + n < math.ceil(m.max_disparity / s):
+                disp[disp > lo + n - 2] = np.nan
+        cloud, _ = self.detector.candidates(
+            disp, ls, rs, self.geometry, scale=s, box=box_s, floor=self.floor
+        )
+        people = self.detector.detect(cloud, self.geometry, shape, scale=s)
+        if not people:
+            return None
+        ex, ey = roi.expect
+        return min(people, key=lambda det: math.hypot(det.x - ex, det.y - ey))
+
+    def _dedupe(self, found: list[PersonDetection]) -> list[PersonDetection]:
+        """One detection per person: of two within ``dedupe`` metres, the one with more
+        points (overlapping jobs find the same person)."""
+        keep: list[PersonDetection] = []
+        for det in sorted(found, key=lambda d: -d.n_points * d.scale**2):
+            if all(math.hypot(det.x - k.x, det.y - k.y) > self.params.dedupe for k in keep):
+                keep.append(det)
+        return keep
+
+    # ------------------------------------------------------------------ range and bearing
+    def _estimate(
+        self, left: np.ndarray, right: np.ndarray, det: PersonDetection
+    ) -> PersonEstimate:
+        """Range from the torso's refined disparities, bearing from the torso's points, the
+        centre pushed back along the ray (see the module doc)."""
+        p, g = self.params, self.geometry
+        pts = det.points
+        torso = det.torso_points
+        if np.count_nonzero(torso) < p.min_torso_points:
+            torso = np.ones(len(pts), bool)
+        t = pts.take(np.flatnonzero(torso))
+        d = t.d
+        refined = False
+        if p.refine:
+            d, refined = self._refine(left, right, t, det)
+        xyz = g.points(t.u, t.v, d)
+        o = g.origin
+        dist = np.hypot(xyz[:, 0] - o[0], xyz[:, 1] - o[1])
+        phi = np.arctan2(xyz[:, 1] - o[1], xyz[:, 0] - o[0])
+        rng_s = quantiles(dist, (0.5,))[0]
+        d_med = quantiles(d, (0.5,))[0]
+        z = g.fb / (d_med + g.doffs)
+        bearing = self._bearing(det, phi, z)
+        sx, sy = o[0] + rng_s * math.cos(bearing), o[1] + rng_s * math.sin(bearing)
+        width = math.nan if det_cut(det.stats) else stats_width(pts, torso, o)
+        off = body_offset(p.detector, width)
+        ex, ey = sx + off * math.cos(bearing), sy + off * math.sin(bearing)
+        sig_r = float(self.error_model.depth_sigma(rng_s))
+        sig_b = p.sigma_u / g.f
+        rng = math.hypot(ex - o[0], ey - o[1])
+        c, s_ = math.cos(bearing), math.sin(bearing)
+        var_along = sig_r**2 + p.offset_sigma**2
+        var_across = (rng * sig_b) ** 2
+        cov = (
+            (c * c * var_along + s_ * s_ * var_across, c * s_ * (var_along - var_across)),
+            (c * s_ * (var_along - var_across), s_ * s_ * var_along + c * c * var_across),
+        )
+        return PersonEstimate(det, ex, ey, sx, sy, d_med, refined, sig_r, sig_b, cov,
+                              len(t))  # fmt: skip
+
+    def _refine(
+        self, left: np.ndarray, right: np.ndarray, t, det: PersonDetection
+    ) -> tuple[np.ndarray, bool]:
+        """The torso points ``t``' disparities [px], corrected to sub-pixel, and whether they
+        were.
+
+        The matcher's disparities are pixel-locked (biased towards whole pixels by up to
+        ~0.15 px), which is a large part of the range error far away and a negligible one
+        near by. :func:`refine_disparity` fits one shift to the torso's pixels at least
+        ``refine_margin`` pixels inside the body's silhouette (nearer, the smoothed window
+        sees the background, which pulls the shift toward the background's), and the points
+        move by its difference to their median — when the torso is nearly one disparity (its
+        10th–90th percentile within ``refine_window``). A near torso spans pixels of
+        disparity (slanted to the pitched camera, arms nearer or farther than the chest); one
+        shift over it is a gradient-weighted mean that is not the median, and its matched
+        values are kept."""
+        p = self.params
+        d = t.d.astype(np.float64).copy()
+        lo, hi = quantiles(d, (0.1, 0.9))
+        if hi - lo > p.refine_window:
+            return d, False
+        h, w = left.shape
+        scale = det.scale
+        mask = np.zeros((h, w), bool)
+        rows = (t.v - 0.5 * (scale - 1)).astype(np.intp)
+        cols = (t.u - 0.5 * (scale - 1)).astype(np.intp)
+        for dr in range(scale):
+            for dc in range(scale):
+                mask[np.minimum(rows + dr, h - 1), np.minimum(cols + dc, w - 1)] = True
+        if p.refine_margin > 0:
+            x0, y0, x1, y1 = det.box
+            m = p.refine_margin
+            sub = (slice(max(y0 - m, 0), y1 + m + 1), slice(max(x0 - m, 0), x1 + m + 1))
+            body = det.mask[sub].astype(np.uint8)
+            body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+            inner = cv2.erode(body, np.ones((2 * m + 1, 2 * m + 1), np.uint8)).astype(bool)
+            keep = np.zeros((h, w), bool)
+            keep[sub] = inner
+            mask &= keep
+        ys, xs = np.nonzero(mask)
+        if xs.size < p.min_torso_points:
+            return d, False
+        d0 = quantiles(d, (0.5,))[0]
+        box = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+        d_ref, sigma = refine_disparity(
+            left, right, mask, d0, max_pixels=p.refine_max_pixels or None, tolerance=1e-3,
+            bounds=box, standard_error=False,
+        )  # fmt: skip
+        if not math.isnan(sigma):  # a failure returns d0 and a sigma of 1 px
+            return d, False
+        return d + (d_ref - d0), True
+
+    def _bearing(self, det: PersonDetection, phi: np.ndarray, z: float) -> float:
+        """The torso's bearing [rad]: the middle of its points' extent in bearing (2nd to 98th
+        percentile; not their median, which leans toward whatever is nearer — an arm swung
+        forward covers more pixels than the one swung back). When the person is cut by the
+        left or right image border: from the uncut edge, half the visible width in plus half
+        what may be hidden (up to ``width_front``), so the error is at most a quarter of what
+        is hidden."""
+        st = det.stats
+        lo, hi = quantiles(phi, (0.02, 0.98))
+        if st.cut_left == st.cut_right:
+            return 0.5 * (lo + hi)
+        visible = z * (hi - lo)
+        hidden = max(0.0, self.params.detector.width_front - visible)
+        half = math.atan((0.5 * visible + 0.25 * hidden) / z)
+        # image left is bearing positive (REP-103: y to the left)
+        return hi - half if st.cut_right else lo + half
+
+
+def _fields(cfg: MatcherConfig) -> dict:
+    """A stdlib dataclass's fields as a dict (MatcherConfig is not a pydantic class)."""
+    from dataclasses import asdict
+
+    return asdict(cfg)
