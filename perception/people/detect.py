@@ -18,6 +18,7 @@ floor; ``T_robot_cam`` maps the left camera's optical frame (X right, Y down, Z 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -35,9 +36,10 @@ alone (the floor points too few or too close together to fix the tilt), or the n
 
 RejectReason = Literal[
     "too few points", "too low", "too tall", "not upright", "too narrow", "too wide",
-    "too deep", "no head", "too far", "scattered", "uniform",
+    "too deep", "no head", "too far", "scattered", "uniform", "wall", "beyond the region",
 ]  # fmt: skip
-"""Why a cluster is not a person (:func:`gate_cluster`)."""
+"""Why a cluster is not a person (:func:`gate_cluster`; ``wall``: the wide plane something
+stood in front of, see :func:`split_cluster`)."""
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -47,8 +49,10 @@ class FloorParams:
 
     The candidates are points within ``band`` of the nominal floor; a robust plane fit
     (Tukey-weighted least squares from the nominal plane, deterministic) absorbs a camera
-    pitch, roll or height error of a few degrees / centimetres. Too few inliers, or a result
-    beyond ``max_tilt`` / ``max_offset``, falls back to the nominal plane; inliers spread too
+    pitch, roll or height error of a few degrees / centimetres. Too few inliers, inliers on
+    fewer than ``min_cells`` plan-view cells (the legs of someone standing where the floor is
+    not seen) or with a median residual above ``scale`` (the bottom of a wall), or a result
+    beyond ``max_tilt`` / ``max_offset``, fall back to the nominal plane; inliers spread too
     little along x or y to fix the tilt about that axis leave that tilt at zero."""
 
     fit: StrictBool = Field(True, description="[-] estimate the plane (False: nominal z = 0)")
@@ -62,6 +66,9 @@ class FloorParams:
     max_tilt: StrictFloat = Field(0.1, gt=0, description="[rad] largest accepted floor tilt")
     max_offset: StrictFloat = Field(0.2, gt=0, description="[m] largest accepted height shift")
     max_points: StrictInt = Field(4000, ge=3, description="[-] candidates used (regular subsample)")
+    min_cells: StrictInt = Field(
+        40, ge=1, description="[-] distinct 0.1 m floor cells the inliers must cover"
+    )
 
 
 @params_dataclass(frozen=True, config=_PARAMS)
@@ -81,26 +88,26 @@ class GateParams:
     min_upright: StrictFloat = Field(
         0.7, gt=0, description="[m] least vertical extent of the visible points"
     )
-    min_width: StrictFloat = Field(0.14, gt=0, description="[m] narrowest person (side on)")
+    min_width: StrictFloat = Field(0.17, gt=0, description="[m] narrowest person (side on)")
     max_width: StrictFloat = Field(1.0, gt=0, description="[m] widest person (arms out)")
     max_depth: StrictFloat = Field(
         0.6, gt=0, description="[m] deepest person along the line of sight (a stride), before noise"
     )
     max_head_ratio: StrictFloat = Field(
-        0.75, gt=0, description="[-] narrowest slice near the top over the body's width"
+        0.85, gt=0, description="[-] narrowest slice near the top over the body's width"
     )
     head_band: StrictFloat = Field(
         0.3, gt=0, lt=0.5, description="[-] top fraction of the height searched for head or neck"
     )
     max_range: StrictFloat = Field(10.0, gt=0, description="[m] farthest detection")
     min_shape: StrictFloat = Field(
-        0.4, ge=0, description="[-] least change of width with height (see ClusterStats.shape)"
+        0.25, ge=0, description="[-] least change of width with height (see ClusterStats.shape)"
     )
     min_compact: StrictFloat = Field(
         0.5, ge=0, le=1, description="[-] least share of the points in one connected piece"
     )
     min_fill: StrictFloat = Field(
-        0.45, ge=0, le=1, description="[-] least mean share of a 7×7 window around a point held"
+        0.3, ge=0, le=1, description="[-] least mean share of a 7×7 window around a point held"
     )
 
     @model_validator(mode="after")
@@ -323,6 +330,13 @@ def estimate_floor(xyz: np.ndarray, params: FloorParams) -> FloorPlane:
         if not (use[0] or use[1]):
             break
     n_in = int(np.count_nonzero(w > 0))
+    inl = w > 0
+    res = np.abs(z - (coef[0] * x + coef[1] * y + coef[2]))[inl]
+    cells = np.unique(np.floor(x[inl] / 0.1) * 100003 + np.floor(y[inl] / 0.1)).size
+    if cells < params.min_cells or float(np.median(res)) > params.scale:
+        # not a floor: a few cells (the feet and legs of whoever stands there), or a height
+        # spread no plane has (the bottom of a wall)
+        return NOMINAL_FLOOR
     plane = FloorPlane(
         float(coef[0]), float(coef[1]), float(coef[2]),
         "fitted" if (coef[0] or coef[1]) else "offset", n_in,
@@ -389,25 +403,62 @@ def _profile(
 def _split_depth(d: np.ndarray, min_points: int, sigma_d: float) -> float | None:
     """A disparity [px] at which the points split into two depth layers (a person and the
     wall or furniture behind), or None: the deepest valley of the smoothed disparity
-    histogram, when each side holds ``min_points`` and the valley is below half the smaller
-    of the two modes' peaks."""
+    histogram (bins of half the per-pixel noise), when each side holds ``min_points`` and the
+    valley is below 0.6 of the smaller of the two modes' peaks."""
     lo, hi = float(np.min(d)), float(np.max(d))
     width = max(0.5 * sigma_d, 1e-3)
-    n_bins = int(math.ceil((hi - lo) / width)) + 1
+    n_bins = math.ceil((hi - lo) / width) + 1
     if n_bins < 5:
         return None
-    hist = np.bincount(((d - lo) / width).astype(np.int64), minlength=n_bins).astype(float)
-    hist = np.convolve(hist, np.array([1.0, 2.0, 3.0, 2.0, 1.0]) / 9.0, mode="same")
+    counts = np.bincount(((d - lo) / width).astype(np.int64), minlength=n_bins)
+    hist = np.convolve(counts.astype(float), np.array([1.0, 2.0, 1.0]) / 4.0, mode="same")
     best, best_score = None, 0.0
-    cum = np.cumsum(np.bincount(((d - lo) / width).astype(np.int64), minlength=n_bins))
+    cum = np.cumsum(counts)
     for k in range(1, n_bins - 1):
         left_n, right_n = cum[k], cum[-1] - cum[k]
         if left_n < min_points or right_n < min_points:
             continue
         peak = min(hist[:k].max(), hist[k + 1 :].max())
-        if hist[k] < 0.5 * peak and peak - hist[k] > best_score:
+        if hist[k] < 0.6 * peak and peak - hist[k] > best_score:
             best, best_score = lo + (k + 0.5) * width, peak - hist[k]
     return best
+
+
+def _in_front_of_a_plane(
+    cloud: Cloud, lat: np.ndarray, sigma_d: float, min_points: int, min_extent: float
+) -> np.ndarray | None:
+    """The points standing in front of the cluster's dominant plane, when it has one that is
+    wider than ``min_extent`` metres across the line of sight (a wall, a cupboard front):
+    their indices, or None.
+
+    A plane's disparity is affine in the pixel coordinates, d = a·u + b·v + c, so the plane is
+    fitted there (Tukey-weighted least squares with a scale of 2·``sigma_d``, started from the
+    far half of the points, which a wall behind someone dominates). Points more than two
+    scales nearer than the plane (four standard deviations of the matcher's noise), at least
+    ``min_points`` of them, are what stands in front."""
+    n = len(cloud)
+    A = np.stack([cloud.u, cloud.v, np.ones(n)], axis=1)
+    d = cloud.d
+    scale = 2.0 * sigma_d
+    far = d <= quantiles(d, (0.5,))[0]
+    w = far.astype(np.float64)
+    coef = np.zeros(3)
+    for _ in range(12):
+        Aw = A * w[:, None]
+        try:
+            coef = np.linalg.solve(A.T @ Aw + 1e-9 * np.eye(3), Aw.T @ d)
+        except np.linalg.LinAlgError:
+            return None
+        w = _tukey_weights(d - A @ coef, scale)
+    res = d - A @ coef
+    inliers = np.abs(res) <= 2.5 * scale
+    if np.count_nonzero(inliers) < 0.4 * n:
+        return None
+    lo, hi = quantiles(lat[inliers], (0.02, 0.98))
+    if hi - lo < min_extent:
+        return None
+    near = np.flatnonzero(res > 2.0 * scale)
+    return near if near.size >= min_points else None
 
 
 def _heads(
@@ -429,8 +480,8 @@ def _heads(
         return [], []
     idx = np.arange(n)
     filled = np.interp(idx, idx[ok], top[ok])
-    reach = max(1, int(round(0.5 * params.split_separation / bin_w)))
-    side = max(1, int(round(0.5 * g.max_width / bin_w)))
+    reach = max(1, round(0.5 * params.split_separation / bin_w))
+    side = max(1, round(0.5 * g.max_width / bin_w))
     padded = np.pad(filled, max(reach, side), constant_values=0.0)
     off = max(reach, side)
     peaks: list[int] = []
@@ -703,30 +754,31 @@ def split_cluster(
     min_points: int,
     sigma_d: float,
     depth: int = 0,
-) -> list[np.ndarray]:
-    """Index arrays into ``cloud``: one cluster split into the people (and the rest) it holds.
+) -> list[tuple[np.ndarray, bool]]:
+    """One cluster split into the people (and the rest) it holds: (indices into ``cloud``,
+    whether the part is a wide plane — a wall — that is no one).
 
-    In turn, until nothing splits: (1) depth layers, at the deepest valley of the disparity
-    histogram (a person in front of a wall or behind a table, merged on the grid by the
-    depth noise); (2) heads, from the top-height profile across the line of sight (people
+    In turn, until nothing splits: (1) depth layers — what stands in front of a wide plane
+    (a person before a wall), else the deepest valley of the disparity histogram (a person
+    behind a table), for a cluster too wide, deep or tall for one person; (2) heads, from the top-height profile across the line of sight (people
     side by side); (3) bodies, from the nearest-range profile across it (people side by
     side whose heads are cut off by the image)."""
     n = len(cloud)
-    whole = [np.arange(n)]
+    whole = [(np.arange(n), False)]
     if depth > 4 or n < 2 * min_points:
         return whole
     rho, phi = polar(cloud, origin)
-    lat, _, rho0 = _local_frame(rho, phi)
+    lat, _, _ = _local_frame(rho, phi)
     l2, l98 = quantiles(lat, (0.02, 0.98))
     r5, r95 = quantiles(rho, (0.05, 0.95))
     stats_w, stats_dep = l98 - l2, r95 - r5
     top = quantiles(cloud.h, (0.995,))[0]
 
-    def recurse(parts: list[np.ndarray]) -> list[np.ndarray]:
+    def recurse(parts: list[np.ndarray]) -> list[tuple[np.ndarray, bool]]:
         out = []
         for part in parts:
             sub = split_cluster(cloud.take(part), origin, params, min_points, sigma_d, depth + 1)
-            out.extend(part[s] for s in sub)
+            out.extend((part[s], wall) for s, wall in sub)
         return out
 
     g = params.gates
@@ -734,10 +786,15 @@ def split_cluster(
     # (1) depth layers: when the cluster is too wide, deep or tall for one person (a person
     # merged with the wall behind, or with the table in front); the smaller layer may be a
     # small part of the cluster (a wall mostly hidden behind the person)
+    cut = None
     if too_wide or stats_dep > g.max_depth or top > g.max_height:
+        front = _in_front_of_a_plane(cloud, lat, sigma_d, min_points, g.max_width)
+        if front is not None:
+            # what stands in front is split further; the plane itself (with what lies in
+            # it, or behind) is a wall, and is not searched for people
+            rest = np.setdiff1d(np.arange(n), front, assume_unique=True)
+            return [*recurse([front]), (rest, True)]
         cut = _split_depth(cloud.d, max(min_points // 4, n // 20), sigma_d)
-    else:
-        cut = None
     if cut is not None:
         near = np.flatnonzero(cloud.d >= cut)
         far = np.flatnonzero(cloud.d < cut)
@@ -748,8 +805,8 @@ def split_cluster(
     bin_w = 0.05
     b = np.floor((lat - lat.min()) / bin_w).astype(np.int64)
     n_bins = int(b.max()) + 1
-    top = _profile(b, cloud.h, n_bins, 0.95, min_count=3)
-    heads, ranges = _heads(top, params, bin_w)
+    profile = _profile(b, cloud.h, n_bins, 0.95, min_count=3)
+    heads, ranges = _heads(profile, params, bin_w)
     if len(heads) >= 2 or (len(heads) == 1 and too_wide):
         # each bin goes to the head that claims it; an unclaimed bin (an arm or a leg held
         # out, furniture alongside) to the nearest head within half a person's largest width
@@ -758,7 +815,7 @@ def split_cluster(
             owner[lo : hi + 1] = i
         reach = 0.5 * g.max_width / bin_w
         peaks = np.asarray(heads)
-        for k in np.flatnonzero((owner < 0) & np.isfinite(top)):
+        for k in np.flatnonzero((owner < 0) & np.isfinite(profile)):
             j = int(np.argmin(np.abs(peaks - k)))
             if abs(peaks[j] - k) <= reach:
                 owner[k] = j
@@ -777,10 +834,10 @@ def split_cluster(
     # (3) bodies: the nearest-range profile's ridges between two bulges
     if too_wide or stats_w >= 2.0 * params.split_separation:
         near = _profile(b, rho, n_bins, 0.1)
-        cuts = _bulges(near, params.split_bulge, int(round(params.split_separation / bin_w)))
+        cuts = _bulges(near, params.split_bulge, round(params.split_separation / bin_w))
         if cuts:
             edges = [0, *cuts, n_bins]
-            parts = [np.flatnonzero((b >= e0) & (b < e1)) for e0, e1 in zip(edges, edges[1:])]
+            parts = [np.flatnonzero((b >= e0) & (b < e1)) for e0, e1 in itertools.pairwise(edges)]
             parts = [q for q in parts if q.size]
             if len(parts) >= 2:
                 return recurse(parts)
@@ -793,10 +850,10 @@ def cluster_plan(
     params: PeopleDetectorParams,
     min_points: int,
     sigma_d: float,
-) -> list[np.ndarray]:
-    """Index arrays into ``cloud``, one per cluster: the occupied cells of a plan-view grid
-    (``cell`` metres) joined 8-connected, each component then split by
-    :func:`split_cluster`. Components with fewer than ``min_points`` points are dropped."""
+) -> list[tuple[np.ndarray, bool]]:
+    """(indices into ``cloud``, is a wall) per cluster: the occupied cells of a plan-view
+    grid (``cell`` metres) joined 8-connected, each component then split by
+    :func:`split_cluster`. Clusters with fewer than ``min_points`` points are dropped."""
     if len(cloud) == 0:
         return []
     labels = _grid_components(cloud, params.cell)
@@ -806,9 +863,9 @@ def cluster_plan(
     for grp in groups:
         if grp.size < min_points:
             continue
-        for sub in split_cluster(cloud.take(grp), origin, params, min_points, sigma_d):
+        for sub, wall in split_cluster(cloud.take(grp), origin, params, min_points, sigma_d):
             if sub.size >= min_points:
-                out.append(grp[sub])
+                out.append((grp[sub], wall))
     return out
 
 
@@ -911,6 +968,25 @@ class Rejection:
     stats: ClusterStats
 
 
+def _beyond(
+    part: Cloud,
+    region: tuple[int, int, int, int],
+    bounds: tuple[int, int, int, int],
+    scale: int,
+) -> bool:
+    """Whether ``part`` reaches an edge of the matched ``region`` that is not an edge of the
+    image ``bounds`` (all inclusive full-resolution boxes)."""
+    m = 2 * scale + 1
+    rx0, ry0, rx1, ry1 = region
+    bx0, by0, bx1, by1 = bounds
+    return bool(
+        (rx0 > bx0 + m and part.u.min() <= rx0 + m)
+        or (rx1 < bx1 - m and part.u.max() >= rx1 - m)
+        or (ry0 > by0 + m and part.v.min() <= ry0 + m)
+        or (ry1 < by1 - m and part.v.max() >= ry1 - m)
+    )
+
+
 def _masks_at(shape: tuple[int, int], cloud: Cloud, sel: np.ndarray, scale: int) -> np.ndarray:
     """A full-resolution H×W mask of the points ``sel`` of ``cloud`` (each a ``scale``×``scale``
     block of the full image when matched down-scaled)."""
@@ -925,45 +1001,6 @@ def _masks_at(shape: tuple[int, int], cloud: Cloud, sel: np.ndarray, scale: int)
     return mask
 
 
-def zncc(
-    left: np.ndarray,
-    right: np.ndarray,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    d: np.ndarray,
-    rows_reach: int = 1,
-    cols_reach: tuple[int, int] = (-3, 3),
-) -> np.ndarray:
-    """Zero-mean normalised cross-correlation (−1…1) of the horizontal gradients of the left
-    image's window around each (row, col) and the right image's at (row, col − d), sampled
-    with linear interpolation along the row; the window spans ±``rows_reach`` rows and the
-    columns ``cols_reach`` (inclusive) about the pixel. 0 where either window is flat.
-
-    On the gradients, not the grey levels: a horizontal edge in the window (the horizon)
-    correlates at any disparity and would hide a mismatch in the rows beside it."""
-    h, w = left.shape
-    L = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=1)
-    R = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=1)
-    lv, rv = [], []
-    for dy in range(-rows_reach, rows_reach + 1):
-        rr = np.clip(rows + dy, 0, h - 1)
-        for dx in range(cols_reach[0], cols_reach[1] + 1):
-            cl = np.clip(cols + dx, 0, w - 1)
-            lv.append(L[rr, cl])
-            x = np.clip(cols + dx - d, 0.0, w - 1.001)
-            x0 = np.floor(x).astype(np.intp)
-            t = (x - x0).astype(np.float32)
-            rv.append(R[rr, x0] * (1.0 - t) + R[rr, x0 + 1] * t)
-    a = np.stack(lv)
-    b = np.stack(rv)
-    a -= a.mean(axis=0)
-    b -= b.mean(axis=0)
-    den = np.sqrt((a * a).sum(axis=0) * (b * b).sum(axis=0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = (a * b).sum(axis=0) / den
-    return np.where(den > 1e-6, out, 0.0)
-
-
 def two_sided_zncc(
     left: np.ndarray,
     right: np.ndarray,
@@ -972,16 +1009,56 @@ def two_sided_zncc(
     d: np.ndarray,
     reach: tuple[int, int] = (1, 3),
 ) -> np.ndarray:
-    """The smaller of :func:`zncc` over the window's left half and its right half (±reach[0]
-    rows × reach[1] + 1 columns each, the pixel in both). A pixel of a surface correlates on both sides at its
-    disparity. A background pixel that the matcher gave a silhouette's disparity
-    ("fattening": its window straddled the silhouette) correlates only on the silhouette's
-    side; the other side is background shifted by the wrong amount, or textureless (0) — a
-    wrong match that no disparity jump reveals when the background has no valid disparity of
-    its own."""
-    lo = zncc(left, right, rows, cols, d, rows_reach=reach[0], cols_reach=(-reach[1], 0))
-    hi = zncc(left, right, rows, cols, d, rows_reach=reach[0], cols_reach=(0, reach[1]))
-    return np.minimum(lo, hi)
+    """For each pixel (row, col) with disparity d, the smaller of two zero-mean normalised
+    cross-correlations (−1…1; 0 where a window is flat) between the left image and the right
+    image shifted by d: over the window's left half and over its right half (±reach[0] rows ×
+    reach[1] + 1 columns each, the pixel's column in both). The right image is sampled with
+    linear interpolation along the row.
+
+    A pixel of a surface correlates on both sides at its disparity. A background pixel that
+    the matcher gave a silhouette's disparity ("fattening": its window straddled the
+    silhouette) correlates only on the silhouette's side; the other side is background shifted
+    by the wrong amount, or textureless — a wrong match that no disparity jump reveals when
+    the background has no valid disparity of its own. The same test drops a pixel whose true
+    disparity lies outside a searched band. On the horizontal gradients, not the grey levels:
+    a horizontal edge in the window (the horizon) correlates at any disparity and would hide a
+    mismatch in the rows beside it."""
+    h, w = left.shape
+    L = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=1)
+    R = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=1)
+    ry, rx = reach
+    n = rows.size
+    # the fractional shift is the same for every column of a pixel's window
+    xs = cols.astype(np.float32) - d.astype(np.float32)
+    base = np.floor(xs).astype(np.intp)
+    t = (xs - base).astype(np.float32)
+    stats = [np.zeros((5, n), np.float32) for _ in range(2)]  # Σa, Σb, Σaa, Σbb, Σab
+    count = [0, 0]
+    for dy in range(-ry, ry + 1):
+        rr = np.clip(rows + dy, 0, h - 1)
+        for dx in range(-rx, rx + 1):
+            a = L[rr, np.clip(cols + dx, 0, w - 1)]
+            i0 = np.clip(base + dx, 0, w - 2)
+            b = R[rr, i0] * (1.0 - t) + R[rr, i0 + 1] * t
+            for half, on in enumerate((dx <= 0, dx >= 0)):
+                if on:
+                    st = stats[half]
+                    st[0] += a
+                    st[1] += b
+                    st[2] += a * a
+                    st[3] += b * b
+                    st[4] += a * b
+                    count[half] += 1
+    out = []
+    for st, m in zip(stats, count, strict=True):
+        sa, sb, saa, sbb, sab = st
+        cov = sab - sa * sb / m
+        va = saa - sa * sa / m
+        vb = sbb - sb * sb / m
+        den = np.sqrt(np.maximum(va, 0.0) * np.maximum(vb, 0.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out.append(np.where(den > 1e-6, cov / den, 0.0))
+    return np.minimum(out[0], out[1])
 
 
 class PeopleDetector:
@@ -1010,11 +1087,14 @@ class PeopleDetector:
             gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
             ok &= cv2.blur(gx * gx, (5, 1)) >= p.min_texture**2
         if p.edge_radius > 0:
+            # the near side of a jump: more than edge_jump above the lowest disparity within
+            # edge_radius (of the 3×3 median, so that the matcher's own noise is no jump)
             filled = np.where(np.isfinite(disparity), disparity, np.float32(1e6)).astype(np.float32)
+            filled = cv2.medianBlur(filled, 3)
             k = 2 * p.edge_radius + 1
             low = cv2.erode(filled, np.ones((k, k), np.uint8))
             with np.errstate(invalid="ignore"):
-                ok &= ~(disparity - low > p.edge_jump)
+                ok &= ~(filled - low > p.edge_jump)
         if p.erode > 0:
             # the rim the matcher's window spreads a silhouette's disparity over, where the
             # background beside it gives no jump to find (it is textureless, or was filled in)
@@ -1025,7 +1105,7 @@ class PeopleDetector:
     def candidates(
         self,
         disparity: np.ndarray,
-        left: np.ndarray,
+        left: np.ndarray | None,
         right: np.ndarray | None,
         geometry: StereoGeometry,
         scale: int = 1,
@@ -1037,7 +1117,7 @@ class PeopleDetector:
         Args:
             disparity: disparities [px at the matching scale], NaN invalid, of the left image
                 at the matching scale; ``left``, ``right`` the grey images at that scale
-                (``right`` None: no correlation test).
+                (``left`` None: no texture test; either None: no correlation test).
             scale: the matching scale (a pixel of ``disparity`` is scale×scale full pixels).
             box: (x0, y0, x1, y1) inclusive, at the matching scale: only this part was
                 matched (None: all of it).
@@ -1047,13 +1127,11 @@ class PeopleDetector:
         if box is None:
             box = (0, 0, disparity.shape[1] - 1, disparity.shape[0] - 1)
         x0, y0, x1, y1 = box
-        ok = self.usable(disparity[y0 : y1 + 1, x0 : x1 + 1], left[y0 : y1 + 1, x0 : x1 + 1])
+        gray = None if left is None else left[y0 : y1 + 1, x0 : x1 + 1]
+        ok = self.usable(disparity[y0 : y1 + 1, x0 : x1 + 1], gray)
         row, col = np.nonzero(ok)
         row, col = row + y0, col + x0
         ds = disparity[row, col].astype(np.float64)
-        if right is not None and p.min_zncc > -1.0:
-            good = two_sided_zncc(left, right, row, col, ds) >= p.min_zncc
-            row, col, ds = row[good], col[good], ds[good]
         d = ds * scale
         u = col * scale + 0.5 * (scale - 1)
         v = row * scale + 0.5 * (scale - 1)
@@ -1066,6 +1144,9 @@ class PeopleDetector:
             (h >= p.min_point_height) & (h <= p.max_point_height)
             & (rho >= p.min_range) & (rho <= p.gates.max_range + 1.0)
         )  # fmt: skip
+        if left is not None and right is not None and p.min_zncc > -1.0:  # the costly test last
+            idx = np.flatnonzero(keep)
+            keep[idx] = two_sided_zncc(left, right, row[idx], col[idx], ds[idx]) >= p.min_zncc
         cloud = Cloud(xyz[keep, 0], xyz[keep, 1], h[keep], d[keep], u[keep], v[keep],
                       row[keep], col[keep])  # fmt: skip
         return cloud, floor
@@ -1078,6 +1159,7 @@ class PeopleDetector:
         shape: tuple[int, int],
         scale: int = 1,
         gates: GateParams | None = None,
+        region: tuple[int, int, int, int] | None = None,
     ) -> list[PersonDetection]:
         """People among ``cloud``'s points, nearest first.
 
@@ -1085,6 +1167,10 @@ class PeopleDetector:
             shape: (H, W) of the full-resolution image (the masks' shape); a cluster within a
                 few pixels of its border is cut there. scale: as in :meth:`candidates`.
             gates: instead of the parameters' gates.
+            region: the full-resolution box (x0, y0, x1, y1) that was matched, when not the
+                whole image. A cluster that reaches an edge of it inside the image goes on
+                beyond what was matched (a wall, or a person the box was too small for) and
+                cannot be judged: it is refused ("beyond the region").
         """
         p = self.params
         bounds = (0, 0, shape[1] - 1, shape[0] - 1)
@@ -1092,16 +1178,15 @@ class PeopleDetector:
         origin = geometry.origin
         sigma_d = p.pixel_sigma_d * scale
         people, self.last_rejected = [], []
-        for idx in cluster_plan(cloud, origin, p, min_pts, sigma_d):
+        for idx, wall in cluster_plan(cloud, origin, p, min_pts, sigma_d):
             part = cloud.take(idx)
             stats = cluster_stats(part, origin, p, bounds, scale)
-            reason = gate_cluster(stats, p, geometry.fb, scale, gates)
+            reason = "wall" if wall else gate_cluster(stats, p, geometry.fb, scale, gates)
+            if reason is None and region is not None and _beyond(part, region, bounds, scale):
+                reason = "beyond the region"
             if reason is not None:
-                self.last_rejected.append(
-                    Rejection(
-                        reason, quantiles(part.x, (0.5,))[0], quantiles(part.y, (0.5,))[0], stats
-                    )  # fmt: skip
-                )
+                x_med, y_med = quantiles(part.x, (0.5,))[0], quantiles(part.y, (0.5,))[0]
+                self.last_rejected.append(Rejection(reason, x_med, y_med, stats))
                 continue
             people.append(self._detection(part, stats, geometry, shape, scale))
         people.sort(key=lambda det: det.range)

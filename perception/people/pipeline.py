@@ -249,12 +249,11 @@ class PeoplePipeline:
             roi = self._roi_at(pred, shape)
             if roi is not None:
                 rois.append(roi)
+        rois = _merge(rois)
         self.last_rois = [r.box for r in rois]
         found: list[PersonDetection] = []
         for roi in rois:
-            det = self._fine(left, right, roi, shape)
-            if det is not None:
-                found.append(det)
+            found.extend(self._fine(left, right, roi, shape))
         found = self._dedupe(found)
         estimates = [self._estimate(left, right, det) for det in found]
         estimates.sort(key=lambda e: e.range)
@@ -305,12 +304,7 @@ class PeoplePipeline:
     # ------------------------------------------------------------------ the passes
     def _coarse(self, left: np.ndarray, right: np.ndarray) -> list[PersonDetection]:
         s = self.params.coarse.scale
-        h, w = left.shape
-        if s > 1:
-            ls, rs = (cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
-                                 interpolation=cv2.INTER_AREA) for img in (left, right))  # fmt: skip
-        else:
-            ls, rs = left, right
+        ls, rs = _downscale(left, s), _downscale(right, s)
         disp = self.coarse_matcher.compute(ls, rs)
         self.last_coarse_disparity = disp
         det = self.coarse_detector
@@ -318,18 +312,42 @@ class PeoplePipeline:
         return det.detect(cloud, self.geometry, left.shape, scale=s, gates=self.params.coarse.gates)
 
     def _roi_of(self, det: PersonDetection, shape: tuple[int, int]) -> _Roi:
-        """The fine-pass job of a coarse candidate: its box widened by ``roi_margin`` at its
-        range (and to the floor and above its head), its disparity range widened by
-        ``band_margin``."""
-        p = self.params
+        """The fine-pass job of a coarse candidate: the image of a box from the floor to
+        ``predicted_height`` and ``roi_margin`` beside the candidate's columns (and at least
+        half a person's largest width around its centre), at its range; its disparity range
+        widened by ``band_margin``."""
+        p, g = self.params, self.geometry
         st = det.stats
-        margin_px = p.roi_margin * self.geometry.f / max(st.range, 0.3)
-        x0, y0, x1, y1 = det.box
+        rng = max(st.range, 0.3)
+        margin_px = p.roi_margin * g.f / rng
+        half_px = (0.5 * p.detector.gates.max_width + p.roi_margin) * g.f / rng
+        x0, _, x1, _ = det.box
+        cu = 0.5 * (x0 + x1)
+        top, bottom = self._rows_at(det.x, det.y, st.range)
         box = (
-            max(0, int(x0 - margin_px)), max(0, int(y0 - 0.5 * margin_px)),
-            min(shape[1] - 1, int(x1 + margin_px)), min(shape[0] - 1, int(y1 + 0.5 * margin_px)),
-        )  # fmt: skip
+            max(0, int(min(x0 - margin_px, cu - half_px))),
+            max(0, int(top)),
+            min(shape[1] - 1, math.ceil(max(x1 + margin_px, cu + half_px))),
+            min(shape[0] - 1, math.ceil(bottom)),
+        )
         return _Roi(box, st.d_low - p.band_margin, st.d_high + p.band_margin, (det.x, det.y))
+
+    def _rows_at(self, x: float, y: float, rng: float) -> tuple[float, float]:
+        """The image rows (top, bottom) of the floor and of ``predicted_height`` at footprint
+        (x, y), a little nearer and farther (``predicted_radius``) so both are covered."""
+        p, g = self.params, self.geometry
+        o = g.origin
+        dx, dy = x - o[0], y - o[1]
+        norm = max(math.hypot(dx, dy), 1e-6)
+        rows = []
+        for k in (-1.0, 1.0):
+            r = max(norm + k * p.predicted_radius, 0.3)
+            px, py = o[0] + dx / norm * r, o[1] + dy / norm * r
+            for z in (-0.05, p.predicted_height):
+                cam = np.linalg.solve(g.T_robot_cam, np.array([px, py, z, 1.0]))[:3]
+                if cam[2] > 0.05:
+                    rows.append(g.K[1, 1] * cam[1] / cam[2] + g.K[1, 2])
+        return (min(rows), max(rows)) if rows else (0.0, math.inf)
 
     def _roi_at(self, pred: tuple[float, float], shape: tuple[int, int]) -> _Roi | None:
         """The fine-pass job of a predicted position: the projection of a box
@@ -346,8 +364,8 @@ class PeoplePipeline:
             return None
         u = g.K[0, 0] * cam[:, 0] / cam[:, 2] + g.K[0, 2]
         v = g.K[1, 1] * cam[:, 1] / cam[:, 2] + g.K[1, 2]
-        x0, x1 = max(0, int(u.min())), min(shape[1] - 1, int(math.ceil(u.max())))
-        y0, y1 = max(0, int(v.min())), min(shape[0] - 1, int(math.ceil(v.max())))
+        x0, x1 = max(0, int(u.min())), min(shape[1] - 1, math.ceil(u.max()))
+        y0, y1 = max(0, int(v.min())), min(shape[0] - 1, math.ceil(v.max()))
         if x1 <= x0 or y1 <= y0:
             return None
         d = g.fb / cam[:, 2] - g.doffs
@@ -356,9 +374,8 @@ class PeoplePipeline:
 
     def _fine(
         self, left: np.ndarray, right: np.ndarray, roi: _Roi, shape: tuple[int, int]
-    ) -> PersonDetection | None:
-        """Match the job's box in its band and detect there; the detection nearest to where
-        the job expects a person (None: nothing passes the gates)."""
+    ) -> list[PersonDetection]:
+        """Match the job's box in its band and detect there: the people found."""
         p, m = self.params, self.params.matcher
         d_mid = 0.5 * (roi.d_low + roi.d_high)
         s = 1
@@ -367,16 +384,12 @@ class PeoplePipeline:
         lo = max(math.floor(roi.d_low / s), math.floor(m.min_disparity / s))
         hi = min(math.ceil(roi.d_high / s) + 1, math.ceil(m.max_disparity / s))
         if hi <= lo:
-            return None
+            return []
         n = 16 * math.ceil((hi - lo) / 16)
         h, w = shape
         x0, y0, x1, y1 = roi.box
-        if s > 1:
-            ls, rs = (cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
-                                 interpolation=cv2.INTER_AREA) for img in (left, right))  # fmt: skip
-            box_s = (x0 // s, y0 // s, min(x1 // s, w // s - 1), min(y1 // s, h // s - 1))
-        else:
-            ls, rs, box_s = left, right, roi.box
+        ls, rs = _downscale(left, s), _downscale(right, s)
+        box_s = (x0 // s, y0 // s, min(x1 // s, w // s - 1), min(y1 // s, h // s - 1))
         disp = self.matcher.compute(ls, rs, roi=box_s, disparities=(lo, n))
         # a value at the band's ends may be a clamped cost minimum of something outside it
         with np.errstate(invalid="ignore"):
@@ -387,11 +400,9 @@ class PeoplePipeline:
         cloud, _ = self.detector.candidates(
             disp, ls, rs, self.geometry, scale=s, box=box_s, floor=self.floor
         )
-        people = self.detector.detect(cloud, self.geometry, shape, scale=s)
-        if not people:
-            return None
-        ex, ey = roi.expect
-        return min(people, key=lambda det: math.hypot(det.x - ex, det.y - ey))
+        bx0, by0, bx1, by1 = box_s
+        region = (bx0 * s, by0 * s, bx1 * s + s - 1, by1 * s + s - 1)
+        return self.detector.detect(cloud, self.geometry, shape, scale=s, region=region)
 
     def _dedupe(self, found: list[PersonDetection]) -> list[PersonDetection]:
         """One detection per person: of two within ``dedupe`` metres, the one with more
@@ -511,6 +522,46 @@ class PeoplePipeline:
         half = math.atan((0.5 * visible + 0.25 * hidden) / z)
         # image left is bearing positive (REP-103: y to the left)
         return hi - half if st.cut_right else lo + half
+
+
+def _downscale(img: np.ndarray, s: int) -> np.ndarray:
+    """``img`` at 1/s resolution (area averaging; the last ``H mod s`` rows and ``W mod s``
+    columns dropped), or itself for s = 1."""
+    if s == 1:
+        return img
+    h, w = img.shape[:2]
+    return cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
+                      interpolation=cv2.INTER_AREA)  # fmt: skip
+
+
+def _area(box: tuple[int, int, int, int]) -> int:
+    return max(0, box[2] - box[0] + 1) * max(0, box[3] - box[1] + 1)
+
+
+def _merge(rois: list[_Roi], min_overlap: float = 0.5) -> list[_Roi]:
+    """Jobs whose bands overlap and whose boxes overlap by at least ``min_overlap`` of the
+    smaller box, merged into one (the union of both): the same person found twice by the
+    coarse pass, or found and predicted, is matched once (and distant jobs are not merged into
+    one large box, which costs more than both)."""
+    out: list[_Roi] = []
+    for roi in sorted(rois, key=lambda r: r.box[0]):
+        for k, other in enumerate(out):
+            a, b = roi.box, other.box
+            inter = _area((max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])))
+            if (
+                inter >= min_overlap * min(_area(a), _area(b))
+                and roi.d_low <= other.d_high and other.d_low <= roi.d_high
+            ):  # fmt: skip
+                out[k] = _Roi(
+                    (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])),
+                    min(roi.d_low, other.d_low),
+                    max(roi.d_high, other.d_high),
+                    other.expect,
+                )
+                break
+        else:
+            out.append(roi)
+    return out
 
 
 def _fields(cfg: MatcherConfig) -> dict:
