@@ -88,7 +88,12 @@ class GateParams:
     min_upright: StrictFloat = Field(
         0.7, gt=0, description="[m] least vertical extent of the visible points"
     )
-    min_width: StrictFloat = Field(0.17, gt=0, description="[m] narrowest person (side on)")
+    min_width: StrictFloat = Field(
+        0.12, gt=0, description="[m] narrowest person (side on), plus min_width_px pixels"
+    )
+    min_width_px: StrictFloat = Field(
+        4.0, ge=0, description="[px] added to min_width at the range: the matcher's spill"
+    )
     max_width: StrictFloat = Field(1.0, gt=0, description="[m] widest person (arms out)")
     max_depth: StrictFloat = Field(
         0.6, gt=0, description="[m] deepest person along the line of sight (a stride), before noise"
@@ -697,12 +702,12 @@ def depth_allowance(params: PeopleDetectorParams, rng: float, fb: float, scale: 
 def gate_cluster(
     stats: ClusterStats,
     params: PeopleDetectorParams,
-    fb: float,
+    geometry: StereoGeometry,
     scale: int = 1,
     gates: GateParams | None = None,
 ) -> RejectReason | None:
     """None if the cluster may be a person, else why not (see :class:`GateParams`; ``gates``
-    overrides ``params.gates``). ``fb`` = f·B [px·m] scales the depth allowance."""
+    overrides ``params.gates``)."""
     g = gates or params.gates
     if stats.n_points * scale * scale < g.min_points:
         return "too few points"
@@ -717,9 +722,10 @@ def gate_cluster(
         return "not upright"
     if stats.width > g.max_width:
         return "too wide"
-    if stats.width < g.min_width and not (stats.cut_left or stats.cut_right):
+    narrowest = g.min_width + g.min_width_px * stats.range / geometry.f
+    if stats.width < narrowest and not (stats.cut_left or stats.cut_right):
         return "too narrow"
-    if stats.depth > g.max_depth + depth_allowance(params, stats.range, fb, scale):
+    if stats.depth > g.max_depth + depth_allowance(params, stats.range, geometry.fb, scale):
         return "too deep"
     if (
         not stats.cut_top
@@ -975,15 +981,18 @@ def _beyond(
     scale: int,
 ) -> bool:
     """Whether ``part`` reaches an edge of the matched ``region`` that is not an edge of the
-    image ``bounds`` (all inclusive full-resolution boxes)."""
+    image ``bounds`` (all inclusive full-resolution boxes): its 1st or 99th percentile of
+    columns or rows within a few pixels of it (a few stray points do not count)."""
     m = 2 * scale + 1
     rx0, ry0, rx1, ry1 = region
     bx0, by0, bx1, by1 = bounds
+    u0, u1 = quantiles(part.u, (0.01, 0.99))
+    v0, v1 = quantiles(part.v, (0.01, 0.99))
     return bool(
-        (rx0 > bx0 + m and part.u.min() <= rx0 + m)
-        or (rx1 < bx1 - m and part.u.max() >= rx1 - m)
-        or (ry0 > by0 + m and part.v.min() <= ry0 + m)
-        or (ry1 < by1 - m and part.v.max() >= ry1 - m)
+        (rx0 > bx0 + m and u0 <= rx0 + m)
+        or (rx1 < bx1 - m and u1 >= rx1 - m)
+        or (ry0 > by0 + m and v0 <= ry0 + m)
+        or (ry1 < by1 - m and v1 >= ry1 - m)
     )
 
 
@@ -1181,7 +1190,7 @@ class PeopleDetector:
         for idx, wall in cluster_plan(cloud, origin, p, min_pts, sigma_d):
             part = cloud.take(idx)
             stats = cluster_stats(part, origin, p, bounds, scale)
-            reason = "wall" if wall else gate_cluster(stats, p, geometry.fb, scale, gates)
+            reason = "wall" if wall else gate_cluster(stats, p, geometry, scale, gates)
             if reason is None and region is not None and _beyond(part, region, bounds, scale):
                 reason = "beyond the region"
             if reason is not None:

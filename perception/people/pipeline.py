@@ -218,6 +218,7 @@ class PeoplePipeline:
         self.last_coarse: list[PersonDetection] = []
         self.last_coarse_disparity: np.ndarray | None = None
         self.last_rois: list[tuple[int, int, int, int]] = []
+        self.coarse_ran = False  # whether the last frame ran the coarse pass
 
     # ------------------------------------------------------------------ public
     def process(
@@ -236,6 +237,7 @@ class PeoplePipeline:
         shape = left.shape
         run_coarse = not predictions or self.frame % p.coarse_every == 0 or self.floor is None
         self.frame += 1
+        self.coarse_ran = run_coarse
         rois: list[_Roi] = []
         if run_coarse:
             self.last_coarse = self._coarse(left, right)

@@ -10,6 +10,7 @@ patterned texture of a realistic colour, generated from the scene's generator.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -155,10 +156,17 @@ DEFAULT_SIZES = {
 @dataclass
 class Scene:
     """A PyBullet scene (``p.DIRECT``) with a robot-mounted stereo rig at the origin looking
-    along +x. ``render()`` returns the frame and the per-person left-image masks."""
+    along +x. ``render()`` returns the frame and the per-person left-image masks.
+
+    ``supersample`` = s > 1 renders the rig at s times its size and area-averages the images
+    down (a camera integrating over its pixel's area): TinyRenderer samples each pixel at one
+    point, and on its images sub-pixel disparity is off by up to ~0.1–0.3 px in a way that
+    depends on the range (texels drawn at whole pixels, or aliased). ``K`` is then the
+    down-sampled images' camera matrix."""
 
     rng: np.random.Generator
     rig: StereoRig = field(default_factory=StereoRig)
+    supersample: int = 1
     client: int = -1
     people: list[tuple[Person, int]] = field(default_factory=list)
     furniture: list[tuple[Furniture, list[int]]] = field(default_factory=list)
@@ -166,6 +174,12 @@ class Scene:
     def __post_init__(self) -> None:
         self._tmp = Path(tempfile.mkdtemp(prefix="people-scene-"))
         self._n_tex = 0
+        self.out_rig = self.rig
+        if self.supersample > 1:
+            s = self.supersample
+            self.rig = dataclasses.replace(
+                self.rig, width=s * self.rig.width, height=s * self.rig.height
+            )
         self.client = p.connect(p.DIRECT)
         c = self.client
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
@@ -305,13 +319,41 @@ class Scene:
     # ------------------------------------------------------------------ rendering
     def render(self) -> tuple[StereoFrame, list[np.ndarray]]:
         """The stereo pair from the robot at the origin facing +x, and each person's mask in
-        the left image (in the order added)."""
+        the left image (in the order added; with supersampling, the pixels at least half
+        covered by the person)."""
         frame = render_stereo(
             self.client, self.rig, [0.0, 0.0, WHEEL_RADIUS], [0, 0, 0, 1], WHEEL_RADIUS,
             t=0.0,
         )  # fmt: skip
         seg = self._segmentation()
-        return frame, [seg == body for _, body in self.people]
+        masks = [seg == body for _, body in self.people]
+        s = self.supersample
+        if s == 1:
+            return frame, masks
+        size = (self.out_rig.width, self.out_rig.height)
+
+        def down(a: np.ndarray) -> np.ndarray:
+            return cv2.resize(a, size, interpolation=cv2.INTER_AREA)
+
+        depth = np.where(np.isfinite(frame.depth), frame.depth, 1e3).astype(np.float32)
+        frame = dataclasses.replace(
+            frame, left=down(frame.left), right=down(frame.right), depth=down(depth)
+        )
+        return frame, [down(m.astype(np.float32)) >= 0.5 for m in masks]
+
+    @property
+    def K(self) -> np.ndarray:
+        """The camera matrix of the images ``render()`` returns: with supersampling s, a
+        pixel averages an s×s block whose centre is (s − 1)/2 past its first pixel."""
+        if self.supersample == 1:
+            return self.rig.K
+        s = self.supersample
+        K = self.rig.K.copy()
+        K[0, 0] /= s
+        K[1, 1] /= s
+        K[0, 2] = (K[0, 2] - 0.5 * (s - 1)) / s
+        K[1, 2] = (K[1, 2] - 0.5 * (s - 1)) / s
+        return K
 
     def _segmentation(self) -> np.ndarray:
         """The left camera's segmentation buffer (body ids)."""
@@ -340,3 +382,41 @@ class Scene:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def torso_truth(scene: Scene, frame: StereoFrame, mask: np.ndarray, person: Person) -> tuple:
+    """(offset, width) [m] of a person's torso band (45–75 % of the height) from the
+    renderer's depth buffer: how far the median of its visible surface lies in front of the
+    body's axis along the line of sight, and its visible width across it (2nd–98th
+    percentile). Needs an unsupersampled scene (exact per-pixel depth)."""
+    if scene.supersample != 1:
+        raise ValueError("scene: torso_truth needs supersample = 1")
+    v, u = np.nonzero(mask)
+    z = frame.depth[v, u].astype(np.float64)
+    K, T = scene.rig.K, scene.T_robot_cam
+    cam = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    pts = cam @ T[:3, :3].T + T[:3, 3]
+    band = (pts[:, 2] >= 0.45 * person.height) & (pts[:, 2] <= 0.75 * person.height)
+    o = T[:3, 3]
+    dx, dy = person.x - o[0], person.y - o[1]
+    rng = math.hypot(dx, dy)
+    ux, uy = dx / rng, dy / rng
+    along = (pts[band, 0] - o[0]) * ux + (pts[band, 1] - o[1]) * uy
+    across = -(pts[band, 0] - o[0]) * uy + (pts[band, 1] - o[1]) * ux
+    lo, hi = np.percentile(across, [2, 98])
+    return rng - float(np.median(along)), float(hi - lo)
+
+
+def humanoid_body(rng: np.random.Generator, distance: float = 3.0) -> dict[str, float]:
+    """The DeepMimic humanoid's body-offset model (PeopleDetectorParams' offset_front,
+    offset_side, width_front, width_side), measured from the renderer's depth buffer on the
+    standing humanoid seen from the front and from the side: the truth the detector's
+    anthropometric defaults (a real adult's) are replaced with for this body."""
+    out = {}
+    for name, facing in (("front", math.pi), ("side", math.pi / 2)):
+        with Scene(rng) as sc:
+            person = Person(distance + sc.rig.mount_forward, sc.rig.baseline / 2, facing=facing)
+            sc.add_person(person)
+            frame, (mask,) = sc.render()
+            out[f"offset_{name}"], out[f"width_{name}"] = torso_truth(sc, frame, mask, person)
+    return out
