@@ -101,12 +101,15 @@ class GateParams:
     max_head_ratio: StrictFloat = Field(
         0.85, gt=0, description="[-] narrowest slice near the top over the body's width"
     )
+    max_head_ratio_cut: StrictFloat = Field(
+        0.75, gt=0, description="[-] max_head_ratio for a cluster cut by the left or right border"
+    )
     head_band: StrictFloat = Field(
         0.3, gt=0, lt=0.5, description="[-] top fraction of the height searched for head or neck"
     )
     max_range: StrictFloat = Field(10.0, gt=0, description="[m] farthest detection")
     min_shape: StrictFloat = Field(
-        0.25, ge=0, description="[-] least change of width with height (see ClusterStats.shape)"
+        0.0, ge=0, description="[-] least change of width with height (ClusterStats.shape; 0: off)"
     )
     min_compact: StrictFloat = Field(
         0.5, ge=0, le=1, description="[-] least share of the points in one connected piece"
@@ -158,6 +161,9 @@ class PeopleDetectorParams:
     )
     pixel_sigma_d: StrictFloat = Field(
         0.3, gt=0, description="[px] per-pixel disparity noise, for the noise allowances"
+    )
+    wall_margin: StrictFloat = Field(
+        2.5, gt=0, description="[σ] how far before a wall a group must stand to be looked at"
     )
     split_prominence: StrictFloat = Field(
         0.12, gt=0, description="[m] height dip between two heads that splits a cluster"
@@ -429,24 +435,25 @@ def _split_depth(d: np.ndarray, min_points: int, sigma_d: float) -> float | None
     return best
 
 
-def _in_front_of_a_plane(
+def _off_a_plane(
     cloud: Cloud, lat: np.ndarray, sigma_d: float, min_points: int, min_extent: float
-) -> np.ndarray | None:
-    """The points standing in front of the cluster's dominant plane, when it has one that is
-    wider than ``min_extent`` metres across the line of sight (a wall, a cupboard front):
-    their indices, or None.
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(indices of the points off the cluster's dominant plane, every point's disparity
+    residual to the plane [px]), when it has one wider than
+    ``min_extent`` metres across the line of sight (a wall, a cupboard front: wider than
+    anyone, for a person seen side on is nearly a plane too) and at least ``min_points``
+    points are off it: their indices, or None.
 
     A plane's disparity is affine in the pixel coordinates, d = a·u + b·v + c, so the plane is
     fitted there (Tukey-weighted least squares with a scale of 2·``sigma_d``, started from the
-    far half of the points, which a wall behind someone dominates). Points more than two
-    scales nearer than the plane (four standard deviations of the matcher's noise), at least
-    ``min_points`` of them, are what stands in front."""
+    far half of the points, which a wall behind someone dominates). Its inliers are the points
+    within a scale (two standard deviations) of it; what stands before it, even a few
+    tenths of a metre before it, is off it."""
     n = len(cloud)
     A = np.stack([cloud.u, cloud.v, np.ones(n)], axis=1)
     d = cloud.d
     scale = 2.0 * sigma_d
-    far = d <= quantiles(d, (0.5,))[0]
-    w = far.astype(np.float64)
+    w = (d <= quantiles(d, (0.5,))[0]).astype(np.float64)
     coef = np.zeros(3)
     for _ in range(12):
         Aw = A * w[:, None]
@@ -456,14 +463,14 @@ def _in_front_of_a_plane(
             return None
         w = _tukey_weights(d - A @ coef, scale)
     res = d - A @ coef
-    inliers = np.abs(res) <= 2.5 * scale
+    inliers = np.abs(res) <= scale
     if np.count_nonzero(inliers) < 0.4 * n:
         return None
     lo, hi = quantiles(lat[inliers], (0.02, 0.98))
     if hi - lo < min_extent:
         return None
-    near = np.flatnonzero(res > 2.0 * scale)
-    return near if near.size >= min_points else None
+    off = np.flatnonzero(~inliers)
+    return (off, res) if off.size >= min_points else None
 
 
 def _heads(
@@ -727,11 +734,9 @@ def gate_cluster(
         return "too narrow"
     if stats.depth > g.max_depth + depth_allowance(params, stats.range, geometry.fb, scale):
         return "too deep"
-    if (
-        not stats.cut_top
-        and math.isfinite(stats.head_ratio)
-        and stats.head_ratio > g.max_head_ratio
-    ):
+    # cut by a side border, less of the body is seen: a stricter head test
+    max_head = g.max_head_ratio_cut if (stats.cut_left or stats.cut_right) else g.max_head_ratio
+    if not stats.cut_top and math.isfinite(stats.head_ratio) and stats.head_ratio > max_head:
         return "no head"
     if stats.fill < g.min_fill or stats.compact < g.min_compact:
         return "scattered"
@@ -794,12 +799,24 @@ def split_cluster(
     # small part of the cluster (a wall mostly hidden behind the person)
     cut = None
     if too_wide or stats_dep > g.max_depth or top > g.max_height:
-        front = _in_front_of_a_plane(cloud, lat, sigma_d, min_points, g.max_width)
-        if front is not None:
-            # what stands in front is split further; the plane itself (with what lies in
-            # it, or behind) is a wall, and is not searched for people
-            rest = np.setdiff1d(np.arange(n), front, assume_unique=True)
-            return [*recurse([front]), (rest, True)]
+        found = _off_a_plane(cloud, lat, sigma_d, min_points, 1.5 * g.max_width)
+        if found is not None:
+            # the plane is a wall, not searched for people. What is off it is clustered on the
+            # grid again and split, where it stands before the plane (its median wall_margin
+            # standard deviations nearer): the plane's own stray matches fall apart into
+            # small groups, or lie barely off it, and go with the wall
+            off, res = found
+            labels = _grid_components(cloud.take(off), params.cell)
+            order = np.argsort(labels, kind="stable")
+            groups = np.split(off[order], np.flatnonzero(np.diff(labels[order])) + 1)
+            before = [
+                q for q in groups
+                if q.size >= min_points
+                and quantiles(res[q], (0.5,))[0] >= params.wall_margin * sigma_d
+            ]  # fmt: skip
+            taken = np.concatenate(before) if before else np.zeros(0, np.intp)
+            wall = np.setdiff1d(np.arange(n), taken)
+            return [*recurse(before), (wall, True)]
         cut = _split_depth(cloud.d, max(min_points // 4, n // 20), sigma_d)
     if cut is not None:
         near = np.flatnonzero(cloud.d >= cut)

@@ -80,6 +80,9 @@ class CoarseParams:
         -1.0, ge=-1, le=1, description="[-] the two-sided correlation test (−1: none)"
     )
     erode: StrictInt = Field(0, ge=0, description="[px] rim erosion, at the coarse scale")
+    wall_margin: StrictFloat = Field(
+        1.5, gt=0, description="[σ] the detector's wall_margin, for the coarse pass's noise"
+    )
 
 
 @params_dataclass(frozen=True, config=_PARAMS)
@@ -211,7 +214,12 @@ class PeoplePipeline:
         )
         self.detector = PeopleDetector(p.detector)
         self.coarse_detector = PeopleDetector(
-            dataclasses.replace(p.detector, min_zncc=p.coarse.min_zncc, erode=p.coarse.erode)
+            dataclasses.replace(
+                p.detector,
+                min_zncc=p.coarse.min_zncc,
+                erode=p.coarse.erode,
+                wall_margin=p.coarse.wall_margin,
+            )  # fmt: skip
         )
         self.floor: FloorPlane | None = None
         self.frame = 0

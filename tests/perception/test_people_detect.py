@@ -172,7 +172,7 @@ def test_person_behind_a_table():
         ("table", table(2.5, 0.3), {"too low"}),
         ("doorpost", [Box(3.0, 0.3, 0.05, 0.06, 0.0, 2.1)], {"too narrow", "no head", "uniform"}),
         ("cabinet", [Box(3.0, -0.5, 0.25, 0.4, 0.0, 1.8)], {"no head", "uniform"}),
-        ("wall", wall(4.0, -3.0, 3.0), {"too wide", "too tall"}),
+        ("wall", wall(4.0, -3.0, 3.0), {"too wide", "too tall", "wall"}),
         ("low box", [Box(2.5, 0.0, 0.3, 0.3, 0.0, 0.5)], {"too low"}),
     ],
 )
