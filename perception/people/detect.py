@@ -6,11 +6,15 @@ on it → clusters on a plan-view grid, split where people merge with each other
 stands behind them (:func:`cluster_plan`) → gates that keep upright, person-sized clusters
 (:func:`gate_cluster`) → one :class:`PersonDetection` each.
 
-Which pixels take part: a valid disparity, local image texture (semi-global matching fills a
-textureless region from its borders, e.g. a plain wall beside a person, with the person's
-disparity), and not on the near side of a disparity jump within the matcher's window (where
-the window straddles the silhouette, the foreground's disparity spills over the background:
-"fattening"). Clusters then pass a depth-consistency test: one body is less than a metre deep.
+Which pixels take part (:meth:`PeopleDetector.usable`, :func:`two_sided_zncc`): a valid
+disparity; horizontal texture in the pixel's own row (semi-global matching fills a textureless
+region — a plain wall, the sky — from its borders, with the disparity of whatever borders it);
+not on the near side of a disparity jump within the matcher's window, and correlating between
+the images on *both* sides of the pixel at its disparity (where the window straddled a
+silhouette, the foreground's disparity spills over the background: "fattening"; the same test
+drops the wrong matches of a pixel whose disparity lies outside a searched band). Clusters then
+pass a depth-consistency test (no deeper than a person plus the matcher's noise), and a wall
+a person stands before is taken off as a plane.
 
 Frames: the footprint frame is REP-103 (x forward, y left) at the axle midpoint, z up from the
 floor; ``T_robot_cam`` maps the left camera's optical frame (X right, Y down, Z forward) to it.
@@ -65,7 +69,7 @@ class FloorParams:
     )
     max_tilt: StrictFloat = Field(0.1, gt=0, description="[rad] largest accepted floor tilt")
     max_offset: StrictFloat = Field(0.2, gt=0, description="[m] largest accepted height shift")
-    max_points: StrictInt = Field(4000, ge=3, description="[-] candidates used (regular subsample)")
+    max_points: StrictInt = Field(2000, ge=3, description="[-] candidates used (regular subsample)")
     min_cells: StrictInt = Field(
         40, ge=1, description="[-] distinct 0.1 m floor cells the inliers must cover"
     )
@@ -129,7 +133,13 @@ class GateParams:
 
 @params_dataclass(frozen=True, config=_PARAMS)
 class PeopleDetectorParams:
-    """The stereo-geometry person detector (section ``[people.detector]``)."""
+    """The stereo-geometry person detector (section ``[people.detector]``).
+
+    The body-offset model (``offset_*``, ``width_*``, see :func:`body_offset`) defaults to
+    anthropometric estimates for an adult in clothes (the torso band's median surface ~8 cm
+    before the body's axis seen from the front or back, ~16 cm from the side, where the near
+    arm stands out; 0.45 m / 0.25 m wide): estimates, not measurements. A simulated body needs
+    its own (the tests measure the DeepMimic humanoid's from the renderer's depth buffer)."""
 
     floor: FloorParams = Field(default_factory=FloorParams)
     gates: GateParams = Field(default_factory=GateParams)
@@ -200,9 +210,6 @@ class PeopleDetectorParams:
     )
     width_side: StrictFloat = Field(
         0.25, gt=0, description="[m] the torso band's visible width seen from the side"
-    )
-    shoulder_width: StrictFloat = Field(
-        0.45, gt=0, description="[m] a person's width, for the centre of one cut by the border"
     )
 
     @model_validator(mode="after")
@@ -769,11 +776,12 @@ def split_cluster(
     """One cluster split into the people (and the rest) it holds: (indices into ``cloud``,
     whether the part is a wide plane — a wall — that is no one).
 
-    In turn, until nothing splits: (1) depth layers — what stands in front of a wide plane
-    (a person before a wall), else the deepest valley of the disparity histogram (a person
-    behind a table), for a cluster too wide, deep or tall for one person; (2) heads, from the top-height profile across the line of sight (people
-    side by side); (3) bodies, from the nearest-range profile across it (people side by
-    side whose heads are cut off by the image)."""
+    In turn, until nothing splits: (1) depth layers — what stands before a wide plane (a
+    person before a wall), else the deepest valley of the disparity histogram (a person
+    behind a table), for a cluster too wide, deep or tall for one person; (2) heads, from
+    the top-height profile across the line of sight (people side by side); (3) bodies, from
+    the nearest-range profile across it (people side by side whose heads are cut off by the
+    image)."""
     n = len(cloud)
     whole = [(np.arange(n), False)]
     if depth > 4 or n < 2 * min_points:
@@ -1050,33 +1058,35 @@ def two_sided_zncc(
     a horizontal edge in the window (the horizon) correlates at any disparity and would hide a
     mismatch in the rows beside it."""
     h, w = left.shape
-    L = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=1)
-    R = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=1)
+    L = cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=1).ravel()
+    R = cv2.Sobel(right, cv2.CV_32F, 1, 0, ksize=1).ravel()
     ry, rx = reach
     n = rows.size
     # the fractional shift is the same for every column of a pixel's window
     xs = cols.astype(np.float32) - d.astype(np.float32)
     base = np.floor(xs).astype(np.intp)
     t = (xs - base).astype(np.float32)
-    stats = [np.zeros((5, n), np.float32) for _ in range(2)]  # Σa, Σb, Σaa, Σbb, Σab
+    s = 1.0 - t
+    sums = np.zeros((2, 5, n), np.float32)  # per half: Σa, Σb, Σaa, Σbb, Σab
     count = [0, 0]
     for dy in range(-ry, ry + 1):
-        rr = np.clip(rows + dy, 0, h - 1)
+        row0 = np.clip(rows + dy, 0, h - 1) * w
         for dx in range(-rx, rx + 1):
-            a = L[rr, np.clip(cols + dx, 0, w - 1)]
-            i0 = np.clip(base + dx, 0, w - 2)
-            b = R[rr, i0] * (1.0 - t) + R[rr, i0 + 1] * t
+            a = L.take(row0 + np.clip(cols + dx, 0, w - 1))
+            i0 = row0 + np.clip(base + dx, 0, w - 2)
+            b = R.take(i0) * s + R.take(i0 + 1) * t
+            ab, aa, bb = a * b, a * a, b * b
             for half, on in enumerate((dx <= 0, dx >= 0)):
                 if on:
-                    st = stats[half]
+                    st = sums[half]
                     st[0] += a
                     st[1] += b
-                    st[2] += a * a
-                    st[3] += b * b
-                    st[4] += a * b
+                    st[2] += aa
+                    st[3] += bb
+                    st[4] += ab
                     count[half] += 1
     out = []
-    for st, m in zip(stats, count, strict=True):
+    for st, m in zip(sums, count, strict=True):
         sa, sb, saa, sbb, sab = st
         cov = sab - sa * sb / m
         va = saa - sa * sa / m

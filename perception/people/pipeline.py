@@ -8,10 +8,12 @@
 2. Fine pass, per candidate: its box, widened by ``roi_margin``, matched at full resolution
    (coarser for a near person, see ``match_disparity``) in a band of disparities around the
    candidate's own; detection again with the full gates.
-3. Range: the torso's pixels (a band of the height above the floor), their median disparity
-   refined to sub-pixel on the images themselves (:func:`refine_disparity`). Bearing: the
-   torso's points' median bearing. The controller wants the body's centre on the floor: the
-   torso's surface point is pushed a body offset further along the horizontal viewing ray
+3. Range: the torso's points (a band of the height above the floor, 45–75 % by default), the
+   median of their horizontal distances — their disparities first corrected to sub-pixel on
+   the images themselves (:func:`refine_disparity`) when the torso is nearly one disparity
+   (far away, where the matcher's pixel-locking matters). Bearing: the middle of the torso's
+   extent in bearing. The controller wants the body's centre on the floor: the torso's
+   surface point is pushed a body offset further along the horizontal viewing ray
    (:func:`.detect.body_offset`: larger seen from the side, told apart by the torso's width).
 4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
@@ -22,12 +24,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import ConfigDict, Field, StrictFloat, StrictInt
+from pydantic import ConfigDict, Field, StrictBool, StrictFloat, StrictInt
 from pydantic.dataclasses import dataclass as params_dataclass
 
 from stereotrack.perception.model import StereoErrorModel
@@ -89,7 +91,7 @@ class CoarseParams:
 class PeoplePipelineParams:
     """The people pipeline (section ``[people]``)."""
 
-    matcher: MatcherConfig = Field(default_factory=MatcherConfig)
+    matcher: MatcherConfig = Field(default_factory=lambda: MatcherConfig(roi_margin=16))
     detector: PeopleDetectorParams = Field(default_factory=PeopleDetectorParams)
     coarse: CoarseParams = Field(default_factory=CoarseParams)
     coarse_every: StrictInt = Field(
@@ -105,7 +107,7 @@ class PeoplePipelineParams:
         16.0, gt=0, description="[px] fine scale: the coarsest keeping the disparity above this"
     )
     max_scale: Scale = Field(1, description="[-] the fine pass's coarsest matching scale")
-    refine: bool = Field(True, description="[-] refine the torso's disparity to sub-pixel")
+    refine: StrictBool = Field(True, description="[-] refine the torso's disparity to sub-pixel")
     refine_window: StrictFloat = Field(
         1.0, ge=0, description="[px] refine a torso whose disparities span at most this"
     )
@@ -172,14 +174,13 @@ class PersonEstimate:
 
 @dataclass
 class _Roi:
-    """A fine-pass job: the full-resolution box, the disparity band [px] and the position it
-    is expected at (for choosing among what the box holds)."""
+    """A fine-pass job: the full-resolution box, the disparity band [px] and the position of
+    the person it was made for (the candidate's, or the prediction's)."""
 
     box: tuple[int, int, int, int]
     d_low: float
     d_high: float
     expect: tuple[float, float]
-    timing: dict = field(default_factory=dict)
 
 
 class PeoplePipeline:
@@ -200,8 +201,16 @@ class PeoplePipeline:
         doffs: float = 0.0,
     ) -> None:
         self.params = p = params or PeoplePipelineParams()
-        self.geometry = StereoGeometry(np.asarray(K, float), float(baseline),
-                                       np.asarray(T_robot_cam, float), float(doffs))  # fmt: skip
+        K, T = np.asarray(K, float), np.asarray(T_robot_cam, float)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)) or not K[0, 0] > 0:
+            raise ValueError(f"K: expected a finite 3×3 camera matrix with f > 0, got {K!r}")
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"T_robot_cam: expected a finite 4×4 transform, got shape {T.shape}")
+        if not (math.isfinite(baseline) and baseline > 0):
+            raise ValueError(f"baseline: expected a positive length [m], got {baseline!r}")
+        if not math.isfinite(doffs):
+            raise ValueError(f"doffs: expected a finite offset [px], got {doffs!r}")
+        self.geometry = StereoGeometry(K, float(baseline), T, float(doffs))
         self.error_model = StereoErrorModel(self.geometry.f, self.geometry.baseline,
                                             p.sigma_d, p.sigma_u)  # fmt: skip
         m = p.matcher
@@ -219,7 +228,7 @@ class PeoplePipeline:
                 min_zncc=p.coarse.min_zncc,
                 erode=p.coarse.erode,
                 wall_margin=p.coarse.wall_margin,
-            )  # fmt: skip
+            )
         )
         self.floor: FloorPlane | None = None
         self.frame = 0
@@ -241,7 +250,12 @@ class PeoplePipeline:
         looked for even if the coarse pass misses it, and with them the coarse pass runs only
         every ``coarse_every`` frames."""
         p = self.params
+        for pred in predictions or ():
+            if len(pred) != 2 or not all(math.isfinite(float(c)) for c in pred):
+                raise ValueError(f"predictions: expected finite (x, y) pairs [m], got {pred!r}")
         left, right = to_gray(left_rgb), to_gray(right_rgb)
+        if left.shape != right.shape:
+            raise ValueError(f"right_rgb: shape {right.shape} differs from left {left.shape}")
         shape = left.shape
         run_coarse = not predictions or self.frame % p.coarse_every == 0 or self.floor is None
         self.frame += 1

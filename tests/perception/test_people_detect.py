@@ -272,3 +272,20 @@ def test_bad_parameters_are_refused(kwargs, field):
 def test_gate_params_refuse_a_cross_field_contradiction():
     with pytest.raises(ValueError, match="max_width"):
         GateParams(min_width=0.5, max_width=0.4)
+
+
+def test_pipeline_refuses_bad_input():
+    from stereotrack.perception.people.pipeline import PeoplePipeline
+
+    T = RIG.mount_pose_robot(0.0)
+    with pytest.raises(ValueError, match="baseline"):
+        PeoplePipeline(RIG.K, -0.1, T)
+    with pytest.raises(ValueError, match="K"):
+        PeoplePipeline(np.eye(2), RIG.baseline, T)
+    pipe = PeoplePipeline(RIG.K, RIG.baseline, T)
+    img = np.zeros(SHAPE, np.uint8)
+    with pytest.raises(ValueError, match="right_rgb"):
+        pipe.process(img, img[:, :-1])
+    with pytest.raises(ValueError, match="predictions"):
+        pipe.process(img, img, predictions=[(math.nan, 0.0)])
+    assert pipe.process(img, img) == []  # a blank pair: no one, no error

@@ -169,11 +169,12 @@ def test_walking_humanoid_range_and_bearing(body):
     true centre, for the detector and for the oracle (the segmentation mask as the person's
     pixels, the same ranging). Rendered with 2× supersampling (see Scene).
 
-    At every range: bias ≤ 2 % of the range; scatter ≤ 2× the stereo error model's σ_Z
-    (σ_d = 0.25 px) from 1.5 m on — at 1 m, where σ_Z is 7.5 mm, the pose's spread of the
-    body offset (the arms and legs swing through the torso band) is more than that, and the
-    bound there is 2·(σ_Z + 1 cm); bearing RMS ≤ 1°. People cut by the image border are left
-    out (their centre comes from one edge)."""
+    From 1.5 m on: bias ≤ 2 % of the range, scatter ≤ 2× the stereo error model's σ_Z
+    (σ_d = 0.25 px). At 1 m, where σ_Z is 7 mm and the image cuts the person above the
+    chest, the body offset of what is seen (the arms and legs swinging through the torso band)
+    is not the calibrated one and varies with the pose by more than σ_Z: bias ≤ 2.5 cm and
+    scatter ≤ 2·(σ_Z + 1 cm) there. Bearing RMS ≤ 1° at every range. People cut by the left
+    or right image border are left out (their centre comes from one edge)."""
     rows = []
     rng_seed = 4000
     params = PeoplePipelineParams(detector=body)
@@ -210,20 +211,23 @@ def test_walking_humanoid_range_and_bearing(body):
     a = np.array(rows)
     found = np.isfinite(a[:, 2])
     assert found.mean() >= 0.97, a[~found, 0]
-    lines = []
+    lines, failures = [], []
     for rng_x in np.unique(a[:, 0]):
         at = (a[:, 0] == rng_x) & (a[:, 1] == 0)
-        sz = rng_x**2 * SIGMA_D / (pipe.geometry.fb)
+        sz = rng_x**2 * SIGMA_D / pipe.geometry.fb
         for name, k in (("detector", 2), ("oracle", 4)):
             err = a[at, k][np.isfinite(a[at, k])]
             bear = a[at, k + 1][np.isfinite(a[at, k + 1])]
             bias, scatter = float(np.mean(err)), float(np.std(err))
-            bound = 2.0 * sz if rng_x >= 1.5 else 2.0 * (sz + 0.01)
-            lines.append((rng_x, name, err.size, bias, scatter, sz,
-                          math.degrees(math.sqrt(np.mean(bear**2)))))  # fmt: skip
-            assert abs(bias) <= 0.02 * rng_x, lines[-1]
-            assert scatter <= bound, lines[-1]
-            assert lines[-1][-1] <= 1.0, lines[-1]
-    for line in lines:
-        print("range %.1f m %-8s n=%2d bias %+.4f m scatter %.4f m sigma_Z %.4f m bearing %.2f°"
-              % line)  # fmt: skip
+            bearing = math.degrees(math.sqrt(np.mean(bear**2)))
+            near = rng_x < 1.5
+            bias_bound = 0.025 if near else 0.02 * rng_x
+            scatter_bound = 2.0 * (sz + 0.01) if near else 2.0 * sz
+            line = (rng_x, name, err.size, bias, scatter, sz, bearing)
+            lines.append(line)
+            if abs(bias) > bias_bound or scatter > scatter_bound or bearing > 1.0:
+                failures.append(line)
+    for r, name, n, bias, scatter, sz, bearing in lines:
+        print(f"range {r:.1f} m {name:8s} n={n:2d} bias {bias:+.4f} m scatter {scatter:.4f} m "
+              f"sigma_Z {sz:.4f} m bearing {bearing:.2f}°")  # fmt: skip
+    assert not failures
