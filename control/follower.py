@@ -17,7 +17,11 @@ import math
 from collections import deque
 from typing import Protocol
 
+from pydantic import Field, StrictFloat, model_validator
+from pydantic.dataclasses import dataclass
+
 from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.params import PARAMS
 
 TRACK, HOLD, SEARCH = "track", "hold", "search"
 
@@ -26,30 +30,82 @@ class SisoController(Protocol):
     def __call__(self, x: float) -> float: ...
 
 
+@dataclass(frozen=True, config=PARAMS)
+class FollowerParams:
+    """The high-level loop's parameters (in section ``[controller]``): eq. 15–16's set points
+    and what to do while the target is not seen."""
+
+    d_d: StrictFloat = Field(0.0, ge=0, description="[m] desired distance (eq. 15)")
+    phi_d: StrictFloat = Field(
+        0.0, ge=-math.pi, le=math.pi, description="[rad] desired bearing, positive right"
+    )
+    hold_time: StrictFloat = Field(
+        0.5, ge=0, description="[s] how long the last estimate keeps being used when lost"
+    )
+    search_rate: StrictFloat = Field(
+        1.0, ge=0, description="[rad/s] |ω| of the search turn toward where the target went"
+    )
+
+
+@dataclass(frozen=True, config=PARAMS)
+class SafetyParams:
+    """Never drive into anyone (in section ``[controller]``). The clearance is the distance
+    from the axle midpoint to the nearest obstacle point ahead within ``corridor`` of the
+    robot's axis: anyone or anything the sensors see, except the person followed unless they
+    are nearer than ``stop_distance`` (keeping the distance to them is the distance
+    controller's job). Below ``slow_distance`` the forward speed command is scaled down
+    linearly, to 0 at ``stop_distance``, and it resumes as the path clears. Turning on the
+    spot stays allowed. With the defaults a robot whose front is 0.18 m ahead of its axle
+    stops with a person crossing its path at least a body radius (0.3 m) clear of it."""
+
+    stop_distance: StrictFloat = Field(
+        0.5, ge=0, description="[m] clearance at which the robot stops moving forward"
+    )
+    slow_distance: StrictFloat = Field(
+        0.9, ge=0, description="[m] clearance below which it slows down"
+    )
+    corridor: StrictFloat = Field(
+        0.3, gt=0, description="[m] half width of the path ahead that is watched"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SafetyParams:
+        if self.slow_distance < self.stop_distance:
+            raise ValueError(
+                f"slow_distance: {self.slow_distance} m is below stop_distance "
+                f"{self.stop_distance} m"
+            )
+        return self
+
+    def speed_factor(self, clearance: float) -> float:
+        """The share of a forward speed command kept at ``clearance`` [m] (0…1)."""
+        if not clearance < self.slow_distance:  # also inf and NaN (nothing seen)
+            return 1.0
+        if clearance <= self.stop_distance:
+            return 0.0
+        return (clearance - self.stop_distance) / (self.slow_distance - self.stop_distance)
+
+
 class TargetFollower:
-    """Eq. 15–18 with a hold-then-search policy for lost targets.
+    """Eq. 15–18 with a hold-then-search policy for lost targets, and a safety stop.
 
     Args:
         distance: FLC_distance (e_d [m] → v [m/s]); angle: FLC_angle (e_φ [rad] → ω [rad/s]).
-        d_d: desired distance [m]; phi_d: desired bearing [rad] (positive right, Table 1).
-        hold_time: how long the last estimate keeps being used [s].
-        search_rate: |ω| [rad/s] of the search turn, toward the last known bearing.
+        params: set points, hold time and search rate.
+        safety: when to slow down and stop for an obstacle ahead (None: never).
     """
 
     def __init__(
         self,
         distance: SisoController,
         angle: SisoController,
-        d_d: float = 0.0,
-        phi_d: float = 0.0,
-        hold_time: float = 0.5,
-        search_rate: float = 1.0,
+        params: FollowerParams,
+        safety: SafetyParams | None = None,
     ) -> None:
-        if not (hold_time >= 0 and search_rate >= 0):
-            raise ValueError("hold_time and search_rate must be >= 0")
         self.distance, self.angle = distance, angle
-        self.d_d, self.phi_d = d_d, phi_d
-        self.hold_time, self.search_rate = hold_time, search_rate
+        self.params, self.safety = params, safety
+        self.d_d, self.phi_d = params.d_d, params.phi_d
+        self.hold_time, self.search_rate = params.hold_time, params.search_rate
         self.mode = SEARCH
         self.e_d = self.e_phi = math.nan
         self.v_ref = self.omega_ref = 0.0
@@ -66,9 +122,11 @@ class TargetFollower:
         y: float,
         valid: bool,
         pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        clearance: float = math.inf,
     ) -> tuple[float, float]:
         """A new perception result at time t [s]: the target at (x, y) in the robot frame [m]
-        (ignored unless ``valid``); ``pose`` is the robot's odometry pose (x, y, θ). Returns
+        (ignored unless ``valid``); ``pose`` is the robot's odometry pose (x, y, θ);
+        ``clearance`` [m] the free distance ahead (see :class:`SafetyParams`). Returns
         (v_ref [m/s], ω_ref [rad/s]); ``mode``, ``e_d`` and ``e_phi`` tell what was done
         (e_d/e_phi NaN while searching)."""
         ox, oy, oth = pose
@@ -87,6 +145,8 @@ class TargetFollower:
             self.e_d = self.e_phi = math.nan
             self.v_ref = 0.0
             self.omega_ref = self._turn * self.search_rate
+        if self.safety is not None and self.v_ref > 0.0:
+            self.v_ref *= self.safety.speed_factor(clearance)
         return self.v_ref, self.omega_ref
 
     def _remember(self, t: float, robot_xy: tuple[float, float]) -> None:

@@ -29,10 +29,10 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import ConfigDict, Field, StrictBool, StrictFloat, StrictInt, model_validator
+from pydantic import Field, StrictBool, StrictFloat, StrictInt, model_validator
 from pydantic.dataclasses import dataclass as params_dataclass
 
-_PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+from stereotrack.perception.params import PARAMS
 
 FloorSource = Literal["fitted", "offset", "nominal"]
 """How the floor plane was found: a full plane fit (height offset and tilt), the height offset
@@ -47,7 +47,7 @@ stood in front of, see :func:`split_cluster`)."""
 
 
 # ---------------------------------------------------------------------------- parameters
-@params_dataclass(frozen=True, config=_PARAMS)
+@params_dataclass(frozen=True, config=PARAMS)
 class FloorParams:
     """Estimating the floor plane from the point cloud (section ``[people.floor]``).
 
@@ -75,7 +75,7 @@ class FloorParams:
     )
 
 
-@params_dataclass(frozen=True, config=_PARAMS)
+@params_dataclass(frozen=True, config=PARAMS)
 class GateParams:
     """What counts as a person (section ``[people.gates]``). Sizes are of the *visible*
     points; a cluster cut by the image border is only held to the bounds it can be measured
@@ -131,7 +131,7 @@ class GateParams:
         return self
 
 
-@params_dataclass(frozen=True, config=_PARAMS)
+@params_dataclass(frozen=True, config=PARAMS)
 class PeopleDetectorParams:
     """The stereo-geometry person detector (section ``[people.detector]``).
 

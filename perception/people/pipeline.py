@@ -29,11 +29,13 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import ConfigDict, Field, StrictBool, StrictFloat, StrictInt
+from pydantic import Field, StrictBool, StrictFloat, StrictInt
 from pydantic.dataclasses import dataclass as params_dataclass
 
 from stereotrack.perception.model import StereoErrorModel
+from stereotrack.perception.params import PARAMS
 from stereotrack.perception.people.detect import (
+    Cloud,
     FloorPlane,
     GateParams,
     PeopleDetector,
@@ -41,18 +43,13 @@ from stereotrack.perception.people.detect import (
     PersonDetection,
     StereoGeometry,
     body_offset,
+    cluster_stats,
     det_cut,
     quantiles,
     stats_width,
 )
-from stereotrack.perception.stereo.matcher import (
-    DisparityMatcher,
-    MatcherConfig,
-    refine_disparity,
-    to_gray,
-)
-
-_PARAMS = ConfigDict(extra="forbid", allow_inf_nan=False)
+from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
+from stereotrack.perception.stereo.refine import refine_disparity
 
 Scale = Literal[1, 2, 4]
 """A matching scale: the images are matched at 1/scale of their resolution."""
@@ -69,7 +66,7 @@ def _coarse_gates() -> GateParams:
     )  # fmt: skip
 
 
-@params_dataclass(frozen=True, config=_PARAMS)
+@params_dataclass(frozen=True, config=PARAMS)
 class CoarseParams:
     """The coarse pass (section ``[people.coarse]``): the full frame at low resolution, for
     recall (the fine pass decides). Its pixel tests are gentler than the fine pass's: at half
@@ -87,7 +84,7 @@ class CoarseParams:
     )
 
 
-@params_dataclass(frozen=True, config=_PARAMS)
+@params_dataclass(frozen=True, config=PARAMS)
 class PeoplePipelineParams:
     """The people pipeline (section ``[people]``)."""
 
@@ -219,7 +216,7 @@ class PeoplePipeline:
         lo = math.floor(m.min_disparity / s)
         n = 16 * math.ceil((math.ceil(m.max_disparity / s) - lo) / 16)
         self.coarse_matcher = DisparityMatcher(
-            MatcherConfig(**{**_fields(m), "min_disparity": lo, "num_disparities": n})
+            dataclasses.replace(m, min_disparity=lo, num_disparities=n)
         )
         self.detector = PeopleDetector(p.detector)
         self.coarse_detector = PeopleDetector(
@@ -308,8 +305,6 @@ class PeoplePipeline:
         xyz = self.geometry.points(cols.astype(float), rows.astype(float), d)
         floor = self.floor or FloorPlane()
         h = floor.height(xyz)
-        from stereotrack.perception.people.detect import Cloud, cluster_stats
-
         cloud = Cloud(xyz[:, 0], xyz[:, 1], h, d, cols.astype(float), rows.astype(float),
                       rows, cols)  # fmt: skip
         dp = self.params.detector
@@ -586,10 +581,3 @@ def _merge(rois: list[_Roi], min_overlap: float = 0.5) -> list[_Roi]:
         else:
             out.append(roi)
     return out
-
-
-def _fields(cfg: MatcherConfig) -> dict:
-    """A stdlib dataclass's fields as a dict (MatcherConfig is not a pydantic class)."""
-    from dataclasses import asdict
-
-    return asdict(cfg)

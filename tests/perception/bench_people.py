@@ -2,11 +2,12 @@
 
     .venv/bin/python tests/perception/bench_people.py [--frames 40]
 
-Frames: (1) the PyBullet world's default orange proxy walking 2 → 5 m away (today's
-pipeline's own case: colour detection, band matching), (2) DeepMimic humanoids in a furnished
-room (people_scenes.py; today's colour detector finds nothing there, its depth detector is
-timed instead). Rendering is not timed. Wall-clock figures on a shared machine are noisy:
-compare them run against run, not with figures from elsewhere.
+Frames: (1) the PyBullet world's orange proxy walking 2 → 5 m away (today's pipeline's own
+case: colour detection, band matching), (2) the world's walking humanoid on the same path,
+(3) three DeepMimic humanoids in a furnished room (people_scenes.py). Today's colour detector
+finds no person by colour in (2) and (3) (at most a skin-coloured blob); its depth detector is
+timed as today's colour-free option. Rendering is not timed. Wall-clock figures on a shared
+machine are noisy: compare them run against run, not with figures from elsewhere.
 """
 
 from __future__ import annotations
@@ -29,14 +30,19 @@ from stereotrack.perception.people.pipeline import (
     PeoplePipelineParams,
 )
 from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
+from stereotrack.sim.worlds.people import PersonParams
 from stereotrack.sim.worlds.pybullet import PyBulletWorld
 from stereotrack.sim.worlds.targets import PolylinePath
 
 
-def proxy_frames(n: int):
+def world_frames(n: int, humanoid: bool):
+    """The PyBullet world's target walking away from 2 to 5 m: the orange proxy, or the
+    walking humanoid (sim/worlds/humanoid.py)."""
     world = PyBulletWorld(
-        RobotParams(), PolylinePath([(2.0, 0.3), (5.0, -0.5)], speed=1.0, loop=False), (0, 0, 0)
-    )
+        RobotParams(), PolylinePath([(2.0, 0.3), (5.0, -0.5)], speed=1.0, loop=False),
+        (0, 0, 0), 240.0, humanoid=PersonParams(height=1.7) if humanoid else None,
+        rng=np.random.default_rng(1),
+    )  # fmt: skip
     frames = []
     for _ in range(n):
         world.step(8)
@@ -80,8 +86,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=40)
     n = ap.parse_args().frames
     for name, (frames, K, baseline, T) in (
-        ("proxy walking 2-5 m", proxy_frames(n)),
-        ("3 humanoids in a room", room_frames(max(n // 4, 5))),
+        ("world: orange proxy walking 2-5 m", world_frames(n, humanoid=False)),
+        ("world: walking humanoid 2-5 m", world_frames(n, humanoid=True)),
+        ("3 DeepMimic humanoids in a room", room_frames(max(n // 4, 5))),
     ):
         today = StereoPipeline(K, baseline, T)
         depth = StereoPipeline(K, baseline, T, PipelineConfig(detector="depth"))

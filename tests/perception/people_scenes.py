@@ -22,7 +22,8 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from stereotrack.sim.worlds.camera import StereoFrame, StereoRig, render_stereo
+from stereotrack.sim.worlds.camera import StereoFrame, StereoRig
+from stereotrack.sim.worlds.render import render_stereo
 
 HUMANOID_URDF = "humanoid/humanoid.urdf"
 HUMANOID_UNITS_TALL = 6.476  # the URDF's height, sole to crown (its Z-up AABB), unscaled
@@ -321,12 +322,12 @@ class Scene:
         """The stereo pair from the robot at the origin facing +x, and each person's mask in
         the left image (in the order added; with supersampling, the pixels at least half
         covered by the person)."""
+        ids = {body: k for k, (_, body) in enumerate(self.people)}
         frame = render_stereo(
             self.client, self.rig, [0.0, 0.0, WHEEL_RADIUS], [0, 0, 0, 1], WHEEL_RADIUS,
-            t=0.0,
+            t=0.0, people=ids or None,
         )  # fmt: skip
-        seg = self._segmentation()
-        masks = [seg == body for _, body in self.people]
+        masks = [frame.people == k for k in range(len(self.people))]
         s = self.supersample
         if s == 1:
             return frame, masks

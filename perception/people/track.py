@@ -1,0 +1,827 @@
+"""Tracking several people and keeping the identity of the one being followed.
+
+:class:`PeopleTracker` is what a loop calls once per camera frame with that frame's person
+detections (:class:`Observation`, robot frame) and the robot's odometry pose. It returns a
+:class:`PeopleFrame`: the followed person's estimate (robot frame, valid, track id) and every
+confirmed track.
+
+Two layers:
+
+* **Tracks** (:class:`MultiTracker`): one constant-velocity Kalman filter per person in the
+  odometry frame, fixed to the ground, so the robot's own turning does not look like people
+  moving. Each frame the tracks are predicted, detections are gated by squared Mahalanobis
+  distance and assigned with :func:`scipy.optimize.linear_sum_assignment` on a cost
+  ``d²/gate + appearance_weight·(appearance distance)`` (plus ``tentative_penalty`` for a track
+  not yet confirmed, so it wins only what it predicts clearly better).
+  A detection that looks wrong for a track (appearance distance above ``appearance_gate``) is
+  refused, unless motion alone is sure: the track was seen a moment ago, the detection is the
+  only one in its gate and no other track's gate holds it. So a person whose clothes look
+  different (turned around, other light, a jacket taken off) keeps their track, while a
+  passer-by who steps into the gate of a track hidden behind them does not take it over.
+  Unmatched detections start tentative tracks, confirmed after ``min_hits`` hits; a track
+  unseen for longer than its coast time is deleted.
+* **Identity** (:class:`PeopleTracker`): at start the target is the confirmed person most
+  nearly on the optical axis within ``select_range``. It is followed through its track. Once
+  the track has not been seen for ``coast_valid`` the target is lost: only tracks born after
+  the target was last seen can be it (anyone seen at the same time as the target is someone
+  else), only if they were never outside the region the target could have reached since (a
+  disk about its last position growing at walking speed) and only if their appearance
+  matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
+  taken and inherits the target's appearance model; two that cannot be told apart are both
+  marked contested and never taken, and the target is reported as not seen, so the follower
+  holds and searches instead of following someone else. Someone who looks like the target
+  and was seen at the same time as it (within ``lookalike_memory``) may come back as a new
+  track too: a candidate is then taken only once it has been seen at the same time as each
+  such look-alike, or if the target's own motion, carried on for a short while, explains it
+  (born within ``lookalike_window`` of the loss, inside the prediction's gate). Nobody is
+  taken for being near.
+
+Where this fails: a look-alike never seen next to the target who appears where the target
+could be while the target stays away is taken for it (nothing in the data tells them apart);
+with look-alikes about, a target away for longer than ``lookalike_window`` is found again only
+once it has been seen at the same time as every one of them, which never happens for one
+that left the view (it comes back as a new track): the robot holds and searches. A person
+whose clothes change while out of view is not recognised. A detector that misses the target
+for longer than ``max_coast`` while another person stands where it was hands the decision to
+appearance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass as std_dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, StrictFloat, StrictInt, model_validator
+from pydantic.dataclasses import dataclass
+from scipy.optimize import linear_sum_assignment
+
+from stereotrack.perception.params import PARAMS
+from stereotrack.perception.people.appearance import (
+    AppearanceModel,
+    AppearanceParams,
+    Descriptor,
+    distance,
+)
+
+TargetState = Literal["acquiring", "tracking", "coasting", "lost"]
+"""What the identity layer knows: no target chosen yet; its track was seen this frame; its
+track is predicted through a short gap (still reported); it is not known where it is."""
+
+
+@dataclass(frozen=True, config=PARAMS)
+class TrackerParams:
+    """The multi-person tracker (section ``[tracker]``): motion model, gates, track ages and
+    the weights of the association cost. A person accelerates at up to ~2 m/s² when starting,
+    stopping or turning; the gate is χ²(2) at 99 %."""
+
+    accel_sigma: StrictFloat = Field(
+        2.0, gt=0, description="[m/s²] white-acceleration process noise of a person"
+    )
+    meas_sigma: StrictFloat = Field(
+        0.05, ge=0, description="[m] added to every detection's σ (footprint jitter)"
+    )
+    init_speed_sigma: StrictFloat = Field(
+        1.0, gt=0, description="[m/s] σ of a new track's unknown velocity"
+    )
+    gate: StrictFloat = Field(9.21, gt=0, description="[-] squared Mahalanobis gate (χ², 2 dof)")
+    min_hits: StrictInt = Field(3, ge=1, description="[-] detections before a track is confirmed")
+    tentative_coast: StrictFloat = Field(
+        0.1, ge=0, description="[s] a tentative track lives this long unseen"
+    )
+    max_coast: StrictFloat = Field(
+        1.0, ge=0, description="[s] a confirmed track lives this long unseen"
+    )
+    tentative_penalty: StrictFloat = Field(
+        0.2, ge=0, description="[-] added to the cost of a match with a tentative track"
+    )
+    appearance_weight: StrictFloat = Field(
+        1.0, ge=0, description="[-] weight of the appearance distance (0…1) in the cost"
+    )
+    appearance_gate: StrictFloat = Field(
+        0.5, gt=0, le=1, description="[-] appearance distance above which a match is refused"
+    )
+    appearance_unknown: StrictFloat = Field(
+        0.3, ge=0, le=1, description="[-] the appearance cost when a descriptor is missing"
+    )
+    appearance_min_samples: StrictInt = Field(
+        5, ge=1, description="[-] views of a track before its appearance can refuse a match"
+    )
+    motion_trust_time: StrictFloat = Field(
+        0.2, ge=0, description="[s] a track seen this recently may match by motion alone"
+    )
+
+    @model_validator(mode="after")
+    def _ages(self) -> TrackerParams:
+        if self.tentative_coast > self.max_coast:
+            raise ValueError("tentative_coast: must not exceed max_coast")
+        return self
+
+
+@dataclass(frozen=True, config=PARAMS)
+class IdentityParams:
+    """Choosing the target and re-identifying it (section ``[identity]``). The lost target can
+    only be where it could have walked since it was last seen: within ``reid_speed``·τ of its
+    last position (τ the time since), widened by √``reid_gate`` standard deviations of the
+    position uncertainties."""
+
+    select_range: StrictFloat = Field(
+        2.5, gt=0, description="[m] the first target is chosen within this range"
+    )
+    select_margin: StrictFloat = Field(
+        0.05, ge=0, description="[rad] bearing margin by which the first target must win"
+    )
+    coast_valid: StrictFloat = Field(
+        0.5, ge=0, description="[s] the target's prediction is reported this long unseen"
+    )
+    reid_speed: StrictFloat = Field(
+        1.5, gt=0, description="[m/s] the fastest the lost target is taken to walk"
+    )
+    reid_gate: StrictFloat = Field(
+        9.21, gt=0, description="[-] χ² (2 dof) slack of the re-acquisition region"
+    )
+    reid_appearance: StrictFloat = Field(
+        0.35, gt=0, le=1, description="[-] appearance distance at most to re-identify"
+    )
+    reid_margin: StrictFloat = Field(
+        0.1, ge=0, le=1, description="[-] appearance margin over the next candidate to decide"
+    )
+    reid_min_samples: StrictInt = Field(
+        3, ge=1, description="[-] views of a candidate before its appearance is judged"
+    )
+    reid_dwell: StrictFloat = Field(
+        0.3, ge=0, description="[s] a candidate must match this long, uncontested, to be taken"
+    )
+    occlusion_window: StrictFloat = Field(
+        1.0, ge=0, description="[s] after a loss, whoever appears in front of the target is not it"
+    )
+    body_radius: StrictFloat = Field(
+        0.25, gt=0, description="[m] half the width of a person, for who hides whom"
+    )
+    lookalike_memory: StrictFloat = Field(
+        30.0, ge=0, description="[s] how long a look-alike seen with the target is remembered"
+    )
+    lookalike_window: StrictFloat = Field(
+        1.0, ge=0, description="[s] a candidate born this soon may be the target moving on"
+    )
+
+
+# --------------------------------------------------------------------------- input, output
+@std_dataclass(frozen=True)
+class Observation:
+    """One person detection: footprint (x, y) [m] in the robot frame (REP-103), its
+    covariance ``cov`` = (σ_xx, σ_xy, σ_yy) [m²] and its appearance (None if unknown)."""
+
+    x: float
+    y: float
+    cov: tuple[float, float, float]
+    appearance: Descriptor | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.x) and math.isfinite(self.y)):
+            raise ValueError(f"observation: position must be finite, got ({self.x}, {self.y})")
+        xx, xy, yy = self.cov
+        if not (all(map(math.isfinite, self.cov)) and xx >= 0 and yy >= 0 and xx * yy >= xy * xy):
+            raise ValueError(f"observation: cov {self.cov} is not a covariance")
+
+    @classmethod
+    def isotropic(
+        cls, x: float, y: float, sigma: float, appearance: Descriptor | None = None
+    ) -> Observation:
+        """A detection with σ [m] in every direction."""
+        return cls(x, y, (sigma * sigma, 0.0, sigma * sigma), appearance)
+
+    @classmethod
+    def along_ray(
+        cls,
+        x: float,
+        y: float,
+        sigma_range: float,
+        sigma_lateral: float,
+        appearance: Descriptor | None = None,
+    ) -> Observation:
+        """A detection with σ [m] along the camera ray through it and across it (stereo: the
+        range is far less certain than the bearing)."""
+        r = math.hypot(x, y)
+        c, s = (x / r, y / r) if r > 0 else (1.0, 0.0)
+        a, b = sigma_range**2, sigma_lateral**2
+        cov = (a * c * c + b * s * s, (a - b) * c * s, a * s * s + b * c * c)
+        return cls(x, y, cov, appearance)
+
+
+@std_dataclass(frozen=True)
+class TrackReport:
+    """A confirmed track at the frame's time: position (x, y) [m] and ground velocity
+    (vx, vy) [m/s] in the robot frame's axes, ``age`` [s] since it was last seen."""
+
+    id: int
+    x: float
+    y: float
+    vx: float
+    vy: float
+    age: float
+    is_target: bool
+
+
+@std_dataclass(frozen=True)
+class TargetEstimate:
+    """The followed person: (x, y) [m] robot frame, valid, track id (−1 when not valid)."""
+
+    x: float
+    y: float
+    valid: bool
+    track_id: int
+
+    def est(self) -> tuple[float, float, bool]:
+        """As the follower takes it: (x, y, valid)."""
+        return self.x, self.y, self.valid
+
+
+NOT_SEEN = TargetEstimate(math.nan, math.nan, False, -1)
+
+
+@std_dataclass(frozen=True)
+class PeopleFrame:
+    """One frame's result: time t [s], the target, every confirmed track, the identity state
+    and whether a re-acquisition is stuck between look-alikes (``ambiguous``)."""
+
+    t: float
+    target: TargetEstimate
+    tracks: tuple[TrackReport, ...]
+    state: TargetState
+    ambiguous: bool = False
+
+
+# --------------------------------------------------------------------------- tracks
+Cov2 = tuple[float, float, float]
+"""A 2×2 covariance as (σ_xx, σ_xy, σ_yy) [m²]."""
+
+
+def _maha(dx: float, dy: float, a: float, b: float, d: float) -> float:
+    det = a * d - b * b
+    if not det > 0:
+        return math.inf
+    return (d * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / det
+
+
+def mahalanobis2(mean: np.ndarray, cov: np.ndarray, z: np.ndarray) -> float:
+    """(z − mean)ᵀ cov⁻¹ (z − mean) for 2-vectors and a symmetric 2×2 covariance (∞ if it
+    is singular)."""
+    return _maha(
+        float(z[0] - mean[0]), float(z[1] - mean[1]),
+        float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1]),
+    )  # fmt: skip
+
+
+def associate(cost: np.ndarray) -> list[tuple[int, int]]:
+    """Rows to columns by least total cost, ``inf`` marking pairs not allowed: as many allowed
+    pairs as possible, then the least total cost (an optimal assignment, not a greedy one)."""
+    cost = np.asarray(cost, dtype=float)
+    if cost.size == 0:
+        return []
+    allowed = np.isfinite(cost)
+    if not allowed.any():
+        return []
+    if 1 in cost.shape:  # one row or one column: the least allowed entry
+        k = int(np.argmin(np.where(allowed, cost, np.inf).ravel()))
+        return [(k, 0)] if cost.shape[1] == 1 else [(0, k)]
+    big = 1.0 + cost.shape[0] * cost.shape[1] * (float(np.max(np.abs(cost[allowed]))) + 1.0)
+    rows, cols = linear_sum_assignment(np.where(allowed, cost, big))
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if allowed[r, c]]
+
+
+class Track:
+    """One person: state [x, y, ẋ, ẏ] (odometry frame) and its covariance (:attr:`x`,
+    :attr:`P`), its appearance model, and its history (``born``: time of the first detection,
+    ``last_seen``: of the latest). The filter runs on Python floats: its matrices are 4×4 and
+    it runs for every person in every frame."""
+
+    def __init__(
+        self,
+        track_id: int,
+        t: float,
+        z: Sequence[float],
+        R: Any,
+        descriptor: Descriptor | None,
+        params: TrackerParams,
+        appearance: AppearanceParams,
+    ) -> None:
+        self.id = track_id
+        self._x = [*_xy(z), 0.0, 0.0]
+        v = params.init_speed_sigma**2
+        a, b, c = _cov2(R)
+        self._P = [[a, b, 0.0, 0.0], [b, c, 0.0, 0.0], [0.0, 0.0, v, 0.0], [0.0, 0.0, 0.0, v]]
+        self.t = self.born = self.last_seen = t
+        self.hits = 1
+        self.confirmed = params.min_hits <= 1
+        self.appearance = AppearanceModel(appearance)
+        self.appearance.update(t, descriptor)
+        self.seen_state = (self.t, self._x[:], [row[:] for row in self._P])  # last corrected
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [x, y, ẋ, ẏ] [m, m, m/s, m/s] at time :attr:`t` (a copy)."""
+        return np.array(self._x)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The state's covariance (a copy)."""
+        return np.array(self._P)
+
+    @property
+    def pos(self) -> tuple[float, float]:
+        return self._x[0], self._x[1]
+
+    @property
+    def vel(self) -> tuple[float, float]:
+        return self._x[2], self._x[3]
+
+    @property
+    def pos_cov(self) -> Cov2:
+        P = self._P
+        return P[0][0], P[0][1], P[1][1]
+
+    def predict(self, t: float, q: float) -> None:
+        """Move the state to time t [s] (white acceleration of variance q [m²/s⁴])."""
+        if t > self.t:
+            self._P = _cv_predict(self._x, self._P, t - self.t, q)
+            self.t = t
+
+    def correct(self, t: float, z: Sequence[float], R: Any, d: Descriptor | None) -> None:
+        """Fold in a detection (z, R) at the state's time t [s] (Kalman update, H = [I 0]);
+        R a 2×2 array or (σ_xx, σ_xy, σ_yy)."""
+        x, P, z, R = self._x, self._P, _xy(z), _cov2(R)
+        a, b, c = P[0][0] + R[0], P[0][1] + R[1], P[1][1] + R[2]
+        det = a * c - b * b
+        i00, i01, i11 = c / det, -b / det, a / det  # S⁻¹
+        K = [(P[k][0] * i00 + P[k][1] * i01, P[k][0] * i01 + P[k][1] * i11) for k in range(4)]
+        ex, ey = z[0] - x[0], z[1] - x[1]
+        for k in range(4):
+            x[k] += K[k][0] * ex + K[k][1] * ey
+        new = [
+            [P[i][j] - (K[i][0] * P[0][j] + K[i][1] * P[1][j]) for j in range(4)] for i in range(4)
+        ]
+        for i in range(4):
+            for j in range(i):
+                new[i][j] = new[j][i] = 0.5 * (new[i][j] + new[j][i])
+        self._P = new
+        self.last_seen = t
+        self.hits += 1
+        self.appearance.update(t, d)
+        self.seen_state = (t, x[:], [row[:] for row in new])
+
+
+class MultiTracker:
+    """The tracks of everyone in view, in the odometry frame (see the module docstring)."""
+
+    def __init__(self, params: TrackerParams, appearance: AppearanceParams) -> None:
+        self.params, self.appearance_params = params, appearance
+        self.tracks: list[Track] = []
+        self._next_id = 0
+        self._q = params.accel_sigma**2
+
+    def get(self, track_id: int) -> Track | None:
+        for tr in self.tracks:
+            if tr.id == track_id:
+                return tr
+        return None
+
+    def remove(self, track_id: int) -> None:
+        self.tracks = [tr for tr in self.tracks if tr.id != track_id]
+
+    def step(
+        self, t: float, detections: Sequence[tuple[Sequence[float], Any, Descriptor | None]]
+    ) -> dict[int, int]:
+        """Advance to time t [s] with this frame's detections (z, R, descriptor) in the
+        odometry frame (z = (x, y) [m]; R a 2×2 array or (σ_xx, σ_xy, σ_yy) [m²]); returns
+        {track id: detection index} of the matches made, new tracks included."""
+        p = self.params
+        dets = [(_xy(z), _cov2(R), desc) for z, R, desc in detections]
+        tracks = self.tracks
+        for tr in tracks:
+            tr.predict(t, self._q)
+        n, m = len(tracks), len(dets)
+        cost = [[math.inf] * m for _ in range(n)]
+        app = [[math.nan] * m for _ in range(n)]
+        gated: list[list[int]] = [[] for _ in range(n)]
+        holders = [0] * m  # how many tracks gate each detection
+        for i, tr in enumerate(tracks):
+            (mx, my), (a, b, c) = tr.pos, tr.pos_cov
+            for j, ((zx, zy), (ra, rb, rc), desc) in enumerate(dets):
+                g = _maha(zx - mx, zy - my, a + ra, b + rb, c + rc)
+                if g <= p.gate:
+                    gated[i].append(j)
+                    holders[j] += 1
+                    app[i][j] = d = tr.appearance.distance(desc)
+                    unknown = d != d  # NaN
+                    cost[i][j] = (
+                        g / p.gate
+                        + p.appearance_weight * (p.appearance_unknown if unknown else d)
+                        + (0.0 if tr.confirmed else p.tentative_penalty)
+                    )
+        for i, tr in enumerate(tracks):
+            if not tr.confirmed or tr.appearance.samples < p.appearance_min_samples:
+                continue
+            recent = t - tr.last_seen <= p.motion_trust_time
+            for j in gated[i]:
+                if app[i][j] > p.appearance_gate:  # False for NaN: unknown never refuses
+                    sure = recent and len(gated[i]) == 1 and holders[j] == 1
+                    if not sure:
+                        cost[i][j] = math.inf
+        matches: dict[int, int] = {}
+        rows = [i for i in range(n) if gated[i]]
+        if len(rows) == 1 or m == 1:  # the least allowed entry, without numpy
+            best = min(((cost[i][j], i, j) for i in rows for j in range(m)), default=None)
+            if best is not None and best[0] < math.inf:
+                matches[best[1]] = best[2]
+        elif rows:
+            for r, j in associate(np.array([cost[i] for i in rows])):
+                matches[rows[r]] = j
+        taken = set(matches.values())
+        free = [j for j in range(m) if j not in taken]
+        for i, j in matches.items():
+            tr = tracks[i]
+            z, R, desc = dets[j]
+            tr.correct(t, z, R, desc)
+            if tr.hits >= p.min_hits:
+                tr.confirmed = True
+        out = {tracks[i].id: j for i, j in matches.items()}
+        self.tracks = [
+            tr
+            for tr in tracks
+            if t - tr.last_seen <= (p.max_coast if tr.confirmed else p.tentative_coast)
+        ]
+        for j in free:
+            z, R, desc = dets[j]
+            self.tracks.append(
+                Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
+            )
+            out[self._next_id] = j
+            self._next_id += 1
+        return out
+
+
+def _cv_predict(x: list[float], P: list[list[float]], dt: float, q: float) -> list[list[float]]:
+    """The constant-velocity prediction over dt [s]: x ← F·x (in place) and the returned
+    F·P·Fᵀ + Q, F = [[I, dt·I], [0, I]], Q white acceleration of variance q [m²/s⁴]."""
+    x[0] += dt * x[2]
+    x[1] += dt * x[3]
+    FP = [[P[i][k] + dt * P[i + 2][k] for k in range(4)] for i in (0, 1)] + [P[2][:], P[3][:]]
+    for row in FP:
+        row[0] += dt * row[2]
+        row[1] += dt * row[3]
+    g2, g3, g4 = dt * dt * q, 0.5 * dt**3 * q, 0.25 * dt**4 * q
+    for i, j, g in ((0, 0, g4), (1, 1, g4), (0, 2, g3), (1, 3, g3), (2, 0, g3), (3, 1, g3),
+                    (2, 2, g2), (3, 3, g2)):  # fmt: skip
+        FP[i][j] += g
+    return FP
+
+
+def _xy(z: Sequence[float]) -> tuple[float, float]:
+    return float(z[0]), float(z[1])
+
+
+def _cov2(R: Any) -> Cov2:
+    if isinstance(R, tuple) and len(R) == 3:
+        return float(R[0]), float(R[1]), float(R[2])
+    R = np.asarray(R, dtype=float)
+    return float(R[0, 0]), float(0.5 * (R[0, 1] + R[1, 0])), float(R[1, 1])
+
+
+def _max_eig(a: float, b: float, c: float) -> float:
+    """The larger eigenvalue of [[a, b], [b, c]]."""
+    return 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+
+
+# --------------------------------------------------------------------------- identity
+class _Lost:
+    """What is remembered of a lost target: its state when last seen and its appearance."""
+
+    def __init__(self, tr: Track, lookalikes: list[Track], q: float) -> None:
+        self.t0 = tr.last_seen
+        self.lookalikes = lookalikes  # seen with the target lately, looking like it
+        self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
+        t, x, P = tr.seen_state
+        self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])
+        self.t, self.x, self.P, self.q = t, x[:], [row[:] for row in P], q  # its motion, carried on
+        self.appearance = tr.appearance.copy()
+        self.excluded: set[int] = set()  # seen where the target could not have been
+        self.contested: set[int] = set()  # could not be told from another candidate
+        self.since: dict[int, float] = {}  # when each candidate began to match
+
+    def predict(self, t: float) -> None:
+        """Carry the target's last motion on to time t [s]."""
+        if t > self.t:
+            self.P = _cv_predict(self.x, self.P, t - self.t, self.q)
+            self.t = t
+
+
+class PeopleTracker:
+    """Tracks everyone and follows one person (see the module docstring).
+
+    Call :meth:`update` once per camera frame, with time non-decreasing.
+    """
+
+    def __init__(
+        self,
+        tracker: TrackerParams | None = None,
+        identity: IdentityParams | None = None,
+        appearance: AppearanceParams | None = None,
+    ) -> None:
+        self.tracker_params = tracker or TrackerParams()
+        self.identity = identity or IdentityParams()
+        self.appearance_params = appearance or AppearanceParams()
+        if self.identity.coast_valid > self.tracker_params.max_coast:
+            raise ValueError("identity.coast_valid: must not exceed tracker.max_coast")
+        self.tracker = MultiTracker(self.tracker_params, self.appearance_params)
+        self._target: Track | None = None  # the target's track (kept after its deletion)
+        self._lost: _Lost | None = None
+        self._ambiguous = False
+        self._lookalikes: dict[int, tuple[Track, float]] = {}  # seen with the target, when
+        self._t = -math.inf
+
+    @property
+    def target_id(self) -> int | None:
+        """The id of the target's (current or last) track; None before one is chosen."""
+        return None if self._target is None else self._target.id
+
+    def select(self, track_id: int) -> None:
+        """Follow the person of this confirmed track from now on (a user's choice)."""
+        tr = self.tracker.get(track_id)
+        if tr is None or not tr.confirmed:
+            raise ValueError(f"select: no confirmed track {track_id}")
+        self._target, self._lost, self._ambiguous = tr, None, False
+        self._lookalikes = {}
+
+    def reset(self) -> None:
+        """Forget the target: the next frames choose one as at the start."""
+        self._target, self._lost, self._ambiguous = None, None, False
+        self._lookalikes = {}
+
+    def update(
+        self,
+        t: float,
+        observations: Iterable[Observation],
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> PeopleFrame:
+        """One camera frame at time t [s]: the detections (robot frame) and the robot's
+        odometry pose (x, y, θ) [m, m, rad] at that time."""
+        if not t >= self._t:
+            raise ValueError(f"update: time {t} is before the previous frame's {self._t}")
+        self._t = t
+        px, py, th = pose
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
+            raise ValueError(f"update: pose must be finite, got {pose}")
+        c, s = math.cos(th), math.sin(th)
+        floor = self.tracker_params.meas_sigma**2
+        dets = []
+        for ob in observations:  # into the odometry frame: z ← p + Rot·z, C ← Rot·C·Rotᵀ
+            z = (px + c * ob.x - s * ob.y, py + s * ob.x + c * ob.y)
+            xx, xy, yy = ob.cov
+            R = (
+                c * c * xx - 2 * c * s * xy + s * s * yy + floor,
+                c * s * (xx - yy) + (c * c - s * s) * xy,
+                s * s * xx + 2 * c * s * xy + c * c * yy + floor,
+            )
+            dets.append((z, R, ob.appearance))
+        self.tracker.step(t, dets)
+        state = self._identify(t, (px, py, c, s))
+        target = NOT_SEEN
+        if state in ("tracking", "coasting"):
+            tr = self._target
+            x, y = _to_robot(*tr.pos, px, py, c, s)
+            target = TargetEstimate(x, y, True, tr.id)
+        reports = []
+        for k in self.tracker.tracks:
+            if not k.confirmed:
+                continue
+            x, y = _to_robot(*k.pos, px, py, c, s)
+            (ux, uy) = k.vel
+            vx, vy = c * ux + s * uy, -s * ux + c * uy
+            age = t - k.last_seen
+            reports.append(
+                TrackReport(k.id, x, y, float(vx), float(vy), age, k.id == target.track_id)
+            )
+        return PeopleFrame(t, target, tuple(reports), state, self._ambiguous)
+
+    # ----------------------------------------------------------------- the state machine
+    def _identify(self, t: float, frame: tuple[float, float, float, float]) -> TargetState:
+        tr = self._target
+        if tr is None:
+            self._choose_first(t, frame)
+            return "tracking" if self._target is not None else "acquiring"
+        alive = any(k is tr for k in self.tracker.tracks)
+        if alive and tr.last_seen == t:
+            self._lost, self._ambiguous = None, False
+            self._watch_lookalikes(t, tr)
+            return "tracking"
+        if self._lost is None:  # first frame unseen: remember the target as last seen
+            memory = self.identity.lookalike_memory
+            recent = [k for k, seen in self._lookalikes.values() if tr.last_seen - seen <= memory]
+            self._lost = _Lost(tr, recent, self.tracker_params.accel_sigma**2)
+        if alive and t - tr.last_seen <= self.identity.coast_valid:
+            return "coasting"
+        return "tracking" if self._reidentify(t, frame[:2]) else "lost"
+
+    def _watch_lookalikes(self, t: float, target: Track) -> None:
+        """Remember who, seen together with the target, looks like it: the target's
+        appearance cannot tell it from them."""
+        ip, model = self.identity, target.appearance
+        for tr in self.tracker.tracks:
+            if tr is target or not tr.confirmed or tr.last_seen != t:
+                continue
+            if tr.appearance.samples < ip.reid_min_samples:
+                continue
+            if model.distance(tr.appearance.descriptor) <= ip.reid_appearance:
+                self._lookalikes[tr.id] = (tr, t)
+        if len(self._lookalikes) > 16:  # keep the most recent
+            recent = sorted(self._lookalikes.items(), key=lambda kv: kv[1][1])[-16:]
+            self._lookalikes = dict(recent)
+
+    def _choose_first(self, t: float, frame: tuple[float, float, float, float]) -> None:
+        ranked = []
+        for tr in self.tracker.tracks:
+            if not (tr.confirmed and tr.last_seen == t):
+                continue
+            x, y = _to_robot(*tr.pos, *frame)
+            if x > 0 and math.hypot(x, y) <= self.identity.select_range:
+                ranked.append((abs(math.atan2(y, x)), tr.id, tr))
+        ranked.sort(key=lambda r: (r[0], r[1]))
+        margin = self.identity.select_margin
+        if ranked and (len(ranked) == 1 or ranked[1][0] - ranked[0][0] >= margin):
+            self._target = ranked[0][2]
+
+    def _maybe_lookalike(self, t: float, tr: Track) -> bool:
+        """Whether a candidate could be one of the look-alikes seen with the target: it was
+        never seen at the same time as each of them, and it is not explained by the target's
+        own motion carried on for a short while (born within ``lookalike_window`` of the
+        loss, inside the gate of the target's prediction)."""
+        lost, ip = self._lost, self.identity
+        assert lost is not None
+        distinct = lost.distinct.setdefault(tr.id, set())
+        if tr.last_seen == t:
+            distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
+        if all(k.id in distinct for k in lost.lookalikes):
+            return False
+        (mx, my, *_), P = lost.x, lost.P
+        (zx, zy), (ta, tb, tc) = tr.pos, tr.pos_cov
+        ma, mb, mc = P[0][0], P[0][1], P[1][1]
+        late = tr.born > lost.t0 + ip.lookalike_window
+        return late or _maha(zx - mx, zy - my, ma + ta, mb + tb, mc + tc) > ip.reid_gate
+
+    def _reidentify(self, t: float, camera: tuple[float, float]) -> bool:
+        """Look for the lost target among the tracks born since it was last seen; ``camera``
+        is the robot's position (odometry frame)."""
+        lost, ip, old = self._lost, self.identity, self._target
+        assert lost is not None and old is not None
+        reach = ip.reid_speed * (t - lost.t0)
+        lost.predict(t)
+        soon = t - lost.t0 <= ip.occlusion_window
+        plausible: list[tuple[float, int, Track]] = []
+        pending = False
+        for tr in self.tracker.tracks:
+            if tr is old or tr.born <= lost.t0 or tr.id in lost.excluded:
+                continue
+            if self._maybe_lookalike(t, tr):
+                pending = True  # it may be the target, or a look-alike seen before
+                continue
+            if soon and _hides(tr.pos, (lost.x[0], lost.x[1]), camera, ip.body_radius):
+                lost.excluded.add(tr.id)  # stands in front of where the target went on
+                continue
+            (a, b, c), (ta, tb, tc) = lost.P0, tr.pos_cov
+            sigma2 = _max_eig(a + ta, b + tb, c + tc)
+            gap = math.dist(tr.pos, lost.p0)
+            if gap > reach + math.sqrt(ip.reid_gate * sigma2):
+                lost.excluded.add(tr.id)  # seen where the target could not have been
+                continue
+            if not tr.confirmed or tr.appearance.samples < ip.reid_min_samples:
+                pending = True
+                continue
+            a = distance(lost.appearance.descriptor, tr.appearance.descriptor, tr.appearance.params)
+            if math.isfinite(a) and a <= ip.reid_appearance:
+                plausible.append((a, tr.id, tr))
+        plausible.sort(key=lambda p: (p[0], p[1]))
+        if len(plausible) >= 2:
+            best = plausible[0][0]
+            close = [tid for a, tid, _ in plausible if a - best < ip.reid_margin]
+            if len(close) >= 2:
+                lost.contested.update(close)
+        matching = {tid for _, tid, _ in plausible}
+        lost.since = {tid: lost.since.get(tid, t) for tid in matching}
+        self._ambiguous = bool(plausible) and plausible[0][1] in lost.contested
+        if not plausible or pending or self._ambiguous:
+            return False
+        if t - lost.since[plausible[0][1]] < ip.reid_dwell:
+            return False
+        new = plausible[0][2]
+        model = lost.appearance  # the longer memory, refreshed by the new track's view
+        model.update(t, new.appearance.descriptor)
+        new.appearance = model
+        self.tracker.remove(old.id)
+        self._target, self._lost, self._ambiguous = new, None, False
+        return True
+
+
+def _hides(
+    front: tuple[float, float],
+    back: tuple[float, float],
+    camera: tuple[float, float],
+    body_radius: float,
+) -> bool:
+    """Whether a person at ``front`` is nearer the camera than one at ``back`` and their
+    bodies (half width ``body_radius``) overlap in the image."""
+    fx, fy, bx, by = (
+        front[0] - camera[0],
+        front[1] - camera[1],
+        back[0] - camera[0],
+        back[1] - camera[1],
+    )
+    rf, rb = math.hypot(fx, fy), math.hypot(bx, by)
+    if not (0 < rf < rb):
+        return False
+    gap = abs(math.remainder(math.atan2(fy, fx) - math.atan2(by, bx), math.tau))
+    return gap < math.atan(body_radius / rf) + math.atan(body_radius / rb)
+
+
+def _to_robot(x: float, y: float, px: float, py: float, c: float, s: float) -> tuple[float, float]:
+    dx, dy = float(x) - px, float(y) - py
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+# --------------------------------------------------------------------------- evaluation
+def identity_metrics(
+    t: np.ndarray,
+    estimate: np.ndarray,
+    target: np.ndarray,
+    distractors: np.ndarray,
+    target_visible: np.ndarray,
+    radius: float = 0.5,
+) -> dict[str, float | int | list[float] | None]:
+    """How well the followed estimate stayed on the right person, from ground truth.
+
+    Args:
+        t: (n,) frame times [s], increasing. estimate: (n, 3) followed (x, y, valid) per frame.
+        target: (n, 2) the target's true position; distractors: (n, k, 2) everyone else's
+            (NaN where a person is absent), all in one frame (the robot's) [m].
+        target_visible: (n,) whether the target could be seen (in view, not hidden).
+        radius: [m] how near the estimate must be to a person to be following them.
+
+    A frame follows the person nearest the valid estimate if within ``radius``. Returns
+    ``wrong_follow_time`` [s] (following a distractor: within ``radius`` of it and nearer to it
+    than to the target), ``identity_switches`` (changes of the followed person, across gaps),
+    ``reacquire_times`` [s] (for each time the target becomes visible again, until it is
+    followed; none if it is hidden again first, counted in ``not_reacquired``),
+    ``acquire_time`` [s] (from the first visible frame to the first followed one, None if
+    never), ``followed_time`` [s] and ``visible_time`` [s]. Each frame lasts until the next
+    (the last one as long as the median frame).
+    """
+    t = np.asarray(t, dtype=float)
+    est = np.asarray(estimate, dtype=float).reshape(-1, 3)
+    tgt = np.asarray(target, dtype=float).reshape(-1, 2)
+    n = len(t)
+    dis = np.asarray(distractors, dtype=float).reshape(n, -1, 2)
+    vis = np.asarray(target_visible, dtype=bool)
+    if not (len(est) == len(tgt) == len(vis) == n):
+        raise ValueError("identity_metrics: t, estimate, target, target_visible differ in length")
+    if n == 0:
+        return {
+            "wrong_follow_time": 0.0, "identity_switches": 0, "reacquire_times": [],
+            "not_reacquired": 0, "acquire_time": None, "followed_time": 0.0, "visible_time": 0.0,
+        }  # fmt: skip
+    dt = np.diff(t, append=t[-1] + (np.median(np.diff(t)) if n > 1 else 0.0))
+    valid = est[:, 2] > 0.5
+    d_t = np.hypot(*(est[:, :2] - tgt).T)
+    d_o = np.hypot(est[:, None, 0] - dis[..., 0], est[:, None, 1] - dis[..., 1])
+    d_o = np.where(np.isnan(d_o), np.inf, d_o)
+    nearest = np.argmin(d_o, axis=1) if dis.shape[1] else np.zeros(n, dtype=int)
+    d_near = d_o[np.arange(n), nearest] if dis.shape[1] else np.full(n, np.inf)
+    on_target = valid & (d_t <= radius) & (d_t <= d_near)
+    on_other = valid & (d_near <= radius) & (d_near < d_t)
+    who = np.where(on_target, 0, np.where(on_other, nearest + 1, -1))
+    seq = who[who >= 0]
+    switches = int(np.count_nonzero(seq[1:] != seq[:-1]))
+    reacquire, missed = [], 0
+    first_visible = int(np.argmax(vis)) if vis.any() else None
+    acquire = None
+    if first_visible is not None:
+        hits = np.flatnonzero(on_target[first_visible:])
+        acquire = float(t[first_visible + hits[0]] - t[first_visible]) if hits.size else None
+    rises = [i for i in range(1, n) if vis[i] and not vis[i - 1]]
+    for i in rises:
+        end = i + int(np.argmin(vis[i:])) if not vis[i:].all() else n
+        hits = np.flatnonzero(on_target[i:end])
+        if hits.size:
+            reacquire.append(float(t[i + hits[0]] - t[i]))
+        else:
+            missed += 1
+    return {
+        "wrong_follow_time": float(np.sum(dt[on_other])),
+        "identity_switches": switches,
+        "reacquire_times": reacquire,
+        "not_reacquired": missed,
+        "acquire_time": acquire,
+        "followed_time": float(np.sum(dt[on_target])),
+        "visible_time": float(np.sum(dt[vis])),
+    }

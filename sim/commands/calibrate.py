@@ -1,0 +1,43 @@
+"""``stereotrack calibrate``: a stereo calibration from chessboard image pairs."""
+
+from __future__ import annotations
+
+import argparse
+
+from stereotrack.perception.calib.chessboard import (
+    ChessboardParams,
+    calibrate_stereo,
+    pair_images,
+    parse_board,
+    write_calibration,
+)
+from stereotrack.sim.commands.common import progress
+from stereotrack.sim.errors import UsageError
+
+
+def main_calibrate(args: argparse.Namespace) -> int:
+    """Corners, per-camera and stereo calibration, rectification; the files and a report."""
+    try:
+        cols, rows = parse_board(args.board)
+    except ValueError as exc:
+        raise UsageError(f"calibrate: {exc}") from None
+    given = {
+        k: getattr(args, k)
+        for k in ("detector", "distortion", "k_coefficients")
+        if getattr(args, k) is not None
+    }
+    params = ChessboardParams(cols=cols, rows=rows, square=float(args.square), **given)
+    pairs, unmatched = pair_images(args.left, args.right)
+
+    def bar(items):
+        return progress(items, "corners", "pair")
+
+    result = calibrate_stereo(pairs, params, unmatched=unmatched, progress=bar)
+    written = write_calibration(result, args.out)
+    if args.plot:
+        from stereotrack.sim.output.calib_plots import plot_calibration  # matplotlib: slow
+
+        written += plot_calibration(result, args.out.parent)
+    print(result.report())
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
