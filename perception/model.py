@@ -23,8 +23,12 @@ class DisparityNoise:
     and σ_u on the target's image column. They drive ``--perception noisy`` and are the σ the
     stereo pipeline reports its estimates with."""
 
-    sigma_d: StrictFloat = Field(0.25, ge=0, description="[px] disparity noise σ_d")
-    sigma_u: StrictFloat = Field(0.25, ge=0, description="[px] image-column noise σ_u")
+    # keyword-only: a subclass's own fields come after these (pydantic's Field ignores the
+    # decorator's kw_only), so positional arguments would land in the wrong ones
+    sigma_d: StrictFloat = Field(0.25, ge=0, kw_only=True, description="[px] disparity noise σ_d")
+    sigma_u: StrictFloat = Field(
+        0.25, ge=0, kw_only=True, description="[px] image-column noise σ_u"
+    )
 
 
 @dataclass(frozen=True, config=PARAMS, kw_only=True)
@@ -35,8 +39,8 @@ class StereoErrorModel(DisparityNoise):
     σ_Z = Z²·σ_d/(f·B) [m]; a column error σ_u [px] gives a lateral error Z·σ_u/f.
     """
 
-    focal_px: StrictFloat = Field(gt=0, description="[px] focal length f")
-    baseline: StrictFloat = Field(gt=0, description="[m] baseline B")
+    focal_px: StrictFloat = Field(gt=0, kw_only=True, description="[px] focal length f")
+    baseline: StrictFloat = Field(gt=0, kw_only=True, description="[m] baseline B")
 
     def depth_sigma(self, z: ArrayLike) -> np.ndarray:
         """σ_Z = Z²·σ_d/(f·B) [m] at depth Z [m]."""

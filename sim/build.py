@@ -174,9 +174,21 @@ def make_people_perception(
     odometry: Odometry,
 ) -> PerceptionStage:
     """Everyone detected and tracked (``tracker.enabled``): analytically for ideal and noisy
-    perception (ideal: without noise), from the rendered pair for stereo."""
+    perception (ideal: without noise), from the rendered pair's geometry for stereo
+    (``[stereo_people]``)."""
     if cfg.perception == "stereo":
-        raise ConfigError("perception: 'stereo' with the tracker is not available yet")
+        if not hasattr(world, "render_stereo"):
+            raise ConfigError(
+                "perception: 'stereo' needs a rendering world (--world pybullet), "
+                f"not {cfg.world!r}"
+            )
+        from stereotrack.sim.stereo_stage import StereoPeopleStage  # imports the PyBullet world
+
+        tr = cfg.tracker
+        return StereoPeopleStage(
+            world, cfg.stereo_people, make_tracker(cfg), odometry, cfg.controller, tr.appearance,
+            image_noise,
+        )  # fmt: skip
     noise = cfg.noise
     ideal = cfg.perception == "ideal"
     model = StereoErrorModel(

@@ -1,14 +1,34 @@
-"""``--perception stereo`` in the loop: render the pair, run the perception pipeline."""
+"""``--perception stereo`` in the loop: render the pair, run the perception pipeline — the
+single-target one (:class:`StereoPerception`) or, with the people tracker, the one that finds
+and tracks everyone (:class:`StereoPeopleStage`)."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
+import cv2
+import numpy as np
+
+from stereotrack.control.errors import to_robot_frame
+from stereotrack.control.follower import SafetyParams
+from stereotrack.control.robot import Odometry
 from stereotrack.perception.model import DisparityNoise
 from stereotrack.perception.noise import ImageNoise
+from stereotrack.perception.people.appearance import AppearanceParams, describe
+from stereotrack.perception.people.pipeline import (
+    PeoplePipeline,
+    PeoplePipelineParams,
+    PersonEstimate,
+)
+from stereotrack.perception.people.track import Observation, PeopleFrame, PeopleTracker
+from stereotrack.perception.stage import Est
 from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
+from stereotrack.sim.people_stage import Seen
 from stereotrack.sim.worlds.pybullet import PyBulletWorld
+
+BODY_RADIUS = 0.35  # [m] depth points this near the followed person's centre are theirs
 
 
 class StereoPerception:
@@ -73,3 +93,122 @@ class StereoPerception:
     @property
     def last_reason(self) -> str:
         return "" if self.last_estimate is None else self.last_estimate.reason
+
+
+class StereoPeopleStage:
+    """Everyone seen in the rendered pair, tracked; the tracker's target goes to the follower.
+
+    Each call renders the pair (degraded by ``image_noise`` if given), finds every person in
+    it from stereo geometry alone (:class:`~stereotrack.perception.people.pipeline.
+    PeoplePipeline`: no colour prior; the tracks' predictions guide its fine pass), describes
+    each one's clothing from the left image (upper and lower body histograms) and hands the
+    detections to the tracker. The safety stop's clearance comes from the depth: the coarse
+    pass's points above the floor (people, furniture, walls alike) inside the corridor ahead,
+    the person followed left out beyond ``safety.slow_distance``; a body needs
+    ``CLEARANCE_POINTS`` points to count, so stray matches do not stop the robot.
+
+    Args:
+        world: a rendering world (PyBullet). params: the people pipeline's parameters.
+        tracker: the multi-person tracker. odometry: the robot's dead reckoning (the
+            tracker's ground-fixed frame). safety: the corridor watched ahead.
+        appearance: the descriptor's binning. image_noise: applied to the rendered pair.
+    """
+
+    name = "stereo"
+    CLEARANCE_POINTS = 12
+
+    def __init__(
+        self,
+        world: PyBulletWorld,
+        params: PeoplePipelineParams,
+        tracker: PeopleTracker,
+        odometry: Odometry,
+        safety: SafetyParams,
+        appearance: AppearanceParams,
+        image_noise: ImageNoise | None = None,
+    ) -> None:
+        self.world, self.tracker, self.odometry = world, tracker, odometry
+        self.safety, self.appearance, self.image_noise = safety, appearance, image_noise
+        rig = world.rig
+        self.pipeline = PeoplePipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0), params)
+        self.last_pair = None
+        self.last_estimates: list[PersonEstimate] = []
+        self.last_people: PeopleFrame | None = None
+        self.last_detections: list[Seen] = []
+        self.clearance = math.inf
+        self.perception_seconds = 0.0
+        self._pose0: tuple[float, float, float] | None = None  # odometry at the last frame
+
+    def __call__(self, x: float, y: float) -> Est:
+        """(x, y): the true target, unused — stereo sees for itself."""
+        frame = self.world.render_stereo()
+        if self.image_noise is not None:  # recorders see what perception saw
+            left, right = self.image_noise(frame.left, frame.right)
+            frame = replace(frame, left=left, right=right)
+        odo = self.odometry
+        pose = (odo.x, odo.y, odo.theta)
+        t0 = time.perf_counter()
+        found = self.pipeline.process(frame.left, frame.right, self._predictions(pose))
+        observations = []
+        for est in found:
+            det = est.detection
+            look = describe(frame.left, det.upper, det.lower, self.appearance)
+            (xx, xy), (_, yy) = est.covariance
+            observations.append(Observation(est.x, est.y, (xx, xy, yy), look))
+        people = self.tracker.update(self.world.time, observations, pose)
+        self.perception_seconds += time.perf_counter() - t0
+        self.last_pair, self.last_estimates, self.last_people = frame, found, people
+        self.last_detections = [Seen(e.x, e.y, e.box) for e in found]
+        self._pose0 = pose
+        self.clearance = self._clearance(people)
+        return people.target.est()
+
+    def _predictions(self, pose: tuple[float, float, float]) -> list[tuple[float, float]]:
+        """Where the tracks should be now, in the robot frame: the last frame's tracks moved
+        on at their velocity and seen from the robot's new odometry pose."""
+        last, pose0 = self.last_people, self._pose0
+        if last is None or pose0 is None:
+            return []
+        dt = self.world.time - last.t
+        x0, y0, th0 = pose0
+        c0, s0 = math.cos(th0), math.sin(th0)
+        out = []
+        for tr in last.tracks:
+            gx = x0 + c0 * (tr.x + tr.vx * dt) - s0 * (tr.y + tr.vy * dt)
+            gy = y0 + s0 * (tr.x + tr.vx * dt) + c0 * (tr.y + tr.vy * dt)
+            px, py = to_robot_frame(gx, gy, *pose)
+            if px > 0.0:
+                out.append((px, py))
+        return out
+
+    def _clearance(self, people: PeopleFrame) -> float:
+        """The free distance [m] ahead from the depth (see the class docstring)."""
+        cloud = self.pipeline.last_cloud
+        if cloud is None or not self.pipeline.coarse_ran or cloud.x.size == 0:
+            return self.clearance if cloud is not None else math.inf
+        s = self.safety
+        ahead = (cloud.x > 0.0) & (np.abs(cloud.y) <= s.corridor)
+        tx, ty, tv = people.target.est()
+        if tv:  # the person followed keeps their distance by the distance controller
+            body = np.hypot(cloud.x - tx, cloud.y - ty) <= BODY_RADIUS
+            ahead &= ~body | (cloud.x <= s.slow_distance)
+        xs = np.sort(cloud.x[ahead])
+        k = self.CLEARANCE_POINTS
+        return float(xs[k - 1]) if xs.size >= k else math.inf
+
+    # what recorders draw: the people are marked one by one; the coarse pass's disparity
+    last_box = None
+
+    @property
+    def last_disparity(self) -> np.ndarray | None:
+        """The coarse pass's disparity [px] brought to the full image (nearest neighbour)."""
+        d = self.pipeline.last_coarse_disparity
+        if d is None or self.last_pair is None:
+            return None
+        h, w = self.last_pair.left.shape[:2]
+        s = self.pipeline.params.coarse.scale
+        return cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST) * np.float32(s)
+
+    @property
+    def last_reason(self) -> str:
+        return "" if self.last_people is None else self.last_people.state

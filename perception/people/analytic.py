@@ -51,7 +51,7 @@ PersonTruth = tuple[int, float, float]
 
 @dataclass(frozen=True, config=PARAMS)
 class AnalyticPeopleParams:
-    """Analytic person detection (section ``[people]``): what is seen, its noise beyond the
+    """Analytic person detection (section ``[noise.people]``): what is seen, its noise beyond the
     stereo error model, and how people look."""
 
     range_max: StrictFloat = Field(6.0, gt=0, description="[m] people farther away are not seen")

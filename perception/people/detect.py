@@ -99,6 +99,10 @@ class GateParams:
         4.0, ge=0, description="[px] added to min_width at the range: the matcher's spill"
     )
     max_width: StrictFloat = Field(1.0, gt=0, description="[m] widest person (arms out)")
+    max_cut_top: StrictFloat = Field(
+        1.95, gt=0,
+        description="[m] cut off by the image top above this height, a person's head would show",
+    )  # fmt: skip
     max_depth: StrictFloat = Field(
         0.6, gt=0, description="[m] deepest person along the line of sight (a stride), before noise"
     )
@@ -133,13 +137,15 @@ class GateParams:
 
 @params_dataclass(frozen=True, config=PARAMS)
 class PeopleDetectorParams:
-    """The stereo-geometry person detector (section ``[people.detector]``).
+    """The stereo-geometry person detector (section ``[stereo_people.detector]``).
 
-    The body-offset model (``offset_*``, ``width_*``, see :func:`body_offset`) defaults to
-    anthropometric estimates for an adult in clothes (the torso band's median surface ~8 cm
-    before the body's axis seen from the front or back, ~16 cm from the side, where the near
-    arm stands out; 0.45 m / 0.25 m wide): estimates, not measurements. A simulated body needs
-    its own (the tests measure the DeepMimic humanoid's from the renderer's depth buffer)."""
+    The body-offset model (``offset_*``, ``width_*``, see :func:`body_offset`) defaults to the
+    simulated walking humanoid's, measured with this pipeline against its true centre over
+    ranges of 1.2–5 m and every view (front and back: the torso band's median surface about
+    6 cm before the axis, 0.55 m wide with the arms; side-on 14 cm, 0.35 m wide). A real adult
+    is deeper in the chest (about 0.25 m, so ~8–10 cm front and back): set these for the
+    people a real camera sees. The tests measure the raw DeepMimic humanoid's from the
+    renderer's depth buffer."""
 
     floor: FloorParams = Field(default_factory=FloorParams)
     gates: GateParams = Field(default_factory=GateParams)
@@ -200,16 +206,16 @@ class PeopleDetectorParams:
         (0.15, 0.48), description="[-] lower-body (trousers) band of the height"
     )
     offset_front: StrictFloat = Field(
-        0.08, ge=0, description="[m] torso surface to the body's centre, seen from the front"
+        0.06, ge=0, description="[m] torso surface to the body's centre, seen from the front"
     )
     offset_side: StrictFloat = Field(
-        0.16, ge=0, description="[m] torso surface to the body's centre, seen from the side"
+        0.14, ge=0, description="[m] torso surface to the body's centre, seen from the side"
     )
     width_front: StrictFloat = Field(
-        0.45, gt=0, description="[m] the torso band's visible width seen from the front"
+        0.55, gt=0, description="[m] the torso band's visible width seen from the front"
     )
     width_side: StrictFloat = Field(
-        0.25, gt=0, description="[m] the torso band's visible width seen from the side"
+        0.35, gt=0, description="[m] the torso band's visible width seen from the side"
     )
 
     @model_validator(mode="after")
@@ -732,6 +738,8 @@ def gate_cluster(
             return "too low"
         if stats.top > g.max_height:
             return "too tall"
+    elif stats.top > g.max_cut_top:  # the top row sees this high: a wall, a door, a shelf
+        return "too tall"
     if not (stats.cut_top or stats.cut_bottom) and stats.top - stats.bottom < g.min_upright:
         return "not upright"
     if stats.width > g.max_width:

@@ -62,7 +62,7 @@ def _coarse_gates() -> GateParams:
     return GateParams(
         min_points=120, min_height=0.9, max_height=2.6, min_upright=0.5, min_width=0.08,
         max_width=2.0, max_depth=2.0, max_head_ratio=100.0, min_fill=0.0, min_shape=0.0,
-        min_compact=0.0,
+        min_compact=0.0, max_cut_top=2.6,
     )  # fmt: skip
 
 
@@ -86,7 +86,7 @@ class CoarseParams:
 
 @params_dataclass(frozen=True, config=PARAMS)
 class PeoplePipelineParams:
-    """The people pipeline (section ``[people]``)."""
+    """The people pipeline (section ``[stereo_people]``: perception = "stereo" with the tracker)."""
 
     matcher: MatcherConfig = Field(default_factory=lambda: MatcherConfig(roi_margin=16))
     detector: PeopleDetectorParams = Field(default_factory=PeopleDetectorParams)
@@ -208,8 +208,10 @@ class PeoplePipeline:
         if not math.isfinite(doffs):
             raise ValueError(f"doffs: expected a finite offset [px], got {doffs!r}")
         self.geometry = StereoGeometry(K, float(baseline), T, float(doffs))
-        self.error_model = StereoErrorModel(self.geometry.f, self.geometry.baseline,
-                                            p.sigma_d, p.sigma_u)  # fmt: skip
+        self.error_model = StereoErrorModel(
+            focal_px=self.geometry.f, baseline=self.geometry.baseline,
+            sigma_d=p.sigma_d, sigma_u=p.sigma_u,
+        )  # fmt: skip
         m = p.matcher
         self.matcher = DisparityMatcher(m)
         s = p.coarse.scale
@@ -231,6 +233,7 @@ class PeoplePipeline:
         self.frame = 0
         self.last_coarse: list[PersonDetection] = []
         self.last_coarse_disparity: np.ndarray | None = None
+        self.last_cloud: Cloud | None = None  # the coarse pass's points above the floor
         self.last_rois: list[tuple[int, int, int, int]] = []
         self.coarse_ran = False  # whether the last frame ran the coarse pass
 
@@ -328,6 +331,7 @@ class PeoplePipeline:
         self.last_coarse_disparity = disp
         det = self.coarse_detector
         cloud, self.floor = det.candidates(disp, ls, rs, self.geometry, scale=s)
+        self.last_cloud = cloud
         return det.detect(cloud, self.geometry, left.shape, scale=s, gates=self.params.coarse.gates)
 
     def _roi_of(self, det: PersonDetection, shape: tuple[int, int]) -> _Roi:

@@ -32,6 +32,7 @@ from stereotrack.perception.model import DisparityNoise
 from stereotrack.perception.noise import NoiseStages
 from stereotrack.perception.people.analytic import AnalyticPeopleParams
 from stereotrack.perception.people.appearance import AppearanceParams
+from stereotrack.perception.people.pipeline import PeoplePipelineParams
 from stereotrack.perception.people.track import IdentityParams, TrackerParams
 from stereotrack.perception.stereo.pipeline import PipelineConfig
 from stereotrack.sim.params import PARAMS
@@ -158,6 +159,7 @@ class ScenarioConfig(BaseModel):
     camera: CameraParams = Field(default_factory=CameraParams)
     noise: NoiseConfig = Field(default_factory=NoiseConfig)
     stereo: PipelineConfig = Field(default_factory=PipelineConfig)
+    stereo_people: PeoplePipelineParams = Field(default_factory=PeoplePipelineParams)
     filter: FilterConfig = Field(default_factory=FilterConfig)
     tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     scene: SceneParams = Field(default_factory=SceneParams)

@@ -134,7 +134,7 @@ def test_fov_stage_invalidates_exactly_outside_the_field_of_view(x, y):
 
 def test_fov_stage_leaves_the_noise_stream_alone():
     """The wrapped noisy stage draws its numbers whether or not the target is in view."""
-    model = StereoErrorModel(CAM.focal_px, CAM.baseline, 0.5, 0.5)
+    model = StereoErrorModel(focal_px=CAM.focal_px, baseline=CAM.baseline, sigma_d=0.5, sigma_u=0.5)
     plain = NoisyPerception(model, np.random.default_rng(3))
     wrapped = FieldOfView(NoisyPerception(model, np.random.default_rng(3)), CAM.hfov)
     for k in range(200):
@@ -146,10 +146,11 @@ def test_fov_stage_leaves_the_noise_stream_alone():
 
 
 def test_model_fov_off_by_default_and_on_by_key(tmp_path, run):
-    """Walking away to the side: with the key the model world loses the person."""
-    args = ("--duration", 8, *sets(scene__sidestep__time=2, scene__sidestep__offset=3,
-                                   scene__sidestep__duration=3,
-                                   scene__sidestep__ramp=1))  # fmt: skip
+    """Walking away to the side: with the key the model world loses the person (the single
+    target's perception; people detection always has the camera's field of view)."""
+    args = ("--duration", 8, "--set", "tracker.enabled=false",
+            *sets(scene__sidestep__time=2, scene__sidestep__offset=3, scene__sidestep__duration=3,
+                  scene__sidestep__ramp=1))  # fmt: skip
     off, _ = run("follow_crossing", tmp_path / "off", "--world", "model", "--perception",
                  "ideal", "--set", "scene.obstacles=[]", *args)  # fmt: skip
     on, c = run("follow_crossing", tmp_path / "on", "--world", "model", "--perception", "ideal",
