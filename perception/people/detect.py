@@ -753,7 +753,8 @@ def gate_cluster(
     max_head = g.max_head_ratio_cut if (stats.cut_left or stats.cut_right) else g.max_head_ratio
     if not stats.cut_top and math.isfinite(stats.head_ratio) and stats.head_ratio > max_head:
         return "no head"
-    if stats.fill < g.min_fill or stats.compact < g.min_compact:
+    overflows = stats.cut_top and (stats.cut_left or stats.cut_right)  # near: fills the image
+    if not overflows and (stats.fill < g.min_fill or stats.compact < g.min_compact):
         return "scattered"
     if math.isfinite(stats.shape) and stats.shape < g.min_shape:
         return "uniform"
@@ -933,10 +934,11 @@ def body_offset(params: PeopleDetectorParams, width: float) -> float:
     side (where the near arm stands out). The visible width tells the two apart: the offset is
     interpolated linearly between (``width_side``, ``offset_side``) and (``width_front``,
     ``offset_front``), and held at the ends. Unknown width (NaN: the person is cut by the
-    image border): the mean of the two."""
+    image border, mostly someone near, and a person followed is seen from behind):
+    ``offset_front``."""
     p = params
     if not math.isfinite(width):
-        return 0.5 * (p.offset_front + p.offset_side)
+        return p.offset_front
     t = (width - p.width_side) / (p.width_front - p.width_side)
     t = min(1.0, max(0.0, t))
     return p.offset_side + t * (p.offset_front - p.offset_side)

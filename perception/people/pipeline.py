@@ -17,7 +17,8 @@
    (:func:`.detect.body_offset`: larger seen from the side, told apart by the torso's width).
 4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
-   ray for the body offset's spread (orientation, pose, build).
+   ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` both ways
+   for a person the image's side cuts (the part left in view pulls the centre inwards).
 """
 
 from __future__ import annotations
@@ -88,7 +89,10 @@ class CoarseParams:
 class PeoplePipelineParams:
     """The people pipeline (section ``[stereo_people]``: perception = "stereo" with the tracker)."""
 
-    matcher: MatcherConfig = Field(default_factory=lambda: MatcherConfig(roi_margin=16))
+    # 96 px: a person is matched down to f·B/96 ≈ 0.36 m from the camera (64 px: 0.54 m)
+    matcher: MatcherConfig = Field(
+        default_factory=lambda: MatcherConfig(roi_margin=16, num_disparities=96)
+    )
     detector: PeopleDetectorParams = Field(default_factory=PeopleDetectorParams)
     coarse: CoarseParams = Field(default_factory=CoarseParams)
     coarse_every: StrictInt = Field(
@@ -119,6 +123,9 @@ class PeoplePipelineParams:
     )
     sigma_d: StrictFloat = Field(0.25, gt=0, description="[px] the error model's disparity noise")
     sigma_u: StrictFloat = Field(0.25, gt=0, description="[px] the error model's column noise")
+    cut_sigma: StrictFloat = Field(
+        0.25, ge=0, description="[m] added σ of a person cut by the image's side (half a body)"
+    )
     offset_sigma: StrictFloat = Field(
         0.04, ge=0, description="[m] spread of the body offset, in the covariance along the ray"
     )
@@ -470,6 +477,9 @@ class PeoplePipeline:
         c, s_ = math.cos(bearing), math.sin(bearing)
         var_along = sig_r**2 + p.offset_sigma**2
         var_across = (rng * sig_b) ** 2
+        if det_cut(det.stats):  # what the border leaves pulls the centre into the image
+            var_along += p.cut_sigma**2
+            var_across += p.cut_sigma**2
         cov = (
             (c * c * var_along + s_ * s_ * var_across, c * s_ * (var_along - var_across)),
             (c * s_ * (var_along - var_across), s_ * s_ * var_along + c * c * var_across),

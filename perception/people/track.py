@@ -112,6 +112,11 @@ class TrackerParams:
     motion_trust_time: StrictFloat = Field(
         0.2, ge=0, description="[s] a track seen this recently may match by motion alone"
     )
+    body_gap: StrictFloat = Field(
+        0.45, ge=0,
+        description="[m] two people's centres are never nearer: a detection this near a "
+        "confirmed track left without one is its (the gate missed), and no new track is born",
+    )  # fmt: skip
 
     @model_validator(mode="after")
     def _ages(self) -> TrackerParams:
@@ -440,10 +445,30 @@ class MultiTracker:
             for r, j in associate(np.array([cost[i] for i in rows])):
                 matches[rows[r]] = j
         taken = set(matches.values())
+        # the gate missed (a body's detected centre jumps when it turns or is cut by the image
+        # border): a confirmed track left without a detection takes the nearest one within
+        # body_gap that its appearance does not refuse, its error widened by the distance
+        inflate: dict[int, float] = {}
+        near = sorted(
+            (math.hypot(dets[j][0][0] - tracks[i].pos[0], dets[j][0][1] - tracks[i].pos[1]), i, j)
+            for i in range(n) if i not in matches and tracks[i].confirmed
+            for j in range(m) if j not in taken
+        )  # fmt: skip
+        for d, i, j in near:
+            if d > p.body_gap or i in matches or j in taken:
+                continue
+            a = app[i][j] if app[i][j] == app[i][j] else tracks[i].appearance.distance(dets[j][2])
+            if tracks[i].appearance.samples >= p.appearance_min_samples and a > p.appearance_gate:
+                continue
+            matches[i], inflate[i] = j, d * d
+            taken.add(j)
         free = [j for j in range(m) if j not in taken]
         for i, j in matches.items():
             tr = tracks[i]
             z, R, desc = dets[j]
+            if i in inflate:
+                ra, rb, rc = dets[j][1]
+                R = (ra + inflate[i], rb, rc + inflate[i])
             tr.correct(t, z, R, desc)
             if tr.hits >= p.min_hits:
                 tr.confirmed = True
@@ -453,8 +478,11 @@ class MultiTracker:
             for tr in tracks
             if t - tr.last_seen <= (p.max_coast if tr.confirmed else p.tentative_coast)
         ]
+        confirmed = [tr.pos for tr in self.tracks if tr.confirmed]
         for j in free:
             z, R, desc = dets[j]
+            if any(math.hypot(z[0] - x, z[1] - y) < p.body_gap for x, y in confirmed):
+                continue  # someone's second detection: no new person there
             self.tracks.append(
                 Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
             )

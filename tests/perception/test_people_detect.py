@@ -229,7 +229,7 @@ def test_body_offset_interpolates_between_front_and_side():
     assert body_offset(p, 0.45) == pytest.approx(0.08)
     assert body_offset(p, 0.35) == pytest.approx(0.12)
     assert body_offset(p, 0.20) == pytest.approx(0.16)
-    assert body_offset(p, math.nan) == pytest.approx(0.12)
+    assert body_offset(p, math.nan) == pytest.approx(0.08)  # cut: near, seen from behind
 
 
 def test_two_sided_correlation_rejects_fattened_pixels():
