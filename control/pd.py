@@ -36,6 +36,7 @@ O(h) in the small coupling terms. The controller remembers the last references; 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from pydantic import Field, StrictFloat
 from pydantic.dataclasses import dataclass
@@ -66,6 +67,46 @@ def closed_loop_time_constants(robot: RobotParams, gains: SpeedLoopParams) -> tu
     return (robot.mass + gains.kdv) / gains.kpv, (robot.inertia + gains.kdw) / gains.kpw
 
 
+class Discretisation(NamedTuple):
+    """The constants of the discretised law for one robot, gains and control period (what
+    :class:`SpeedController` applies each period; compiled copies of the law take them too)."""
+
+    kappa_v: float  # [-] K_dv/(m + K_dv): the feed-through of a v_ref step
+    kappa_w: float  # [-] K_dω/(I + K_dω)
+    cv: float  # [s] v_∞ shift per ω²
+    cw: float  # [s/m] ω_∞ shift per ω·v
+    decay_v: float  # [-] e^(−h/T_v)
+    decay_w: float  # [-] e^(−h/T_ω)
+    inv_h: float  # [1/s] 1/h
+    m: float  # [kg]
+    inertia: float  # [kg·m²]
+    md: float  # [kg·m] m·d
+    half_r: float  # [m] r/2
+    inv_rc: float  # [1/m] 1/r_c
+
+
+def discretise(robot: RobotParams, gains: SpeedLoopParams, period: float) -> Discretisation:
+    """The law's constants over a control period h = ``period`` [s] (module docstring)."""
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"control period must be positive, got {period!r}")
+    t_v, t_w = closed_loop_time_constants(robot, gains)
+    m, md = robot.mass, robot.mass * robot.com_offset
+    return Discretisation(
+        kappa_v=gains.kdv / (m + gains.kdv),
+        kappa_w=gains.kdw / (robot.inertia + gains.kdw),
+        cv=t_v * md / (m + gains.kdv),
+        cw=t_w * md / (robot.inertia + gains.kdw),
+        decay_v=math.exp(-period / t_v),
+        decay_w=math.exp(-period / t_w),
+        inv_h=1.0 / period,
+        m=m,
+        inertia=robot.inertia,
+        md=md,
+        half_r=robot.wheel_radius / 2.0,
+        inv_rc=1.0 / robot.half_axle,
+    )
+
+
 class SpeedController:
     """Eq. 19–20: (v_ref, ω_ref, measured v, ω) → wheel torques (τ_R, τ_L) [N·m].
 
@@ -78,21 +119,14 @@ class SpeedController:
     """
 
     def __init__(self, robot: RobotParams, params: SpeedLoopParams, period: float) -> None:
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"control period must be positive, got {period!r}")
+        k = discretise(robot, params, period)
         gains, torque_limit = params, params.torque_limit
         self.robot, self.gains, self.period, self.torque_limit = robot, gains, period, torque_limit
-        t_v, t_w = closed_loop_time_constants(robot, gains)
-        m, md = robot.mass, robot.mass * robot.com_offset
-        self._m, self._inertia, self._md = m, robot.inertia, md
-        self._inv_h = 1.0 / period
-        self._decay_v, self._decay_w = math.exp(-period / t_v), math.exp(-period / t_w)
-        self._kappa_v = gains.kdv / (m + gains.kdv)
-        self._kappa_w = gains.kdw / (robot.inertia + gains.kdw)
-        self._cv = t_v * md / (m + gains.kdv)  # v_∞ shift per ω² [s]
-        self._cw = t_w * md / (robot.inertia + gains.kdw)  # ω_∞ shift per ω·v [s/m]
-        self._half_r = robot.wheel_radius / 2.0
-        self._inv_rc = 1.0 / robot.half_axle
+        self.constants = k
+        self._m, self._inertia, self._md = k.m, k.inertia, k.md
+        self._inv_h, self._decay_v, self._decay_w = k.inv_h, k.decay_v, k.decay_w
+        self._kappa_v, self._kappa_w, self._cv, self._cw = k.kappa_v, k.kappa_w, k.cv, k.cw
+        self._half_r, self._inv_rc = k.half_r, k.inv_rc
         self.reset()
 
     def reset(self) -> None:

@@ -84,17 +84,20 @@ class NoisyPerception:
         disparity_offset: float = 0.0,
     ) -> None:
         self.model, self.rng = model, rng
-        self._fb = model.focal_px * model.baseline
-        self._scale, self._offset = disparity_scale, disparity_offset
+        self.fb = model.focal_px * model.baseline  # [px·m] f·B
+        self.disparity_scale, self.disparity_offset = disparity_scale, disparity_offset
 
     def __call__(self, x: float, y: float) -> tuple[float, float, bool]:
         if x <= 0.0:
             return math.nan, math.nan, False
         n_d, n_u = self.rng.standard_normal(2)
         f = self.model.focal_px
-        disparity = self._scale * self._fb / x + self._offset + self.model.sigma_d * float(n_d)
+        disparity = (
+            self.disparity_scale * self.fb / x + self.disparity_offset
+            + self.model.sigma_d * float(n_d)
+        )  # fmt: skip
         if disparity <= 0.0:
             return math.nan, math.nan, False
-        z = self._fb / disparity
+        z = self.fb / disparity
         u = -f * y / x + self.model.sigma_u * float(n_u)
         return z, -u * z / f, True

@@ -256,7 +256,7 @@ class FrameDrops:
         if p > 0 and rng is None:
             raise ValueError("FrameDrops needs a generator when p > 0")
         self.p, self.p_stay, self.rng = float(p), float(burst_p_stay), rng
-        self._p_enter = p * (1 - burst_p_stay) / (1 - p) if burst_p_stay > 0 else p
+        self.p_enter = p * (1 - burst_p_stay) / (1 - p) if burst_p_stay > 0 else p
         self._bad: bool | None = None  # chain state; None before the first frame
         self.dropped = 0  # frames dropped so far
         self.frames = 0  # frames seen so far
@@ -269,7 +269,7 @@ class FrameDrops:
         if self.p_stay == 0 or self._bad is None:
             bad = u < self.p  # independent, or the chain's stationary start
         else:
-            bad = u < (self.p_stay if self._bad else self._p_enter)
+            bad = u < (self.p_stay if self._bad else self.p_enter)
         self._bad = bad
         self.frames += 1
         if bad:

@@ -11,17 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from stereotrack.control.follower import TargetFollower
-from stereotrack.control.fuzzy import FuzzyController, load_fis, shipped_fis_path
-from stereotrack.control.pd import SpeedController
-from stereotrack.control.robot import Odometry, RobotParams
+from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
+from stereotrack.control.robot import RobotParams
 from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain, ImageNoise
 from stereotrack.perception.scene import CrossingOcclusion, FieldOfView
 from stereotrack.perception.stage import PerceptionStage
 from stereotrack.sim.config.schema import ScenarioConfig
+from stereotrack.sim.engine.single import Odometry, SpeedController, TargetFollower
 from stereotrack.sim.errors import ConfigError
+from stereotrack.sim.fis_cache import load_fis_cached
 from stereotrack.sim.worlds.model import ModelWorld
 from stereotrack.sim.worlds.protocol import TargetPath, World
 from stereotrack.sim.worlds.targets import Sidestep
@@ -51,7 +51,7 @@ def load_controller(spec: str, key: str) -> FuzzyController:
             path = shipped_fis_path(spec)
         except ValueError as exc:
             raise ConfigError(f"controller.{key}: {exc}") from None
-    return load_fis(path)
+    return load_fis_cached(path)
 
 
 def make_world(cfg: ScenarioConfig, scene_rng: np.random.Generator | None = None) -> World:
@@ -84,6 +84,18 @@ def scene_faults(cfg: ScenarioConfig, world: World, perception: PerceptionStage)
     return perception
 
 
+def noisy_perception(cfg: ScenarioConfig, rng: np.random.Generator) -> NoisyPerception:
+    """The stereo error model of ``cfg.camera`` and ``cfg.noise`` with the calibration error,
+    seen through the disparity it corrupts."""
+    n = cfg.noise
+    model = StereoErrorModel(
+        focal_px=cfg.camera.focal_px, baseline=cfg.camera.baseline,
+        sigma_d=n.sigma_d, sigma_u=n.sigma_u,
+    )  # fmt: skip
+    offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
+    return NoisyPerception(model, rng, n.calib_baseline_scale, offset)
+
+
 def make_perception(
     cfg: ScenarioConfig,
     rng: np.random.Generator,
@@ -101,14 +113,7 @@ def make_perception(
     if cfg.perception == "ideal":
         return scene_faults(cfg, world, IdealPerception())
     if cfg.perception == "noisy":
-        n = cfg.noise
-        model = StereoErrorModel(
-            focal_px=cfg.camera.focal_px, baseline=cfg.camera.baseline,
-            sigma_d=n.sigma_d, sigma_u=n.sigma_u,
-        )  # fmt: skip
-        # the calibration error, seen through the disparity it corrupts
-        offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
-        return scene_faults(cfg, world, NoisyPerception(model, rng, n.calib_baseline_scale, offset))
+        return scene_faults(cfg, world, noisy_perception(cfg, rng))
     if not hasattr(world, "render_stereo"):
         raise ConfigError(
             f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"
@@ -153,7 +158,9 @@ class Parts:
 def build(cfg: ScenarioConfig) -> Parts:
     """Build the parts of a run. All randomness comes from one generator seeded by ``cfg.seed``;
     each consumer gets its own child (spawned in a fixed order), so adding a consumer later
-    does not change the others' streams."""
+    does not change the others' streams. The follower, the PD law and the odometry are the
+    compiled laws with one lane (:mod:`stereotrack.sim.engine.single`), the same code the
+    model-world kernel runs."""
     perception_rng, noise_rng, scene_rng = generators(cfg.seed)
     image_noise, fault_stages = cfg.noise.build(noise_rng)
     c = cfg.controller

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.control.errors import wrap_angle
+from stereotrack.sim.engine import layout as L
 from stereotrack.sim.results import COL, PerceptionSummary, RunSummary
 
 CAPTURE_TOLERANCE = 0.2
@@ -149,6 +150,70 @@ def summarize(
         summary["perception"] = perception_metrics(
             *(ok[:, COL[name]] for name in ("est_x", "est_y", "true_x", "true_y"))
         )
+    summary = finite_or_none(summary)
+    if summary["perception"] is not None:
+        summary["perception"] = PerceptionSummary(**summary["perception"])
+    return RunSummary(**summary)
+
+
+def running_summary(
+    acc: np.ndarray,
+    *,
+    control_rate: float,
+    seed: int,
+    world: str,
+    perception_mode: str,
+    d_d: float,
+    wall_time: float,
+    interrupted: bool,
+    collisions: int | None,
+    renderer: str | None,
+) -> RunSummary:
+    """The run's summary from its running metrics (:func:`stereotrack.sim.engine.laws.
+    metrics_step` and ``metrics_frame``): the figures of :func:`summarize` without the
+    trajectory (sums in step order instead of numpy's pairwise sums: the same figures to
+    rounding)."""
+    steps = int(acc[L.A_STEPS])
+    n_after = acc[L.A_N_AFTER]
+    k = int(acc[L.A_LAST_OUT]) + 1
+    captured = steps > 0 and k < steps
+    tracking: dict[str, Any] = {
+        "capture_time": k / control_rate if captured else None,
+        "rms_distance_error": math.sqrt(acc[L.A_SUM_ED2] / n_after) if captured else None,
+        "rms_bearing_error_deg": (
+            math.degrees(math.sqrt(acc[L.A_SUM_EPHI2] / n_after)) if captured else None
+        ),
+        "max_distance_error": float(acc[L.A_MAX_IN]) if acc[L.A_FIRST_IN] >= 0 else None,
+        "mean_distance_error": acc[L.A_SUM_ED] / n_after if captured else None,
+        "std_distance_error": math.sqrt(acc[L.A_M2_ED] / n_after) if captured else None,
+    }
+    frames = acc[L.A_FRAMES]
+    summary: dict[str, Any] = dict(
+        tracking,
+        valid_fraction=float(acc[L.A_VALID] / frames) if frames else None,
+        lost_events=int(acc[L.A_LOST]),
+        torque_rms=math.sqrt(acc[L.A_SUM_TAU2] / (2 * steps)) if steps else None,
+        lateral_slip_max=float(acc[L.A_SLIP_MAX]) if steps else None,
+        collisions=collisions,
+        duration=float((steps - 1) / control_rate + 1.0 / control_rate) if steps else 0.0,
+        seed=seed,
+        wall_time=wall_time,
+        interrupted=interrupted,
+        world=world,
+        perception_mode=perception_mode,
+        renderer=renderer,
+        d_d=d_d,
+        perception=None,
+    )
+    if perception_mode != "ideal":
+        seen = acc[L.A_N_SEEN]
+        summary["perception"] = {
+            "range_bias": float(acc[L.A_SUM_RANGE] / seen) if seen else None,
+            "range_rmse": math.sqrt(acc[L.A_SUM_RANGE2] / seen) if seen else None,
+            "bearing_rmse_deg": (
+                math.degrees(math.sqrt(acc[L.A_SUM_BEARING2] / seen)) if seen else None
+            ),
+        }
     summary = finite_or_none(summary)
     if summary["perception"] is not None:
         summary["perception"] = PerceptionSummary(**summary["perception"])

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Column:
@@ -168,3 +170,23 @@ class RunSummary:
         for f in dataclasses.fields(PerceptionSummary):
             out[f"perception.{f.name}"] = getattr(self.perception, f.name, None)
         return out
+
+
+@dataclass
+class RunResult:
+    """A finished (or interrupted) run: its configuration, summary, and its trajectory — in
+    memory (``data``, rows in :data:`COLUMNS` order) when the run was asked to keep it, else
+    read back from its ``trajectory.csv`` when a column is asked for."""
+
+    config: Any  # the ScenarioConfig
+    data: np.ndarray | None
+    summary: RunSummary
+    trajectory: Path | None = None  # the trajectory.csv written, if any
+
+    def column(self, name: str) -> np.ndarray:
+        """One trajectory column by name (see :data:`COLUMNS`)."""
+        if self.data is None:
+            if self.trajectory is None:
+                raise ValueError("the run kept no trajectory (keep it, or give it a folder)")
+            self.data = np.loadtxt(self.trajectory, delimiter=",", skiprows=1, ndmin=2)
+        return self.data[:, COL[name]]

@@ -1,20 +1,20 @@
 """The scenario runner: sense → perceive → decide → actuate, at the configured rates.
 
-One short loop (:func:`run`) sequences the parts that :func:`stereotrack.sim.build.build` made
-from a configuration: the world (the only owner of the simulator), the perception stage, the
-two fuzzy controllers (eq. 17–18) and the PD speed loop (eq. 19–20). The result is a
-:class:`RunResult`; with an output folder the run writes config.toml, a streamed
-trajectory.csv and summary.json there.
+:func:`run` sequences the parts that :func:`stereotrack.sim.build.build` made from a
+configuration. A model-world run that the compiled kernel covers
+(:func:`stereotrack.sim.engine.lanes.unsupported_reason`) runs there as one lane — the same code
+path as a sweep's batch of many; every other run (the PyBullet world, stereo perception, the
+Kalman filter, jitter, observers) goes through the Python loop below, which calls the same
+compiled laws (the follower, the PD law, the odometry, the running metrics) with one lane. The
+result is a :class:`~stereotrack.sim.results.RunResult`; with an output folder the run writes
+config.toml, a streamed trajectory.csv and summary.json there. The summary comes from running
+metrics: the loop keeps no trajectory unless asked to.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import signal
-import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,25 +23,17 @@ from tqdm import tqdm
 from stereotrack.control.errors import to_robot_frame, tracking_errors
 from stereotrack.sim import metrics
 from stereotrack.sim.build import Parts
-from stereotrack.sim.config.schema import ScenarioConfig
-from stereotrack.sim.results import COL, COLUMNS, MODE_CODES, CsvStream, RunSummary
+from stereotrack.sim.engine import lanes as engine
+from stereotrack.sim.engine.csv import write_rows
+from stereotrack.sim.engine.single import RunningMetrics
+from stereotrack.sim.results import COLUMNS, MODE_CODES, RunResult
+from stereotrack.sim.stop import sigint_flag
+
+__all__ = ["RunResult", "run"]
 
 assert len(COLUMNS) == 23  # the row tuple in run() below is written in this order
 
 _FLUSH_ROWS = 1024
-
-
-@dataclass
-class RunResult:
-    """A finished (or interrupted) run: its configuration, trajectory and summary."""
-
-    config: ScenarioConfig
-    data: np.ndarray
-    summary: RunSummary
-
-    def column(self, name: str) -> np.ndarray:
-        """One trajectory column by name (see :data:`~stereotrack.sim.results.COLUMNS`)."""
-        return self.data[:, COL[name]]
 
 
 def run(
@@ -50,20 +42,54 @@ def run(
     *,
     progress: bool = False,
     observers: tuple = (),
+    keep_trajectory: bool = False,
 ) -> RunResult:
     """Run the parts of a scenario; with ``out_dir`` write config.toml, trajectory.csv
-    (streamed) and summary.json there (plots are :mod:`~stereotrack.sim.output.plots`' job).
+    (streamed) and summary.json there (plots are :mod:`~stereotrack.sim.output.plots`' job);
+    ``keep_trajectory`` also keeps the rows in ``RunResult.data``.
 
     Per control step: read the robot's pose and encoder rates; at the perception rate, perceive
-    the human (robot frame) and let the :class:`TargetFollower` turn it into v_ref, ω_ref
-    (eq. 15–18; without a valid estimate: hold, then search); then the PD law (eq. 19–20) gives
-    the torques, held over the physics substeps. NaN never reaches a torque.
+    the human (robot frame) and let the follower turn it into v_ref, ω_ref (eq. 15–18; without
+    a valid estimate: hold, then search); then the PD law (eq. 19–20) gives the torques, held
+    over the physics substeps. NaN never reaches a torque.
     Ctrl-C stops the loop cleanly: what ran is kept and the summary says ``interrupted``.
 
     ``observers`` (e.g. :class:`~stereotrack.sim.output.recording.FrameRecorder`) are called
     at every perception update with (t, true target in the robot frame, estimate) and closed
     at the end; they watch, they do not steer.
     """
+    if not observers and engine.unsupported_reason(parts.config) is None:
+        result = _run_kernel(parts, out_dir, progress, keep_trajectory)
+        if result is not None:
+            return result
+    return _run_loop(parts, out_dir, progress, observers, keep_trajectory)
+
+
+def _run_kernel(parts: Parts, out_dir: Path | None, progress: bool, keep: bool) -> RunResult | None:
+    """The run as one lane of the compiled model world; None if it went non-finite (the
+    Python loop then raises the reference's error)."""
+    cfg, follower = parts.config, parts.follower
+    bar = _progress_bar(parts.settings.n_steps, progress)
+    try:
+        with sigint_flag() as stop:
+            (result,), _ = engine.run(
+                [cfg], follower.distance, follower.angle, [out_dir], keep_data=keep,
+                stop=lambda: bool(stop), progress=None if bar is None else bar.update,
+            )  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
+    if result is None:
+        return None
+    parts.world.close()
+    if out_dir is not None:
+        result.trajectory = out_dir / "trajectory.csv"
+    return result
+
+
+def _run_loop(
+    parts: Parts, out_dir: Path | None, progress: bool, observers: tuple, keep: bool
+) -> RunResult:
     cfg, loop = parts.config, parts.settings
     world, perceive, follower, pd = parts.world, parts.perception, parts.follower, parts.speed
     faults, kf, odometry = parts.faults, parts.filter, parts.odometry
@@ -78,11 +104,12 @@ def run(
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
-        stream = CsvStream(out_dir / "trajectory.csv")
+        stream = open(out_dir / "trajectory.csv", "wb")
     bar = _progress_bar(n_steps, progress)
 
     rows: list[tuple] = []
     blocks: list[np.ndarray] = []
+    running = RunningMetrics(metrics.CAPTURE_TOLERANCE)
     est_x = est_y = e_d = e_phi = math.nan
     v_ref = omega_ref = 0.0
     valid = False
@@ -92,9 +119,11 @@ def run(
         world.robot_pose, world.wheel_rates, world.target_position, world.lateral_slip,
     )  # fmt: skip
     apply_torques, step, append = world.apply_torques, world.step, rows.append
+    fold_step, fold_frame = running.step, running.frame
     control_rate = loop.control_rate
+    header = True
     wall0 = time.perf_counter()
-    with _sigint_flag() as stop:
+    with sigint_flag() as stop:
         for k in range(n_steps):
             if stop:
                 break
@@ -117,21 +146,25 @@ def run(
                     observe(t, (xr, yr), (est_x, est_y, valid))
                 v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom)
                 e_d, e_phi, mode = follower.e_d, follower.e_phi, MODE_CODES[follower.mode]
+                fold_frame(valid, est_x, est_y, xr, yr)
             tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
             e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
+            slip = lateral_slip()
+            fold_step(k, e_d_true, e_phi_true, tau_r, tau_l, slip)
             append(
                 (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, lateral_slip(), mode)
+                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, slip, mode)
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)
             if len(rows) == _FLUSH_ROWS:
-                blocks.append(_flush(rows, stream))
+                _flush(rows, stream, blocks if keep else None, header)
+                header = False
                 rows.clear()
                 if bar is not None:
                     bar.update(_FLUSH_ROWS)
-        if rows:
-            blocks.append(_flush(rows, stream))
+        if rows or (header and stream is not None):
+            _flush(rows, stream, blocks if keep else None, header)
         if stream is not None:
             stream.close()
         if bar is not None:
@@ -142,11 +175,8 @@ def run(
         world.close()
         interrupted = bool(stop)
     wall_time = time.perf_counter() - wall0
-    data = np.concatenate(blocks) if blocks else np.empty((0, len(COLUMNS)))
-    perception_rows = np.arange(0, len(data), every)
-    summary = metrics.summarize(
-        data,
-        perception_rows,
+    summary = metrics.running_summary(
+        running.acc,
         control_rate=control_rate,
         seed=loop.seed,
         world=loop.world,
@@ -159,47 +189,23 @@ def run(
     )
     if out_dir is not None:
         summary.write(out_dir)
-    return RunResult(cfg, data, summary)
+    data = None
+    if keep:
+        data = np.concatenate(blocks) if blocks else np.empty((0, len(COLUMNS)))
+    trajectory = None if out_dir is None else out_dir / "trajectory.csv"
+    return RunResult(cfg, data, summary, trajectory)
 
 
-def _flush(rows: list[tuple], stream: CsvStream | None) -> np.ndarray:
-    """Write a block of rows (if streaming) and return it as an array."""
+def _flush(rows: list[tuple], stream, blocks: list | None, header: bool) -> None:
+    """Write a block of rows (if streaming; the header first) and keep it (if asked)."""
+    block = np.array(rows, dtype=float).reshape(len(rows), len(COLUMNS))
     if stream is not None:
-        stream.write(rows)
-    return np.array(rows, dtype=float)
+        write_rows(stream, block, header)
+    if blocks is not None:
+        blocks.append(block)
 
 
 def _progress_bar(n_steps: int, enabled: bool):
     if not enabled:
         return None
     return tqdm(total=n_steps, unit="step", desc="run", leave=False, dynamic_ncols=True)
-
-
-class _StopFlag:
-    """Truthy once Ctrl-C (SIGINT) was received."""
-
-    def __init__(self) -> None:
-        self.set = False
-
-    def __bool__(self) -> bool:
-        return self.set
-
-
-@contextlib.contextmanager
-def _sigint_flag():
-    """Turn Ctrl-C into a flag the loop polls, so it stops between steps with its state and
-    output consistent (a KeyboardInterrupt could land mid-write). Outside the main thread the
-    default behaviour stays."""
-    flag = _StopFlag()
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-
-    def handler(signum, frame):
-        flag.set = True
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, previous)

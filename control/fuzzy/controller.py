@@ -144,6 +144,12 @@ class FuzzyController:
             raise ValueError(self._nan_message())
         return self._table.interp(arr)
 
+    @property
+    def table(self) -> LookupTable:
+        """The fast path's table: knots ``x``, values ``y`` and interval ``slope`` (what the
+        scalar call evaluates; compiled copies of the call take these arrays)."""
+        return self._table
+
     def lanes(self, x: np.ndarray) -> np.ndarray:
         """The scalar fast path, elementwise over a float array: ``out[i]`` is bit for bit
         ``self(float(x[i]))`` (the same knot search — ``searchsorted`` is ``bisect_right`` —

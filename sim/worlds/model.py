@@ -3,9 +3,11 @@ moving along its path. It implements :class:`stereotrack.sim.worlds.protocol.Wor
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
 from stereotrack.control.robot import RobotParams
+from stereotrack.sim.engine import laws, layout
+from stereotrack.sim.engine.pack import pack_robot
 from stereotrack.sim.worlds.protocol import TargetPath
 
 
@@ -13,9 +15,10 @@ class ModelWorld:
     """The paper's robot as equations: eq. 4 (pose) and eq. 13–14 (reduced dynamics).
 
     The state (x, y, θ, v, ω) is integrated with classical 4th-order Runge–Kutta at the physics
-    rate, the wheel torques held constant over each physics step (as a motor driver holds its
-    command). The wheels roll without slipping by construction (eq. 5–7 hold exactly), so the
-    encoders' wheel rates follow from (v, ω) through eq. 1–2. The human is a point moving along
+    rate (the compiled law of :mod:`stereotrack.sim.engine.laws`: one lane of the kernel's), the
+    wheel torques held constant over each physics step (as a motor driver holds its command).
+    The wheels roll without slipping by construction (eq. 5–7 hold exactly), so the encoders'
+    wheel rates follow from (v, ω) through eq. 1–2. The human is a point moving along
     its path, with no body: the model world has no contacts (``collisions()`` is None).
 
     Args:
@@ -35,11 +38,10 @@ class ModelWorld:
         self.robot, self.target = robot, target
         self.physics_dt = 1.0 / physics_rate
         self._steps = 0
-        self._x, self._y, self._th = (float(s) for s in start)
-        self._v = self._w = 0.0
-        self._force = self._moment = 0.0
-        self._inv_m, self._inv_i = 1.0 / robot.mass, 1.0 / robot.inertia
-        self._md = robot.mass * robot.com_offset
+        # one lane of the compiled model world (the kernel's RK4 and torque hold)
+        self._p, self._s = np.zeros(layout.N_P), layout.new_state(1)[0]
+        pack_robot(self._p, robot, physics_rate, 1.0)
+        self._s[layout.S_X], self._s[layout.S_Y], self._s[layout.S_TH] = (float(v) for v in start)
 
     @property
     def time(self) -> float:
@@ -48,16 +50,18 @@ class ModelWorld:
 
     def robot_pose(self) -> tuple[float, float, float]:
         """(x, y, θ) of the axle midpoint [m, m, rad]; θ is not wrapped."""
-        return self._x, self._y, self._th
+        s = self._s
+        return float(s[layout.S_X]), float(s[layout.S_Y]), float(s[layout.S_TH])
 
     def body_velocity(self) -> tuple[float, float]:
         """(v [m/s], ω [rad/s]), the true body velocity."""
-        return self._v, self._w
+        return float(self._s[layout.S_V]), float(self._s[layout.S_W])
 
     def wheel_rates(self) -> tuple[float, float]:
         """(φ̇_R, φ̇_L) [rad/s], what the wheel encoders report (inverse of eq. 1–2)."""
         r, rc = self.robot.wheel_radius, self.robot.half_axle
-        return (self._v + rc * self._w) / r, (self._v - rc * self._w) / r
+        v, w = self.body_velocity()
+        return (v + rc * w) / r, (v - rc * w) / r
 
     def lateral_slip(self) -> float:
         """The eq. 5 residual [m/s]: exactly 0, the model's wheels never slip."""
@@ -69,40 +73,12 @@ class ModelWorld:
 
     def apply_torques(self, tau_r: float, tau_l: float) -> None:
         """Set the wheel torques [N·m] held from now on (B̄τ of eq. 13–14)."""
-        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
+        if not laws.apply_torques(self._p, self._s, tau_r, tau_l):
             raise ValueError(f"non-finite wheel torque ({tau_r}, {tau_l})")
-        r, rc = self.robot.wheel_radius, self.robot.half_axle
-        self._force = (tau_r + tau_l) / r
-        self._moment = rc * (tau_r - tau_l) / r
 
     def step(self, n: int = 1) -> None:
         """Advance n physics steps (RK4 on eq. 4 and eq. 13, torques held)."""
-        h = self.physics_dt
-        h2 = 0.5 * h
-        f_m, moment_i = self._force * self._inv_m, self._moment * self._inv_i
-        cv, cw = self._md * self._inv_m, self._md * self._inv_i
-        cos, sin = math.cos, math.sin
-        x, y, th, v, w = self._x, self._y, self._th, self._v, self._w
-        for _ in range(n):
-            # k1..k4 for (x, y, θ, v, ω): ẋ = v cosθ, ẏ = v sinθ, θ̇ = ω,
-            # v̇ = F/m + d·ω², ω̇ = M/I − (m·d/I)·ω·v.
-            c1, s1 = cos(th), sin(th)
-            a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-            v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
-            c2, s2 = cos(th2), sin(th2)
-            a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-            v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
-            c3, s3 = cos(th3), sin(th3)
-            a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-            v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
-            c4, s4 = cos(th4), sin(th4)
-            a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
-            x += h / 6.0 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
-            y += h / 6.0 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-            th += h / 6.0 * (w + 2.0 * (w2 + w3) + w4)
-            v += h / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
-            w += h / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
-        self._x, self._y, self._th, self._v, self._w = x, y, th, v, w
+        laws.rk4(self._p, self._s, n)
         self._steps += n
 
     def collisions(self) -> int | None:
