@@ -20,11 +20,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.errors import to_robot_frame
 from stereotrack.sim import metrics
 from stereotrack.sim.build import Parts
 from stereotrack.sim.engine import lanes as engine
 from stereotrack.sim.engine.csv import write_rows
+from stereotrack.sim.engine.laws import tracking_errors  # the kernel's (its hypot)
 from stereotrack.sim.engine.single import RunningMetrics
 from stereotrack.sim.results import COLUMNS, MODE_CODES, RunResult
 from stereotrack.sim.stop import sigint_flag

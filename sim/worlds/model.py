@@ -63,6 +63,10 @@ class ModelWorld:
         v, w = self.body_velocity()
         return (v + rc * w) / r, (v - rc * w) / r
 
+    def set_body_velocity(self, v: float, omega: float) -> None:
+        """Start from a body velocity (v [m/s], ω [rad/s]) other than rest."""
+        self._s[layout.S_V], self._s[layout.S_W] = float(v), float(omega)
+
     def lateral_slip(self) -> float:
         """The eq. 5 residual [m/s]: exactly 0, the model's wheels never slip."""
         return 0.0

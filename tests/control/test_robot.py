@@ -67,7 +67,7 @@ def test_coriolis_does_no_work(v, omega):
 
 def test_energy_conserved_at_zero_torque():
     world = ModelWorld(P, CirclePath(), (0.0, 0.0, 0.0), 240.0)
-    world._v, world._w = 1.3, 2.1  # spin and drive, then coast for 10 s
+    world.set_body_velocity(1.3, 2.1)  # spin and drive, then coast for 10 s
     e0 = kinetic_energy(1.3, 2.1, P)
     energies = []
     for _ in range(10 * 240):
