@@ -24,13 +24,18 @@ The figures:
     sets' breakpoints; skfuzzy's array compute costs ~1 ms a point), as a fraction of the
     output span.
 ``model_world_rtf``
-    ``paper_circle``, model world, ideal perception: simulated seconds per wall second of the
-    whole loop (no output files). Baseline: real time (1 s/s).
-``batch_model_world``
-    512 noisy ``paper_circle`` runs of 30 s integrated together by :mod:`.batch` (results
-    bit-identical to single runs; the second of two calls, the first's figure printed too):
-    simulated robot-seconds per wall second, against single runs of the same configuration
-    one after the other. Target ≥ 10⁴ robot-s/s.
+    ``paper_circle``, model world, ideal perception, trajectory.csv written: simulated seconds
+    per wall second of the run (the compiled kernel with one lane; its load is ``start_up``'s).
+    Baseline: real time (1 s/s). Target ≥ 3000.
+``batch_model_world_<lanes>``
+    512 and 4096 noisy ``paper_circle`` runs of 30 s in one compiled kernel call, in a child
+    pinned to one core (the second of two calls; the first's figure printed too): simulated
+    robot-seconds per wall second, against the numpy lane engine the kernel replaced
+    (:mod:`.bench_baseline`, 512 lanes, measured in the same bench run). Target ≥ 10⁵.
+``start_up``
+    ``stereotrack run paper_circle --world model`` for one control step, from process start to
+    exit, with a warm compile cache; baseline: with a cold (empty) one, whose extra time is the
+    compile cost of a first use.
 ``loop_overhead``
     ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
     whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
@@ -79,7 +84,6 @@ from stereotrack.perception.dataset import Dataset, pipeline_for, process_datase
 from stereotrack.perception.stereo.baseline import NaivePipeline
 from stereotrack.perception.stereo.matcher import matcher_for
 from stereotrack.perception.stereo.pipeline import PipelineConfig
-from stereotrack.sim.batch import batch_throughput
 from stereotrack.sim.build import build
 from stereotrack.sim.config import load_scenario
 from stereotrack.sim.metrics import finite_or_none
@@ -90,13 +94,14 @@ from stereotrack.sim.sweep.spec import load_spec
 
 FULL = {
     "fuzzy_calls": 20_000, "skfuzzy_calls": 40, "fuzzy_grid": 501,
-    "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": 512, "batch_duration": 30.0,
+    "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": (512, 4096),
+    "batch_duration": 30.0,
     "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 25.0,
     "long_duration": 600.0,
 }  # fmt: skip
 QUICK = {
     "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
-    "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": 256, "batch_duration": 10.0,
+    "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": (256,), "batch_duration": 10.0,
     "perception_pairs": 20, "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0,
     "long_duration": 120.0,
 }  # fmt: skip
@@ -203,34 +208,84 @@ def _bench_fuzzy(n_calls: int, n_sk: int, n_grid: int) -> Figure:
 # ------------------------------------------------------------------------------ model world
 def bench_model_world(duration: float) -> Figure:
     cfg = load_scenario("paper_circle", [f"duration={duration}"])
-    wall = min(run(build(cfg)).summary.wall_time for _ in range(3))
+    run(build(cfg))  # the compiled kernel loaded once (start-up is its own figure)
     with tempfile.TemporaryDirectory() as tmp:
-        csv_wall = run(build(cfg), Path(tmp) / "run").summary.wall_time
-    rtf = duration / wall
+        walls = []
+        for i in range(3):
+            walls.append(run(build(cfg), Path(tmp) / f"run{i}").summary.wall_time)
+    bare = min(run(build(cfg)).summary.wall_time for _ in range(3))
+    rtf = duration / min(walls)
     return Figure(
-        "model_world_rtf", rtf, 1.0, rtf, 500.0, "sim s/wall s", "higher",
-        "paper_circle, model world, ideal perception: simulated s per wall s (baseline: real "
-        "time)",
-        {"with_csv_rtf": duration / csv_wall}, target_on="value",
+        "model_world_rtf", rtf, 1.0, rtf, 3000.0, "sim s/wall s", "higher",
+        "paper_circle, model world, ideal perception, trajectory.csv written: simulated s per "
+        "wall s (baseline: real time)",
+        {"without_csv_rtf": duration / bare}, target_on="value",
     )  # fmt: skip
 
 
-def bench_batch(n_lanes: int, duration: float) -> Figure:
-    """The batched model world (sim.batch) against single runs of the same configuration."""
+def child_batch(n_lanes: int, duration: float, baseline: bool) -> dict[str, Any]:
+    """In a (one-core) child: robot-seconds per wall second of ``n_lanes`` noisy paper_circle
+    runs in one batch — the compiled kernel (:func:`.batch.batch_throughput`, the second of two
+    calls: the first loads the kernel and touches the memory) or, with ``baseline``, the numpy
+    engine it replaced (:mod:`.bench_baseline`)."""
+    from stereotrack.sim.batch import batch_throughput, make_lanes
 
-    # the first call in a process pays the first touch of its trajectory buffer (slow on
-    # some virtual machines); the second reuses the freed memory. Both are printed.
-    cold = batch_throughput(n_lanes, duration)
-    robot_s, wall = batch_throughput(n_lanes, duration)
-    cfg = load_scenario("paper_circle", ["perception=noisy", f"duration={duration}"])
-    single_wall = min(run(build(cfg)).summary.wall_time for _ in range(2))
-    rate, single_rate = robot_s / wall, duration / single_wall
+    cfgs = make_lanes(n_lanes, duration)
+    if baseline:
+        from stereotrack.sim.bench_baseline import baseline_throughput  # only for this figure
+
+        robot_s, wall, _ = baseline_throughput(cfgs)
+        return {"robot_s": robot_s, "wall": wall}
+    first = batch_throughput(cfgs)
+    robot_s, wall = batch_throughput(cfgs)
+    return {"robot_s": robot_s, "wall": wall, "first": first[0] / first[1]}
+
+
+def bench_batch(lane_counts: tuple[int, ...], duration: float) -> list[Figure]:
+    """The batched model world on one core against the numpy engine it replaced (measured here,
+    at the first lane count: it keeps every lane's trajectory in memory)."""
+    base = _call_child("child_batch", lane_counts[0], duration, True, one_core=True)
+    base_rate = base["robot_s"] / base["wall"]
+    figures = []
+    for n in lane_counts:
+        got = _call_child("child_batch", n, duration, False, one_core=True)
+        rate = got["robot_s"] / got["wall"]
+        figures.append(Figure(
+            f"batch_model_world_{n}", rate, base_rate, rate / base_rate, 1e5, "robot s/wall s",
+            "higher",
+            f"{n} noisy paper_circle runs of {duration:g} s in one compiled kernel call, one "
+            f"core, vs the numpy lane engine it replaced ({lane_counts[0]} lanes, same run)",
+            {"lanes": n, "first_call": got["first"]}, target_on="value",
+        ))  # fmt: skip
+    return figures
+
+
+def _start_up(cache_dir: str | None) -> float:
+    """Wall time [s] of ``stereotrack run paper_circle --world model`` for one control step, from
+    process start to exit, with numba's cache in ``cache_dir`` (None: the default, warm)."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "stereotrack.sim.cli", "run", "paper_circle", "--world",
+               "model", "--duration", "0.008", "--no-plots", "--out", str(Path(tmp) / "run")]  # fmt: skip
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, capture_output=True, check=True, timeout=600)
+        return time.perf_counter() - t0
+
+
+def bench_start_up() -> Figure:
+    """Start-up of a model-world run with a warm compile cache against a cold one (the compile
+    cost a first use pays once)."""
+    _start_up(None)  # warm the default cache
+    warm = min(_start_up(None) for _ in range(3))
+    with tempfile.TemporaryDirectory() as empty:
+        cold = _start_up(empty)
     return Figure(
-        "batch_model_world", rate, single_rate, rate / single_rate, 1e4, "robot s/wall s",
-        "higher",
-        f"{n_lanes} noisy paper_circle runs of {duration:g} s in one vectorised batch vs one "
-        "run at a time (runner.run); results bit-identical",
-        {"lanes": n_lanes, "cold_first_call": cold[0] / cold[1]}, target_on="value",
+        "start_up", warm, cold, cold - warm, math.inf, "s", "lower",
+        "stereotrack run paper_circle --world model (one control step), process start to exit: "
+        "warm compile cache vs cold (the difference is the compile time)",
+        {"compile_s": cold - warm},
     )  # fmt: skip
 
 
@@ -528,7 +583,8 @@ def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> 
             bench_fuzzy(sizes["fuzzy_calls"], sizes["skfuzzy_calls"], sizes["fuzzy_grid"])
         ],
         "model_world_rtf": lambda: [bench_model_world(sizes["model_duration"])],
-        "batch_model_world": lambda: [bench_batch(sizes["batch_lanes"], sizes["batch_duration"])],
+        "batch_model_world": lambda: bench_batch(sizes["batch_lanes"], sizes["batch_duration"]),
+        "start_up": lambda: [bench_start_up()],
         "loop_overhead": lambda: bench_loop_and_memory(
             sizes["loop_duration"], sizes["long_duration"]
         ),

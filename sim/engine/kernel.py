@@ -96,7 +96,8 @@ def run_block(
             if k:
                 odometry(pi, si, phi_r, phi_l, dt)
             tx, ty = targets[path, j, 0], targets[path, j, 1]
-            xr, yr = to_robot_frame(tx, ty, x, y, math.cos(th), math.sin(th))
+            c, sn = math.cos(th), math.sin(th)
+            xr, yr = to_robot_frame(tx, ty, x, y, c, sn)
             if k % every == 0:
                 perceive(pi, si, xr, yr, (k * substeps) * h_world, normals[i], uniforms[i],
                          ring[i])  # fmt: skip
@@ -127,4 +128,4 @@ def run_block(
             if not apply_torques(pi, si, tau_r, tau_l):
                 si[S_FAILED] = 1.0
                 break
-            rk4(pi, si, substeps)
+            rk4(pi, si, substeps, c, sn)

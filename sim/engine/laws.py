@@ -215,32 +215,93 @@ def apply_torques(p, s, tau_r, tau_l):
 
 
 @njit(cache=True)
-def rk4(p, s, n):
-    """Advance n physics steps: classical RK4 on eq. 4 and eq. 13 with the torques held."""
+def sincos_small(d):
+    """(sin d, cos d) by their Taylor series for |d| ≤ 0.5 (truncation below 1e-16 relative),
+    the C library beyond: the small rotations between RK4 stages cost a few multiplications
+    instead of a library call each."""
+    if abs(d) > 0.5:
+        return math.sin(d), math.cos(d)
+    d2 = d * d
+    sn = d * (
+        1.0
+        + d2
+        * (
+            -1.0 / 6.0
+            + d2
+            * (
+                1.0 / 120.0
+                + d2
+                * (
+                    -1.0 / 5040.0
+                    + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0 + d2 / 6227020800.0))
+                )
+            )
+        )
+    )
+    cs = 1.0 + d2 * (
+        -0.5
+        + d2
+        * (
+            1.0 / 24.0
+            + d2
+            * (
+                -1.0 / 720.0
+                + d2
+                * (
+                    1.0 / 40320.0
+                    + d2 * (-1.0 / 3628800.0 + d2 * (1.0 / 479001600.0 - d2 / 87178291200.0))
+                )
+            )
+        )
+    )
+    return sn, cs
+
+
+@njit(cache=True)
+def rk4(p, s, n, c, sn):
+    """Advance n physics steps: classical RK4 on eq. 4 and eq. 13 with the torques held.
+
+    ``c``, ``sn``: cos θ and sin θ of the current heading (the C library's, as the caller
+    computed them). The headings of the later stages and substeps differ from it by small
+    angles; their cos and sin come from rotating (c, sn) by those angles (:func:`sincos_small`)
+    — within an ulp or two of the library's values, not always the same bits."""
     h = p[P_H]
     h2 = 0.5 * h
     h6 = h / 6.0
     f_m, moment_i = s[S_FORCE] * p[P_INV_M], s[S_MOMENT] * p[P_INV_I]
     cv, cw = p[P_CV], p[P_CW]
     x, y, th, v, w = s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W]
+    c1, s1 = c, sn
     for _ in range(n):
-        c1, s1 = math.cos(th), math.sin(th)
         a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-        v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
-        c2, s2 = math.cos(th2), math.sin(th2)
+        v2, w2 = v + h2 * a1, w + h2 * b1
+        sd, cd = sincos_small(h2 * w)
+        c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-        v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
-        c3, s3 = math.cos(th3), math.sin(th3)
+        v3, w3 = v + h2 * a2, w + h2 * b2
+        sd, cd = sincos_small(h2 * w2)
+        c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-        v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
-        c4, s4 = math.cos(th4), math.sin(th4)
+        v4, w4 = v + h * a3, w + h * b3
+        sd, cd = sincos_small(h * w3)
+        c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
         x += h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
         y += h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-        th += h6 * (w + 2.0 * (w2 + w3) + w4)
+        dth = h6 * (w + 2.0 * (w2 + w3) + w4)
+        th += dth
         v += h6 * (a1 + 2.0 * (a2 + a3) + a4)
         w += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+        sd, cd = sincos_small(dth)
+        c1, s1 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
     s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W] = x, y, th, v, w
+
+
+@njit(cache=True)
+def rk4_steps(p, s, n):
+    """:func:`rk4` from the state's own heading (the model world's ``step``)."""
+    th = s[S_TH]
+    rk4(p, s, n, math.cos(th), math.sin(th))
 
 
 # ---------------------------------------------------------------- eq. 1–2, odometry

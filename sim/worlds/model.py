@@ -82,7 +82,7 @@ class ModelWorld:
 
     def step(self, n: int = 1) -> None:
         """Advance n physics steps (RK4 on eq. 4 and eq. 13, torques held)."""
-        laws.rk4(self._p, self._s, n)
+        laws.rk4_steps(self._p, self._s, n)
         self._steps += n
 
     def collisions(self) -> int | None:

@@ -309,14 +309,10 @@ def test_errors_and_rk4_follow_the_reference():
         ref.apply(tau_r, tau_l)
         assert laws.apply_torques(p, s, tau_r, tau_l)
         ref.step(2)
-        laws.rk4(p, s, 2)
-        assert (s[L.S_X], s[L.S_Y], s[L.S_TH], s[L.S_V], s[L.S_W]) == (
-            ref.x,
-            ref.y,
-            ref.th,
-            ref.v,
-            ref.w,
-        )
+        laws.rk4_steps(p, s, 2)
+        got = (s[L.S_X], s[L.S_Y], s[L.S_TH], s[L.S_V], s[L.S_W])
+        # the later stages' cos/sin come from small rotations: within ulps of the library's
+        assert got == pytest.approx((ref.x, ref.y, ref.th, ref.v, ref.w), rel=1e-13, abs=1e-14)
     assert not laws.apply_torques(p, s, math.inf, 0.0)
 
 
