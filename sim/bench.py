@@ -27,7 +27,7 @@ The figures:
     ``paper_circle``, model world, ideal perception, trajectory.csv written: simulated seconds
     per wall second of the run (the compiled kernel with one lane; its load is ``start_up``'s).
     Baseline: real time (1 s/s). Target ≥ 3000.
-``batch_model_world_<lanes>``
+``batch_model_world`` (512 lanes; ``--quick``: 256) and ``batch_model_world_4096``
     512 and 4096 noisy ``paper_circle`` runs of 30 s in one compiled kernel call, in a child
     pinned to one core (the second of two calls; the first's figure printed too): simulated
     robot-seconds per wall second, against the numpy lane engine the kernel replaced
@@ -251,7 +251,7 @@ def bench_batch(lane_counts: tuple[int, ...], duration: float) -> list[Figure]:
         got = _call_child("child_batch", n, duration, False, one_core=True)
         rate = got["robot_s"] / got["wall"]
         figures.append(Figure(
-            f"batch_model_world_{n}", rate, base_rate, rate / base_rate, 1e5, "robot s/wall s",
+            "batch_model_world" if n == lane_counts[0] else f"batch_model_world_{n}", rate, base_rate, rate / base_rate, 1e5, "robot s/wall s",
             "higher",
             f"{n} noisy paper_circle runs of {duration:g} s in one compiled kernel call, one "
             f"core, vs the numpy lane engine it replaced ({lane_counts[0]} lanes, same run)",
@@ -267,8 +267,9 @@ def _start_up(cache_dir: str | None) -> float:
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
     with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / "run")
         cmd = [sys.executable, "-m", "stereotrack.sim.cli", "run", "paper_circle", "--world",
-               "model", "--duration", "0.008", "--no-plots", "--out", str(Path(tmp) / "run")]  # fmt: skip
+               "model", "--duration", "0.008", "--no-plots", "--out", out]  # fmt: skip
         t0 = time.perf_counter()
         subprocess.run(cmd, env=env, capture_output=True, check=True, timeout=600)
         return time.perf_counter() - t0

@@ -110,7 +110,7 @@ def test_a_worker_killed_mid_sweep_loses_nothing_and_runs_nothing_twice(cluster,
     victim = procs[1]
     os.killpg(victim.pid, signal.SIGKILL)
     victim.wait(timeout=20)
-    stdout, stderr = sweep.communicate(timeout=600)
+    _, stderr = sweep.communicate(timeout=600)
     assert sweep.returncode == 0, stderr[-2000:]
     rows = _results(results)
     assert sorted(int(r["index"]) for r in rows) == list(range(RUNS))  # each run once

@@ -18,7 +18,7 @@ from stereotrack.sim.cli import main
 
 REQUIRED = (
     "fuzzy_call", "model_world_rtf", "batch_model_world", "loop_overhead", "offline_pairs_per_s",
-    "sweep_scaling",
+    "sweep_scaling", "start_up",
     "memory_peak", "memory_growth",
 )  # fmt: skip
 

@@ -212,8 +212,8 @@ def test_running_metrics_equal_the_summary_of_the_whole_trajectory(mixed):
 
 # ---------------------------------------------------------------- lanes are independent
 def test_a_lane_gives_the_same_bytes_alone_and_among_1000_others():
-    base = load_scenario("paper_circle", ['perception="noisy"', "duration=2.0",
-                                          "noise.drop_p=0.2", "noise.latency_frames=1"])  # fmt: skip
+    sets = ['perception="noisy"', "duration=2.0", "noise.drop_p=0.2", "noise.latency_frames=1"]
+    base = load_scenario("paper_circle", sets)
     rng = random.Random(3)
     others = [
         base.model_copy(update={"seed": 100 + i, "noise": dataclasses.replace(
