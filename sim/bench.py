@@ -250,9 +250,9 @@ def bench_batch(lane_counts: tuple[int, ...], duration: float) -> list[Figure]:
     for n in lane_counts:
         got = _call_child("child_batch", n, duration, False, one_core=True)
         rate = got["robot_s"] / got["wall"]
+        name = "batch_model_world" if n == lane_counts[0] else f"batch_model_world_{n}"
         figures.append(Figure(
-            "batch_model_world" if n == lane_counts[0] else f"batch_model_world_{n}", rate, base_rate, rate / base_rate, 1e5, "robot s/wall s",
-            "higher",
+            name, rate, base_rate, rate / base_rate, 1e5, "robot s/wall s", "higher",
             f"{n} noisy paper_circle runs of {duration:g} s in one compiled kernel call, one "
             f"core, vs the numpy lane engine it replaced ({lane_counts[0]} lanes, same run)",
             {"lanes": n, "first_call": got["first"]}, target_on="value",
