@@ -84,6 +84,8 @@ from stereotrack.perception.dataset import Dataset, pipeline_for, process_datase
 from stereotrack.perception.stereo.baseline import NaivePipeline
 from stereotrack.perception.stereo.matcher import matcher_for
 from stereotrack.perception.stereo.pipeline import PipelineConfig
+from stereotrack.sim.batch import batch_throughput, make_lanes
+from stereotrack.sim.bench_baseline import baseline_throughput
 from stereotrack.sim.build import build
 from stereotrack.sim.config import load_scenario
 from stereotrack.sim.metrics import finite_or_none
@@ -228,12 +230,8 @@ def child_batch(n_lanes: int, duration: float, baseline: bool) -> dict[str, Any]
     runs in one batch — the compiled kernel (:func:`.batch.batch_throughput`, the second of two
     calls: the first loads the kernel and touches the memory) or, with ``baseline``, the numpy
     engine it replaced (:mod:`.bench_baseline`)."""
-    from stereotrack.sim.batch import batch_throughput, make_lanes
-
     cfgs = make_lanes(n_lanes, duration)
     if baseline:
-        from stereotrack.sim.bench_baseline import baseline_throughput  # only for this figure
-
         robot_s, wall, _ = baseline_throughput(cfgs)
         return {"robot_s": robot_s, "wall": wall}
     first = batch_throughput(cfgs)

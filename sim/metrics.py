@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.control.errors import wrap_angle
-from stereotrack.sim.engine import layout as L
+from stereotrack.sim.engine import laws as L
 from stereotrack.sim.results import COL, PerceptionSummary, RunSummary
 
 CAPTURE_TOLERANCE = 0.2

@@ -25,7 +25,7 @@ _SPLIT = 134217729.0  # Veltkamp's constant 2**27 + 1
 _MAX_CHARS = 24  # one value and its separator at most
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # (no arrays made: no reference counting at every call)
 def _two_product(a, b):
     """(a·b rounded, its exact error) without fma: Dekker's product with Veltkamp's split."""
     prod = a * b
@@ -39,26 +39,24 @@ def _two_product(a, b):
     return prod, err
 
 
-@njit(cache=True)
-def _put(buf, pos, text):
-    for ch in text:
-        buf[pos] = ord(ch)
-        pos += 1
-    return pos
+@njit(cache=True, _nrt=False)
+def _put3(buf, pos, a, b, c):
+    buf[pos], buf[pos + 1], buf[pos + 2] = a, b, c
+    return pos + 3
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _format_g12(buf, pos, x, digits):
     """Append ``'%.12g' % x`` at ``pos`` (``digits``: 12 bytes of scratch); returns the new
     position, or −1 where this cannot be done exactly (then Python formats the row)."""
     if x != x:
-        return _put(buf, pos, "nan")
+        return _put3(buf, pos, 110, 97, 110)  # "nan"
     if np.signbit(x):
         buf[pos] = 45  # '-'
         pos += 1
         x = -x
     if x == np.inf:
-        return _put(buf, pos, "inf")
+        return _put3(buf, pos, 105, 110, 102)  # "inf"
     if x == 0.0:
         buf[pos] = 48
         return pos + 1

@@ -28,9 +28,9 @@ from stereotrack.control.fuzzy import FuzzyController
 from stereotrack.perception.noise import FrameDrops
 from stereotrack.sim import build, metrics
 from stereotrack.sim.config.schema import ScenarioConfig
-from stereotrack.sim.engine import layout as laws
+from stereotrack.sim.engine import laws
 from stereotrack.sim.engine.csv import write_rows
-from stereotrack.sim.engine.kernel import N_COLUMNS, run_block
+from stereotrack.sim.engine.laws import N_COLUMNS, run_block
 from stereotrack.sim.engine.pack import (
     pack_follower,
     pack_perception,

@@ -1,142 +1,137 @@
-"""The control laws and the model world's equations as compiled per-lane functions, written once.
+"""The control laws and the model world's equations as compiled per-lane functions, written once,
+and the model world's whole loop over lanes (:func:`run_block`).
 
 Each law works on one lane's rows of two float64 arrays: ``p`` (the lane's parameters, laid out
-by the ``P_*`` indices below, packed by :mod:`.lanes`) and ``s`` (its state, ``S_*``). The
-model-world kernel (:mod:`.kernel`) calls them for every lane of a batch; the general Python
-loop (:mod:`stereotrack.sim.runner`, e.g. in the PyBullet world) calls the same functions with a
-single lane through :mod:`.single`. The reference implementations they follow, operation by
-operation, are the pure-Python ones in :mod:`stereotrack.control` (eq. 1–2 odometry, eq. 15–18
-follower, eq. 19–20 PD law), :mod:`stereotrack.perception` (the analytic stereo error model,
-drops, latency, the field of view and the crossing occluder) and the model world's RK4 of eq. 4
-and eq. 13 (its reference is kept in the tests).
+by the ``P_*`` indices below, packed by :mod:`.pack`) and ``s`` (its state, ``S_*``); the
+running metrics have theirs (``A_*``). :func:`run_block` calls them for every lane of a batch;
+the general Python loop (:mod:`stereotrack.sim.runner`, e.g. in the PyBullet world) calls the
+same functions with one lane through :mod:`.single`. The reference implementations they follow,
+operation by operation, are the pure-Python ones in :mod:`stereotrack.control` (eq. 1–2
+odometry, eq. 15–18 follower, eq. 19–20 PD law), :mod:`stereotrack.perception` (the analytic
+stereo error model, drops, latency, the field of view and the crossing occluder) and the model
+world's RK4 of eq. 4 and eq. 13 (its reference is kept in the tests).
 
-Compiled with numba (``cache=True``, no ``fastmath``: IEEE operations in the written order; the
-transcendental functions are the C library's, as CPython's ``math`` module uses them, except
-``hypot``, which CPython computes with its own algorithm).
+Compiled with numba (``cache=True``, no ``fastmath``; the laws without reference counting): IEEE
+operations in the written order, the transcendental functions the C library's, as CPython's
+``math`` uses them — except ``hypot``, which CPython computes with its own algorithm, so e_d can
+differ from the reference's in the last bit.
+
+Everything compiled lives in this one file on purpose: numba's cache checks only the stamp of
+the file that holds a function, so a kernel cached in another file would keep stale copies of
+laws (or of the layout's indices) changed here.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from stereotrack.sim.engine.layout import (
-    A_FIRST_IN,
-    A_FRAMES,
-    A_LAST_OUT,
-    A_LOST,
-    A_M2_ED,
-    A_MAX_IN,
-    A_MEAN_ED,
-    A_N_AFTER,
-    A_N_SEEN,
-    A_PREV_VALID,
-    A_SLIP_MAX,
-    A_STEPS,
-    A_SUM_BEARING2,
-    A_SUM_ED,
-    A_SUM_ED2,
-    A_SUM_EPHI2,
-    A_SUM_RANGE,
-    A_SUM_RANGE2,
-    A_SUM_TAU2,
-    A_VALID,
-    BAD_INPUT,
-    MODE_HOLD,
-    MODE_SEARCH,
-    MODE_TRACK,
-    OK,
-    P_CROSS,
-    P_CROSS_FIRST,
-    P_CROSS_HALF,
-    P_CROSS_PERIOD,
-    P_CV,
-    P_CW,
-    P_D_D,
-    P_DECAY_V,
-    P_DECAY_W,
-    P_DROP_ENTER,
-    P_DROP_P,
-    P_DROP_STAY,
-    P_FB,
-    P_FOCAL,
-    P_FOV,
-    P_H,
-    P_HALF_FOV,
-    P_HALF_R,
-    P_HOLD,
-    P_INV_DT,
-    P_INV_I,
-    P_INV_M,
-    P_INV_RC,
-    P_K_OMEGA,
-    P_KAPPA_V,
-    P_KAPPA_W,
-    P_LATENCY,
-    P_LIMIT,
-    P_NOISY,
-    P_OFFSET,
-    P_PD_CV,
-    P_PD_CW,
-    P_PD_I,
-    P_PD_M,
-    P_PD_MD,
-    P_PHI_D,
-    P_R,
-    P_RC,
-    P_SCALE_FB,
-    P_SEARCH,
-    P_SIGMA_D,
-    P_SIGMA_U,
-    S_BAD,
-    S_E_D,
-    S_E_PHI,
-    S_EST_X,
-    S_EST_Y,
-    S_FORCE,
-    S_FRAME,
-    S_HEAD,
-    S_HELD_X,
-    S_HELD_Y,
-    S_LAST_EPHI,
-    S_LAST_SEEN,
-    S_MODE,
-    S_MOMENT,
-    S_OCOS,
-    S_OSIN,
-    S_OTH,
-    S_OX,
-    S_OY,
-    S_PREV_VREF,
-    S_PREV_WREF,
-    S_TAIL,
-    S_TH,
-    S_TURN,
-    S_UNIFORM,
-    S_USED,
-    S_V,
-    S_V_REF,
-    S_VALID,
-    S_W,
-    S_W_REF,
-    S_X,
-    S_Y,
-    TWO_PI,
-)
+from stereotrack.sim.results import COL, COLUMNS
+
+# The laws allocate nothing, so they run without numba's reference counting: the counting of
+# their array arguments, done at every call, would cost more than most laws themselves.
+law = njit(cache=True, _nrt=False)
+
+# ---------------------------------------------------------------- lane parameters (p)
+P_R, P_RC, P_K_OMEGA, P_INV_M, P_INV_I, P_CV, P_CW, P_H, P_DT = range(9)
+"""Robot and timing: wheel radius r, half axle r_c, r/(2r_c), 1/m, 1/I, m·d/m, m·d/I, the
+physics period h and the control period."""
+P_KAPPA_V, P_KAPPA_W, P_PD_CV, P_PD_CW, P_DECAY_V, P_DECAY_W, P_INV_DT = range(9, 16)
+P_PD_M, P_PD_I, P_PD_MD, P_HALF_R, P_INV_RC, P_LIMIT = range(16, 22)
+"""The PD law's discretisation (:func:`stereotrack.control.pd.discretise`); the torque limit
+(inf: none)."""
+P_D_D, P_PHI_D, P_HOLD, P_SEARCH = range(22, 26)
+"""The follower: d_d, φ_d, hold time, search rate."""
+P_NOISY, P_SCALE_FB, P_FB, P_OFFSET, P_FOCAL, P_SIGMA_D, P_SIGMA_U = range(26, 33)
+"""Perception: 1 noisy (the stereo error model) or 0 ideal; its constants."""
+P_FOV, P_HALF_FOV, P_CROSS, P_CROSS_FIRST, P_CROSS_PERIOD, P_CROSS_HALF = range(33, 39)
+"""Scene faults: field of view on/off and hfov/2; crossing occluder on/off, first centre time,
+period and half the occluded interval (width/(2·speed))."""
+P_DROP_P, P_DROP_STAY, P_DROP_ENTER, P_LATENCY = range(39, 43)
+"""Timing faults: drop probability, burst persistence, P(good → bad), latency [frames]."""
+P_START_X, P_START_Y, P_START_TH = range(43, 46)
+N_P = 46
+
+# ---------------------------------------------------------------- lane state (s)
+S_X, S_Y, S_TH, S_V, S_W, S_FORCE, S_MOMENT = range(7)
+"""Model world: pose, body velocity, the held force (τ_R + τ_L)/r and moment r_c(τ_R − τ_L)/r."""
+S_PREV_VREF, S_PREV_WREF = range(7, 9)
+"""PD law: the previous references."""
+S_OX, S_OY, S_OTH, S_OCOS, S_OSIN = range(9, 14)
+"""Odometry: pose and the cos/sin of its heading."""
+S_MODE, S_E_D, S_E_PHI, S_V_REF, S_W_REF, S_LAST_SEEN, S_LAST_EPHI = range(14, 21)
+S_HELD_X, S_HELD_Y, S_TURN, S_HEAD, S_TAIL = range(21, 26)
+"""Follower: mode (0 track, 1 hold, 2 search), the errors it saw, its outputs, when and where
+(odometry frame) the target was last seen, the search direction and the sighting ring."""
+S_EST_X, S_EST_Y, S_VALID, S_FRAME, S_BAD, S_USED, S_UNIFORM, S_FAILED = range(26, 34)
+S_EST_R, S_EST_A = 34, 35
+"""Perception loop: the current estimate, frames perceived, the drop chain's state (−1 before
+the first frame), normals and uniforms consumed in the current block, and whether the lane went
+non-finite (the kernel stops it there); the range and bearing (hypot, atan2) of the last
+estimate the follower tracked, which the running metrics reuse."""
+N_S = 36
+
+# running metrics (a): see :func:`metrics_step`
+(A_STEPS, A_LAST_OUT, A_FIRST_IN, A_MAX_IN, A_N_AFTER, A_SUM_ED, A_MEAN_ED, A_M2_ED, A_SUM_ED2,
+ A_SUM_EPHI2, A_SUM_TAU2, A_SLIP_MAX, A_FRAMES, A_VALID, A_LOST, A_PREV_VALID, A_N_SEEN,
+ A_SUM_RANGE, A_SUM_RANGE2, A_SUM_BEARING2) = range(20)  # fmt: skip
+N_A = 20
+
+MODE_TRACK, MODE_HOLD, MODE_SEARCH = 0.0, 1.0, 2.0
+
+OK, BAD_INPUT = 0, 1
+"""Status of a law: fine, or a non-finite input where the reference raises."""
+
+TWO_PI = 2.0 * math.pi
+
+
+def new_state(n: int) -> np.ndarray:
+    """Zeroed state rows for ``n`` lanes, with the fields that do not start at 0 set."""
+    s = np.zeros((n, N_S))
+    s[:, S_OCOS] = 1.0
+    s[:, S_MODE] = MODE_SEARCH
+    s[:, S_E_D] = s[:, S_E_PHI] = math.nan
+    s[:, S_LAST_SEEN] = -math.inf
+    s[:, S_TURN] = -1.0
+    s[:, S_EST_X] = s[:, S_EST_Y] = math.nan
+    s[:, S_BAD] = -1.0
+    return s
+
+
+def new_metrics(n: int) -> np.ndarray:
+    """Running-metric accumulators for ``n`` lanes (:func:`metrics_step`)."""
+    a = np.zeros((n, N_A))
+    a[:, A_LAST_OUT] = a[:, A_FIRST_IN] = -1.0
+    return a
 
 
 # ---------------------------------------------------------------- eq. 15–16
-@njit(cache=True)
+@law
+def wrap_pi(a):
+    """``(a + π) % 2π − π`` with Python's float ``%``, without the library call when a + π is
+    within one period of [0, 2π) (the same numbers: fmod is exact there)."""
+    b = a + math.pi
+    if b == 0.0:
+        m = 0.0  # Python's % gives +0.0 for a zero remainder
+    elif 0.0 <= b < TWO_PI:
+        m = b
+    elif -TWO_PI <= b < 0.0:
+        m = b + TWO_PI
+    else:
+        m = b % TWO_PI
+    return m - math.pi
+
+
+@law
 def tracking_errors(x, y, d_d, phi_d):
     """Eq. 15–16 (:func:`stereotrack.control.errors.tracking_errors`): (e_d [m], e_φ [rad,
     positive = target to the right]) of a robot-frame point (x, y)."""
-    e_d = math.hypot(x, y) - d_d
-    e_phi = (-math.atan2(y, x) - phi_d + math.pi) % TWO_PI - math.pi
-    return e_d, e_phi
+    return math.hypot(x, y) - d_d, wrap_pi(-math.atan2(y, x) - phi_d)
 
 
-@njit(cache=True)
+@law
 def to_robot_frame(px, py, x, y, c, s):
     """A world point in the frame of a robot at (x, y) with heading cos c, sin s."""
     dx, dy = px - x, py - y
@@ -144,24 +139,28 @@ def to_robot_frame(px, py, x, y, c, s):
 
 
 # ---------------------------------------------------------------- the fuzzy table (eq. 17–18)
-@njit(cache=True)
-def table(kx, ky, ks, x):
+@law
+def table(kx, ky, ks, kg, x):
     """The fast path of a fuzzy controller (:meth:`.LookupTable.scalar_function`): the end
     values outside the knots, else ``slope_j·(x − x_j) + y_j`` at the last knot x_j ≤ x.
-    ``x`` must not be NaN (the callers check)."""
+
+    The knot is found as ``bisect_right`` finds it, from a start given by a uniform grid over
+    the knots (``kg``: its origin, inverse cell width, and per cell the last knot at or before
+    the cell's start; :func:`.pack.tables`) and a short walk. ``x`` must not be NaN (the callers
+    check)."""
     n = kx.shape[0]
     if x <= kx[0]:
         return ky[0]
     if x >= kx[n - 1]:
         return ky[n - 1]
-    lo, hi = 0, n
-    while lo < hi:  # bisect_right
-        mid = (lo + hi) >> 1
-        if x < kx[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    j = lo - 1
+    cells = kg.shape[0] - 2
+    c = int((x - kg[0]) * kg[1])
+    c = min(max(c, 0), cells - 1)
+    j = int(kg[2 + c])
+    while j > 0 and kx[j] > x:
+        j -= 1
+    while kx[j + 1] <= x:
+        j += 1
     xj = kx[j]
     if x == xj:
         return ky[j]
@@ -169,7 +168,7 @@ def table(kx, ky, ks, x):
 
 
 # ---------------------------------------------------------------- eq. 19–20
-@njit(cache=True)
+@law
 def pd_torques(p, s, v_ref, omega_ref, v, omega):
     """The PD speed loop (:class:`stereotrack.control.pd.SpeedController`): (status, τ_R, τ_L);
     status :data:`BAD_INPUT` (and no torque) for a non-finite input."""
@@ -203,7 +202,7 @@ def pd_torques(p, s, v_ref, omega_ref, v, omega):
 
 
 # ---------------------------------------------------------------- eq. 4 + eq. 13 (model world)
-@njit(cache=True)
+@law
 def apply_torques(p, s, tau_r, tau_l):
     """Hold wheel torques (``ModelWorld.apply_torques``); False for a non-finite torque."""
     if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
@@ -214,57 +213,12 @@ def apply_torques(p, s, tau_r, tau_l):
     return True
 
 
-@njit(cache=True)
-def sincos_small(d):
-    """(sin d, cos d) by their Taylor series for |d| ≤ 0.5 (truncation below 1e-16 relative),
-    the C library beyond: the small rotations between RK4 stages cost a few multiplications
-    instead of a library call each."""
-    if abs(d) > 0.5:
-        return math.sin(d), math.cos(d)
-    d2 = d * d
-    sn = d * (
-        1.0
-        + d2
-        * (
-            -1.0 / 6.0
-            + d2
-            * (
-                1.0 / 120.0
-                + d2
-                * (
-                    -1.0 / 5040.0
-                    + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0 + d2 / 6227020800.0))
-                )
-            )
-        )
-    )
-    cs = 1.0 + d2 * (
-        -0.5
-        + d2
-        * (
-            1.0 / 24.0
-            + d2
-            * (
-                -1.0 / 720.0
-                + d2
-                * (
-                    1.0 / 40320.0
-                    + d2 * (-1.0 / 3628800.0 + d2 * (1.0 / 479001600.0 - d2 / 87178291200.0))
-                )
-            )
-        )
-    )
-    return sn, cs
-
-
-@njit(cache=True)
+@law
 def rk4(p, s, n, c, sn):
     """Advance n physics steps: classical RK4 on eq. 4 and eq. 13 with the torques held.
 
-    ``c``, ``sn``: cos θ and sin θ of the current heading (the C library's, as the caller
-    computed them). The headings of the later stages and substeps differ from it by small
-    angles; their cos and sin come from rotating (c, sn) by those angles (:func:`sincos_small`)
-    — within an ulp or two of the library's values, not always the same bits."""
+    ``c``, ``sn``: cos θ and sin θ of the current heading (the caller has them: the robot frame
+    needs them too); every later stage's come from the C library, as the reference's do."""
     h = p[P_H]
     h2 = 0.5 * h
     h6 = h / 6.0
@@ -272,32 +226,28 @@ def rk4(p, s, n, c, sn):
     cv, cw = p[P_CV], p[P_CW]
     x, y, th, v, w = s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W]
     c1, s1 = c, sn
-    for _ in range(n):
+    for i in range(n):
+        if i:
+            c1, s1 = math.cos(th), math.sin(th)
         a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-        v2, w2 = v + h2 * a1, w + h2 * b1
-        sd, cd = sincos_small(h2 * w)
-        c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+        v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
+        c2, s2 = math.cos(th2), math.sin(th2)
         a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-        v3, w3 = v + h2 * a2, w + h2 * b2
-        sd, cd = sincos_small(h2 * w2)
-        c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+        v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
+        c3, s3 = math.cos(th3), math.sin(th3)
         a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-        v4, w4 = v + h * a3, w + h * b3
-        sd, cd = sincos_small(h * w3)
-        c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+        v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
+        c4, s4 = math.cos(th4), math.sin(th4)
         a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
         x += h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
         y += h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-        dth = h6 * (w + 2.0 * (w2 + w3) + w4)
-        th += dth
+        th += h6 * (w + 2.0 * (w2 + w3) + w4)
         v += h6 * (a1 + 2.0 * (a2 + a3) + a4)
         w += h6 * (b1 + 2.0 * (b2 + b3) + b4)
-        sd, cd = sincos_small(dth)
-        c1, s1 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
     s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W] = x, y, th, v, w
 
 
-@njit(cache=True)
+@law
 def rk4_steps(p, s, n):
     """:func:`rk4` from the state's own heading (the model world's ``step``)."""
     th = s[S_TH]
@@ -305,7 +255,7 @@ def rk4_steps(p, s, n):
 
 
 # ---------------------------------------------------------------- eq. 1–2, odometry
-@njit(cache=True)
+@law
 def measured_velocity(p, s):
     """What the wheel encoders report, through eq. 1–2: (φ̇_R, φ̇_L, v, ω) of the state."""
     r, rc = p[P_R], p[P_RC]
@@ -314,7 +264,7 @@ def measured_velocity(p, s):
     return phi_r, phi_l, r * (phi_r + phi_l) * 0.5, p[P_K_OMEGA] * (phi_r - phi_l)
 
 
-@njit(cache=True)
+@law
 def odometry(p, s, phi_r, phi_l, dt):
     """Dead reckoning over dt [s] (:class:`stereotrack.control.robot.Odometry`): the arc of
     (v, ω) from the wheel rates."""
@@ -338,13 +288,14 @@ def odometry(p, s, phi_r, phi_l, dt):
 
 
 # ---------------------------------------------------------------- perception and its faults
-@njit(cache=True)
-def perceive(p, s, xr, yr, t_world, normals, uniforms, ring):
+@law
+def perceive(p, s, xr, yr, bearing, t_world, normals, uniforms, ring):
     """One camera frame of analytic perception: the stereo error model (or the truth), the
     field of view and the crossing occluder (which hide the target but never skip the model's
     draws), then frame drops and latency; the estimate goes to ``s[S_EST_*]``.
 
-    ``normals`` and ``uniforms`` are the lane's pre-drawn numbers for this block, consumed from
+    ``bearing`` is atan2(yr, xr) (the caller has it). ``normals`` and ``uniforms`` are the
+    lane's pre-drawn numbers for this block, consumed from
     ``s[S_USED]`` and ``s[S_UNIFORM]``; ``ring`` (3 × (latency + 1)) holds the frames in flight.
     """
     ex, ey, ok = xr, yr, True
@@ -363,7 +314,7 @@ def perceive(p, s, xr, yr, t_world, normals, uniforms, ring):
                 z = p[P_FB] / disparity
                 col = -f * yr / xr + p[P_SIGMA_U] * n_u
                 ex, ey = z, -col * z / f
-    if p[P_FOV] != 0.0 and not (xr > 0.0 and abs(math.atan2(yr, xr)) <= p[P_HALF_FOV]):
+    if p[P_FOV] != 0.0 and not (xr > 0.0 and abs(bearing) <= p[P_HALF_FOV]):
         ex, ey, ok = math.nan, math.nan, False
     if p[P_CROSS] != 0.0:  # CrossingSchedule.occluded on the world's clock
         first, period = p[P_CROSS_FIRST], p[P_CROSS_PERIOD]
@@ -396,7 +347,7 @@ def perceive(p, s, xr, yr, t_world, normals, uniforms, ring):
     s[S_EST_X], s[S_EST_Y], s[S_VALID] = ex, ey, 1.0 if ok else 0.0
 
 
-@njit(cache=True)
+@law
 def _round_half_even(x):
     """Python's ``round(x)`` of a float (ties to even), as a float."""
     r = math.floor(x)
@@ -407,23 +358,23 @@ def _round_half_even(x):
 
 
 # ---------------------------------------------------------------- eq. 15–18 and the lost target
-@njit(cache=True)
-def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, ax, ay, as_):
+@law
+def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay, as_, ag):
     """One perception result (:class:`stereotrack.control.follower.TargetFollower`): track with
     a valid estimate, hold the last one (kept in the odometry frame) for ``hold_time``, then
     search toward where the target went. Updates ``s[S_MODE …]``; returns the status
     (:data:`BAD_INPUT` where the reference raises on a NaN fuzzy input).
 
     (ox, oy) is the odometry position and (oc, os_) the cos/sin of its heading; ``hist`` (3 × cap)
-    the ring of sightings (t, x, y) of the last second; (dx, dy, ds) and (ax, ay, as_) the
-    distance and angle controllers' tables (knots, values, slopes)."""
+    the ring of sightings (t, x, y) of the last second; (dx, dy, ds, dg) and (ax, ay, as_, ag)
+    the distance and angle controllers' tables (:func:`table`)."""
     if valid and math.isfinite(x) and math.isfinite(y):
         s[S_MODE] = MODE_TRACK
         s[S_LAST_SEEN] = t
         hx = ox + oc * x - os_ * y
         hy = oy + os_ * x + oc * y
         s[S_HELD_X], s[S_HELD_Y] = hx, hy
-        status = _steer(p, s, x, y, dx, dy, ds, ax, ay, as_)
+        status = _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag)
         # _remember: the sightings of the last second decide which way a search would turn
         cap = hist.shape[1]
         tail = int(s[S_TAIL])
@@ -445,7 +396,7 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, ax, ay, as
     if t - s[S_LAST_SEEN] <= p[P_HOLD]:
         s[S_MODE] = MODE_HOLD
         hx, hy = to_robot_frame(s[S_HELD_X], s[S_HELD_Y], ox, oy, oc, os_)
-        return _steer(p, s, hx, hy, dx, dy, ds, ax, ay, as_)
+        return _steer(p, s, hx, hy, dx, dy, ds, dg, ax, ay, as_, ag)
     s[S_MODE] = MODE_SEARCH
     s[S_E_D] = s[S_E_PHI] = math.nan
     s[S_V_REF] = 0.0
@@ -453,20 +404,22 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, ax, ay, as
     return OK
 
 
-@njit(cache=True)
-def _steer(p, s, x, y, dx, dy, ds, ax, ay, as_):
-    e_d, e_phi = tracking_errors(x, y, p[P_D_D], p[P_PHI_D])
+@law
+def _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag):
+    r, a = math.hypot(x, y), math.atan2(y, x)
+    s[S_EST_R], s[S_EST_A] = r, a
+    e_d, e_phi = r - p[P_D_D], wrap_pi(-a - p[P_PHI_D])
     s[S_E_D], s[S_E_PHI] = e_d, e_phi
     s[S_LAST_EPHI] = e_phi
     if math.isnan(e_d) or math.isnan(e_phi):
         return BAD_INPUT
-    s[S_V_REF] = table(dx, dy, ds, e_d)
-    s[S_W_REF] = table(ax, ay, as_, e_phi)
+    s[S_V_REF] = table(dx, dy, ds, dg, e_d)
+    s[S_W_REF] = table(ax, ay, as_, ag, e_phi)
     return OK
 
 
 # ---------------------------------------------------------------- running metrics
-@njit(cache=True)
+@law
 def metrics_step(a, k, tol, e_d_true, e_phi_true, tau_r, tau_l, slip):
     """Fold control step k into the running metrics (:mod:`stereotrack.sim.metrics` from the
     whole trajectory): the capture index is one past the last step outside the band, so the
@@ -497,19 +450,116 @@ def metrics_step(a, k, tol, e_d_true, e_phi_true, tau_r, tau_l, slip):
         a[A_SLIP_MAX] = m
 
 
-@njit(cache=True)
-def metrics_frame(a, valid, est_x, est_y, true_x, true_y):
+@law
+def metrics_frame(a, valid, est_r, est_a, true_r, true_a):
     """Fold a perception update into the running metrics: valid fraction, lost events, and
-    the range and bearing errors of a valid estimate against the truth."""
+    the range and bearing errors of a valid estimate (range ``est_r``, bearing ``est_a``, as
+    hypot and atan2 give them) against the truth's."""
     a[A_FRAMES] += 1.0
     if valid:
         a[A_VALID] += 1.0
         a[A_N_SEEN] += 1.0
-        e = math.hypot(est_x, est_y) - math.hypot(true_x, true_y)
+        e = est_r - true_r
         a[A_SUM_RANGE] += e
         a[A_SUM_RANGE2] += e * e
-        b = (math.atan2(est_y, est_x) - math.atan2(true_y, true_x) + math.pi) % TWO_PI - math.pi
+        b = wrap_pi(est_a - true_a)
         a[A_SUM_BEARING2] += b * b
     elif a[A_PREV_VALID] > 0.0:
         a[A_LOST] += 1.0
     a[A_PREV_VALID] = 1.0 if valid else 0.0
+
+
+@law
+def metrics_frame_xy(a, valid, est_x, est_y, true_x, true_y):
+    """:func:`metrics_frame` from robot-frame points."""
+    metrics_frame(
+        a, valid, math.hypot(est_x, est_y), math.atan2(est_y, est_x),
+        math.hypot(true_x, true_y), math.atan2(true_y, true_x),
+    )  # fmt: skip
+
+
+# ---------------------------------------------------------------- the model world's loop
+# the row layout the kernel writes (trajectory.csv's columns)
+(C_T, C_X, C_Y, C_TH, C_V, C_W, C_VREF, C_WREF, C_TAUR, C_TAUL, C_TX, C_TY, C_EX, C_EY, C_VALID,
+ C_ED, C_EPHI, C_XR, C_YR, C_ED_TRUE, C_EPHI_TRUE, C_SLIP, C_MODE) = range(23)  # fmt: skip
+assert COLUMNS[C_MODE] == "mode" and COL["e_phi_true"] == C_EPHI_TRUE and len(COLUMNS) == 23
+N_COLUMNS = len(COLUMNS)
+
+
+@njit(cache=True)
+def run_block(
+    p, s, a, hist, ring, normals, uniforms, targets, lane_target, k0, n, every, substeps,
+    control_rate, tol, dx, dy, ds, dg, ax, ay, as_, ag, rows,
+):  # fmt: skip
+    """Advance every lane from control step ``k0`` by ``n`` steps.
+
+    Args:
+        p, s, a: the lanes' parameters, state and running metrics (rows of :mod:`.laws`).
+        hist, ring: per lane, the follower's sightings (3 × cap) and the latency ring.
+        normals, uniforms: per lane, this block's pre-drawn normals and uniforms.
+        targets: (paths, n, 2) target positions of the block's steps; ``lane_target`` the
+            path of each lane.
+        every, substeps: control steps per perception frame, physics steps per control step.
+        control_rate: [Hz]; tol: the capture band [m].
+        dx, dy, ds, dg, ax, ay, as_, ag: the distance and angle controllers' tables.
+        rows: (lanes, n, columns) to receive the trajectory rows, or (0, 0, 0) for none.
+
+    A lane whose numbers go non-finite where the reference raises is marked ``S_FAILED`` and
+    stops there (its caller re-runs it through the Python loop for the reference's error).
+    """
+    write = rows.shape[0] > 0
+    for i in range(p.shape[0]):
+        pi, si, ai = p[i], s[i], a[i]
+        if si[S_FAILED] != 0.0:
+            continue
+        d_d, phi_d, dt = pi[P_D_D], pi[P_PHI_D], pi[P_DT]
+        h_world = pi[P_H]
+        path = lane_target[i]
+        for j in range(n):
+            k = k0 + j
+            t = k / control_rate
+            x, y, th = si[S_X], si[S_Y], si[S_TH]
+            phi_r, phi_l, vm, wm = measured_velocity(pi, si)
+            if k:
+                odometry(pi, si, phi_r, phi_l, dt)
+            tx, ty = targets[path, j, 0], targets[path, j, 1]
+            c, sn = math.cos(th), math.sin(th)
+            xr, yr = to_robot_frame(tx, ty, x, y, c, sn)
+            r_true, a_true = math.hypot(xr, yr), math.atan2(yr, xr)
+            if k % every == 0:
+                t_world = (k * substeps) * h_world
+                perceive(pi, si, xr, yr, a_true, t_world, normals[i], uniforms[i], ring[i])
+                valid = si[S_VALID] > 0.0
+                status = follower(
+                    pi, si, hist[i], t, si[S_EST_X], si[S_EST_Y], valid, si[S_OX], si[S_OY],
+                    si[S_OCOS], si[S_OSIN], dx, dy, ds, dg, ax, ay, as_, ag,
+                )  # fmt: skip
+                if status != 0:
+                    si[S_FAILED] = 1.0
+                    break
+                if valid and si[S_MODE] == MODE_TRACK:  # the follower has the estimate's polar
+                    metrics_frame(ai, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
+                elif valid:
+                    ex, ey = si[S_EST_X], si[S_EST_Y]
+                    metrics_frame(ai, True, math.hypot(ex, ey), math.atan2(ey, ex), r_true, a_true)
+                else:
+                    metrics_frame(ai, False, 0.0, 0.0, r_true, a_true)
+            status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
+            if status != 0:
+                si[S_FAILED] = 1.0
+                break
+            e_d_true, e_phi_true = r_true - d_d, wrap_pi(-a_true - phi_d)
+            metrics_step(ai, k, tol, e_d_true, e_phi_true, tau_r, tau_l, 0.0)
+            if write:
+                row = rows[i, j]
+                row[C_T], row[C_X], row[C_Y], row[C_TH] = t, x, y, th
+                row[C_V], row[C_W], row[C_VREF], row[C_WREF] = vm, wm, si[S_V_REF], si[S_W_REF]
+                row[C_TAUR], row[C_TAUL], row[C_TX], row[C_TY] = tau_r, tau_l, tx, ty
+                row[C_EX], row[C_EY], row[C_VALID] = si[S_EST_X], si[S_EST_Y], si[S_VALID]
+                row[C_ED], row[C_EPHI], row[C_XR], row[C_YR] = si[S_E_D], si[S_E_PHI], xr, yr
+                row[C_ED_TRUE], row[C_EPHI_TRUE] = e_d_true, e_phi_true
+                row[C_SLIP], row[C_MODE] = 0.0, si[S_MODE]
+            if not apply_torques(pi, si, tau_r, tau_l):
+                si[S_FAILED] = 1.0
+                break
+            rk4(pi, si, substeps, c, sn)

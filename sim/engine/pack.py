@@ -12,7 +12,7 @@ from stereotrack.control.fuzzy import FuzzyController
 from stereotrack.control.pd import SpeedLoopParams, discretise
 from stereotrack.control.robot import RobotParams
 from stereotrack.perception.noise import FrameDrops, Latency
-from stereotrack.sim.engine import layout as laws
+from stereotrack.sim.engine import laws
 
 
 def pack_robot(p: np.ndarray, robot: RobotParams, physics_rate: float, control_rate: float):
@@ -69,10 +69,25 @@ def pack_perception(p: np.ndarray, cfg, noisy, stages) -> None:
             raise ValueError(f"the kernel has no {type(stage).__name__} stage")
 
 
+TABLE_CELLS = 4096
+"""Cells of the uniform grid that starts each table look-up (:func:`.laws.table`)."""
+
+
 def tables(distance: FuzzyController, angle: FuzzyController) -> tuple[np.ndarray, ...]:
-    """The two controllers' tables as the kernel takes them: (knots, values, slopes) × 2."""
-    return tuple(
-        np.ascontiguousarray(a, dtype=float)
-        for c in (distance, angle)
-        for a in (c.table.x, c.table.y, c.table.slope)
-    )
+    """The two controllers' tables as the compiled laws take them: (knots, values, slopes, grid)
+    per controller, the grid as :func:`.laws.table` reads it."""
+    out: list[np.ndarray] = []
+    for c in (distance, angle):
+        kx = np.ascontiguousarray(c.table.x, dtype=float)
+        lo, hi = float(kx[0]), float(kx[-1])
+        inv = TABLE_CELLS / (hi - lo)
+        starts = lo + np.arange(TABLE_CELLS) / inv
+        first = np.maximum(np.searchsorted(kx, starts, side="right") - 1, 0)
+        grid = np.concatenate([[lo, inv], first.astype(float)])
+        out += [
+            kx,
+            np.ascontiguousarray(c.table.y, float),
+            np.ascontiguousarray(c.table.slope, float),
+            grid,
+        ]
+    return tuple(out)

@@ -17,7 +17,7 @@ from stereotrack.control.fuzzy import FuzzyController
 from stereotrack.control.pd import SpeedLoopParams
 from stereotrack.control.robot import RobotParams
 from stereotrack.sim.engine import laws
-from stereotrack.sim.engine import layout as L
+from stereotrack.sim.engine import laws as L
 from stereotrack.sim.engine.pack import pack_follower, pack_robot, pack_speed_loop, tables
 
 _MODES = {L.MODE_TRACK: TRACK, L.MODE_HOLD: HOLD, L.MODE_SEARCH: SEARCH}
@@ -159,4 +159,4 @@ class RunningMetrics:
         laws.metrics_step(self.acc, k, self.tol, e_d_true, e_phi_true, tau_r, tau_l, slip)
 
     def frame(self, valid, est_x, est_y, true_x, true_y) -> None:
-        laws.metrics_frame(self.acc, bool(valid), est_x, est_y, true_x, true_y)
+        laws.metrics_frame_xy(self.acc, bool(valid), est_x, est_y, true_x, true_y)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from stereotrack.control.robot import RobotParams
-from stereotrack.sim.engine import laws, layout
+from stereotrack.sim.engine import laws
 from stereotrack.sim.engine.pack import pack_robot
 from stereotrack.sim.worlds.protocol import TargetPath
 
@@ -39,9 +39,9 @@ class ModelWorld:
         self.physics_dt = 1.0 / physics_rate
         self._steps = 0
         # one lane of the compiled model world (the kernel's RK4 and torque hold)
-        self._p, self._s = np.zeros(layout.N_P), layout.new_state(1)[0]
+        self._p, self._s = np.zeros(laws.N_P), laws.new_state(1)[0]
         pack_robot(self._p, robot, physics_rate, 1.0)
-        self._s[layout.S_X], self._s[layout.S_Y], self._s[layout.S_TH] = (float(v) for v in start)
+        self._s[laws.S_X], self._s[laws.S_Y], self._s[laws.S_TH] = (float(v) for v in start)
 
     @property
     def time(self) -> float:
@@ -51,11 +51,11 @@ class ModelWorld:
     def robot_pose(self) -> tuple[float, float, float]:
         """(x, y, θ) of the axle midpoint [m, m, rad]; θ is not wrapped."""
         s = self._s
-        return float(s[layout.S_X]), float(s[layout.S_Y]), float(s[layout.S_TH])
+        return float(s[laws.S_X]), float(s[laws.S_Y]), float(s[laws.S_TH])
 
     def body_velocity(self) -> tuple[float, float]:
         """(v [m/s], ω [rad/s]), the true body velocity."""
-        return float(self._s[layout.S_V]), float(self._s[layout.S_W])
+        return float(self._s[laws.S_V]), float(self._s[laws.S_W])
 
     def wheel_rates(self) -> tuple[float, float]:
         """(φ̇_R, φ̇_L) [rad/s], what the wheel encoders report (inverse of eq. 1–2)."""
@@ -65,7 +65,7 @@ class ModelWorld:
 
     def set_body_velocity(self, v: float, omega: float) -> None:
         """Start from a body velocity (v [m/s], ω [rad/s]) other than rest."""
-        self._s[layout.S_V], self._s[layout.S_W] = float(v), float(omega)
+        self._s[laws.S_V], self._s[laws.S_W] = float(v), float(omega)
 
     def lateral_slip(self) -> float:
         """The eq. 5 residual [m/s]: exactly 0, the model's wheels never slip."""

@@ -24,7 +24,7 @@ from stereotrack.sim import batch, build, metrics, runner
 from stereotrack.sim.config import load_scenario
 from stereotrack.sim.engine import csv as engine_csv
 from stereotrack.sim.engine import laws, single
-from stereotrack.sim.engine import layout as L
+from stereotrack.sim.engine import laws as L
 from stereotrack.sim.engine.lanes import unsupported_reason
 from stereotrack.sim.engine.pack import pack_follower, pack_robot, pack_speed_loop, tables
 from stereotrack.sim.results import COL, COLUMNS, MODE_CODES, RunSummary
@@ -288,8 +288,8 @@ def test_the_compiled_table_is_the_scalar_call():
     for ctrl in (DIST, ANGLE):
         lo, hi = ctrl.input_range
         x = np.concatenate([np.random.default_rng(1).uniform(lo - 1, hi + 1, 5000), ctrl.table.x])
-        kx, ky, ks = tables(ctrl, ctrl)[:3]
-        got = np.array([laws.table(kx, ky, ks, v) for v in x.tolist()])
+        kx, ky, ks, kg = tables(ctrl, ctrl)[:4]
+        got = np.array([laws.table(kx, ky, ks, kg, v) for v in x.tolist()])
         assert same_bits(got, np.array([ctrl(float(v)) for v in x.tolist()]))
 
 
@@ -311,8 +311,7 @@ def test_errors_and_rk4_follow_the_reference():
         ref.step(2)
         laws.rk4_steps(p, s, 2)
         got = (s[L.S_X], s[L.S_Y], s[L.S_TH], s[L.S_V], s[L.S_W])
-        # the later stages' cos/sin come from small rotations: within ulps of the library's
-        assert got == pytest.approx((ref.x, ref.y, ref.th, ref.v, ref.w), rel=1e-13, abs=1e-14)
+        assert got == (ref.x, ref.y, ref.th, ref.v, ref.w)
     assert not laws.apply_torques(p, s, math.inf, 0.0)
 
 
