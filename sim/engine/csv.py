@@ -11,6 +11,7 @@ that product is not exact, are formatted by Python instead.
 
 from __future__ import annotations
 
+import math
 from typing import BinaryIO
 
 import numpy as np
@@ -23,6 +24,8 @@ _PYTHON_ROW = ",".join("%d" if c.integer else "%.12g" for c in TRAJECTORY) + "\n
 _POW10 = np.array([10.0**k for k in range(23)])
 _SPLIT = 134217729.0  # Veltkamp's constant 2**27 + 1
 _MAX_CHARS = 24  # one value and its separator at most
+_ONE, _TEN = np.uint64(1), np.uint64(10)
+_E11, _E12 = np.uint64(10**11), np.uint64(10**12)
 
 
 @njit(cache=True, _nrt=False)  # (no arrays made: no reference counting at every call)
@@ -62,7 +65,7 @@ def _format_g12(buf, pos, x, digits):
         return pos + 1
     if not (1e-11 <= x < 1e12):
         return -1
-    k = 11 - int(np.floor(np.log10(x)))
+    k = 11 - int(math.floor((math.frexp(x)[1] - 1) * 0.30102999566398120))  # ±1 of log10
     prod, err, found = 0.0, 0.0, False
     for _ in range(3):  # log10's estimate can be off by one either way
         if k < 0 or k > 22:
@@ -79,16 +82,17 @@ def _format_g12(buf, pos, x, digits):
         return -1
     f = np.floor(prod)
     frac = prod - f  # exact
-    n = np.int64(f)
-    if frac > 0.5 or (frac == 0.5 and (err > 0.0 or (err == 0.0 and n % 2 == 1))):
-        n += 1
+    n = np.uint64(f)  # unsigned: the digit arithmetic below needs no sign corrections
+    if frac > 0.5 or (frac == 0.5 and (err > 0.0 or (err == 0.0 and n & _ONE))):
+        n += _ONE
     exp10 = 11 - k  # decimal exponent of the leading digit
-    if n == 1000000000000:
-        n = 100000000000
+    if n == _E12:
+        n = _E11
         exp10 += 1
     for i in range(11, -1, -1):
-        digits[i] = 48 + n % 10
-        n //= 10
+        q = n // _TEN
+        digits[i] = 48 + (n - q * _TEN)
+        n = q
     last = 11
     while last > 0 and digits[last] == 48:  # %g drops trailing zeros
         last -= 1

@@ -29,7 +29,7 @@ from stereotrack.perception.noise import FrameDrops
 from stereotrack.sim import build, metrics
 from stereotrack.sim.config.schema import ScenarioConfig
 from stereotrack.sim.engine import laws
-from stereotrack.sim.engine.csv import write_rows
+from stereotrack.sim.engine.csv import encode, write_rows
 from stereotrack.sim.engine.laws import N_COLUMNS, run_block
 from stereotrack.sim.engine.pack import (
     pack_follower,
@@ -188,6 +188,7 @@ def simulate(
             streams[i] = open(d / "trajectory.csv", "wb")
     kept: list[list[np.ndarray]] = [[] for _ in range(n)] if keep_data else []
     p, s, a = lanes.p, lanes.s, lanes.a
+    _load_compiled(lanes, rows)  # the first use in a process loads the kernel: not the run's time
     wall0 = time.perf_counter()
     k = 0
     try:
@@ -240,6 +241,19 @@ def simulate(
         else:
             data.append(None)
     return Outcome(summaries, data, interrupted, wall)
+
+
+def _load_compiled(lanes: Lanes, rows: np.ndarray) -> None:
+    """Load the compiled kernel (and the row formatter) for these argument types: a call with no
+    lanes and no steps (the compile cache's load is what a process pays at its first use)."""
+    p0 = lanes.p[:0]
+    run_block(
+        p0, lanes.s[:0], lanes.a[:0], lanes.hist[:0], lanes.ring[:0], np.zeros((0, 2)),
+        np.zeros((0, 1)), np.zeros((1, 1, 2)), lanes.lane_target[:0], 0, 0, lanes.every,
+        lanes.substeps, lanes.control_rate, metrics.CAPTURE_TOLERANCE, *lanes.tables, rows[:0],
+    )  # fmt: skip
+    if rows.shape[0]:
+        encode(rows[0, :0])
 
 
 def _refill(lanes: Lanes, normals: np.ndarray, uniforms: np.ndarray, shift: bool) -> None:
