@@ -65,7 +65,7 @@ def _format_g12(buf, pos, x, digits):
         return pos + 1
     if not (1e-11 <= x < 1e12):
         return -1
-    k = 11 - int(math.floor((math.frexp(x)[1] - 1) * 0.30102999566398120))  # ±1 of log10
+    k = 11 - math.floor((math.frexp(x)[1] - 1) * 0.30102999566398120)  # ±1 of log10
     prod, err, found = 0.0, 0.0, False
     for _ in range(3):  # log10's estimate can be off by one either way
         if k < 0 or k > 22:
