@@ -150,22 +150,6 @@ class FuzzyController:
         scalar call evaluates; compiled copies of the call take these arrays)."""
         return self._table
 
-    def lanes(self, x: np.ndarray) -> np.ndarray:
-        """The scalar fast path, elementwise over a float array: ``out[i]`` is bit for bit
-        ``self(float(x[i]))`` (the same knot search — ``searchsorted`` is ``bisect_right`` —
-        and the same ``slope·(x − x_j) + y_j`` formula), which ``np.interp`` (the array path
-        of ``__call__``) does not promise. For batched simulations (:mod:`stereotrack.sim.batch`)
-        that must reproduce single runs exactly. NaN raises ValueError, like the scalar call.
-        """
-        x = np.asarray(x, dtype=np.float64)
-        if np.isnan(x).any():
-            raise ValueError(self._nan_message())
-        return self._table.lanes(x)
-
-    def _lanes_unchecked(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`lanes` for a float64 array known to hold no NaN."""
-        return self._table.lanes(x)
-
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state.pop("_scalar", None)

@@ -6,8 +6,8 @@ input range, united with every input-set breakpoint b inside the range and the t
 resolved); then every interval whose midpoint deviates from the chord by more than
 ``1e-6 × output span`` is bisected (up to 12 rounds). Scalars are evaluated by ``bisect`` on a
 Python list plus one linear interpolation, arrays by ``np.interp`` (the same formula, so scalar
-and array results agree), and :meth:`LookupTable.lanes` repeats the scalar formula elementwise
-for callers that need it bit for bit.
+and array results agree); compiled copies of the scalar formula take the table's arrays
+(``x``, ``y``, ``slope``).
 """
 
 from __future__ import annotations
@@ -98,17 +98,3 @@ class LookupTable:
     def interp(self, x: np.ndarray) -> np.ndarray:
         """The array evaluation: ``np.interp`` over the knots, in the shape of ``x``."""
         return np.asarray(np.interp(x, self.x, self.y)).reshape(x.shape)
-
-    def lanes(self, x: np.ndarray) -> np.ndarray:
-        """The scalar formula elementwise over a float64 array known to hold no NaN. Inputs are
-        first clamped to the knot range: a clamped input lands on the first or last knot, where
-        the ``x == x_j`` branch returns that knot's value — the scalar path's end values."""
-        kx = self.x
-        xc = np.maximum(x, kx[0])
-        np.minimum(xc, kx[-1], out=xc)
-        j = np.searchsorted(kx, xc, side="right")
-        j -= 1
-        xj, yj = kx[j], self.y[j]
-        out = self.slope[j] * (xc - xj)
-        out += yj
-        return np.where(xc == xj, yj, out)
