@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from stereotrack.control.fuzzy import FuzzyController
-from stereotrack.perception.noise import FrameDrops
+from stereotrack.perception.noise import FrameDrops, Latency
 from stereotrack.sim import build, metrics
 from stereotrack.sim.config.schema import ScenarioConfig
 from stereotrack.sim.engine import laws
@@ -93,32 +93,48 @@ class Lanes:
     tables: tuple[np.ndarray, ...] = field(default_factory=tuple)
 
 
+def lane_generators(
+    seed: int, noisy: bool, drops: bool
+) -> tuple[np.random.Generator | None, np.random.Generator | None]:
+    """The two generators a kernel lane draws from — the noisy perception's and the frame
+    drops' (None where unused) — as :func:`stereotrack.sim.build.generators` and
+    ``NoiseStages.build`` spawn them (the same seed sequences in the same order), without the
+    five generators a lane never draws from (making one costs more than a lane-second)."""
+    root = np.random.SeedSequence(seed)
+    perception_seq, noise_seq = root.spawn(2)
+    _, drop_seq = noise_seq.spawn(2)  # (image, drops); jitter's comes after
+    make = lambda seq: np.random.Generator(np.random.PCG64(seq))  # noqa: E731
+    return (make(perception_seq) if noisy else None), (make(drop_seq) if drops else None)
+
+
 def pack(cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: FuzzyController):
     """Lanes for configurations that share :func:`batch_key` and are supported."""
     cfgs = list(cfgs)
-    n = len(cfgs)
+    lanes = len(cfgs)
     c0 = cfgs[0]
     r0 = c0.rates
-    p = np.zeros((n, laws.N_P))
-    s = laws.new_state(n)
-    p_rngs: list[np.random.Generator | None] = [None] * n
-    d_rngs: list[np.random.Generator | None] = [None] * n
+    p = np.zeros((lanes, laws.N_P))
+    s = laws.new_state(lanes)
+    p_rngs: list[np.random.Generator | None] = [None] * lanes
+    d_rngs: list[np.random.Generator | None] = [None] * lanes
     keys: dict[str, int] = {}
     paths = []
-    lane_target = np.zeros(n, dtype=np.int64)
+    lane_target = np.zeros(lanes, dtype=np.int64)
     for i, c in enumerate(cfgs):
         row = p[i]
         pack_robot(row, c.robot, c.rates.physics, c.rates.control)
         pack_speed_loop(row, c.robot, c.controller, 1.0 / c.rates.control)
         pack_follower(row, c.controller)
-        perception_rng, noise_rng, _ = build.generators(c.seed)
-        _, stages = c.noise.build(noise_rng)
-        noisy = build.noisy_perception(c, perception_rng) if c.perception == "noisy" else None
+        n = c.noise
+        perception_rng, drop_rng = lane_generators(c.seed, c.perception == "noisy", n.drop_p > 0)
+        stages: list = []
+        if drop_rng is not None:
+            stages.append(FrameDrops(n.drop_p, n.drop_burst_p_stay, drop_rng))
+        if n.latency_frames > 0:
+            stages.append(Latency(n.latency_frames))
+        noisy = None if perception_rng is None else build.noisy_perception(c, perception_rng)
         pack_perception(row, c, noisy, stages)
-        p_rngs[i] = None if noisy is None else noisy.rng
-        for stage in stages:
-            if isinstance(stage, FrameDrops):
-                d_rngs[i] = stage.rng
+        p_rngs[i], d_rngs[i] = perception_rng, drop_rng
         row[laws.P_START_X], row[laws.P_START_Y] = c.start.x, c.start.y
         row[laws.P_START_TH] = c.start.theta
         key = repr((c.target, c.scene.sidestep if c.scene.sidestep.enabled else None))
@@ -131,10 +147,10 @@ def pack(cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: Fuzzy
     every = r0.perception_every
     cap = int(r0.control / every) + 8  # sightings within the last second, plus margin
     ring = int(p[:, laws.P_LATENCY].max(initial=0.0)) + 1
-    ring_init = np.full((n, 3, ring), math.nan)
+    ring_init = np.full((lanes, 3, ring), math.nan)
     ring_init[:, 2] = 0.0
     return Lanes(
-        cfgs=cfgs, p=p, s=s, a=laws.new_metrics(n), hist=np.zeros((n, 3, cap)),
+        cfgs=cfgs, p=p, s=s, a=laws.new_metrics(lanes), hist=np.zeros((lanes, 3, cap)),
         ring=ring_init, perception_rngs=p_rngs, drop_rngs=d_rngs, paths=paths,
         lane_target=lane_target, n_steps=max(1, round(c0.duration * r0.control)), every=every,
         substeps=r0.substeps, control_rate=r0.control, physics_dt=1.0 / r0.physics,

@@ -25,7 +25,7 @@ from stereotrack.sim.config import load_scenario
 from stereotrack.sim.engine import csv as engine_csv
 from stereotrack.sim.engine import laws, single
 from stereotrack.sim.engine import laws as L
-from stereotrack.sim.engine.lanes import unsupported_reason
+from stereotrack.sim.engine.lanes import lane_generators, unsupported_reason
 from stereotrack.sim.engine.pack import pack_follower, pack_robot, pack_speed_loop, tables
 from stereotrack.sim.results import COL, COLUMNS, MODE_CODES, RunSummary
 
@@ -313,6 +313,17 @@ def test_errors_and_rk4_follow_the_reference():
         got = (s[L.S_X], s[L.S_Y], s[L.S_TH], s[L.S_V], s[L.S_W])
         assert got == (ref.x, ref.y, ref.th, ref.v, ref.w)
     assert not laws.apply_torques(p, s, math.inf, 0.0)
+
+
+def test_lane_generators_are_the_runs_own():
+    """The kernel's two generators draw what the run's perception and frame-drop stages draw."""
+    for seed in (0, 3, 12345):
+        perception_rng, noise_rng, _ = build.generators(seed)
+        _, stages = load_scenario("paper_circle", ["noise.drop_p=0.2"]).noise.build(noise_rng)
+        ours = lane_generators(seed, True, True)
+        assert same_bits(ours[0].standard_normal(64), perception_rng.standard_normal(64))
+        assert same_bits(ours[1].random(64), stages[0].rng.random(64))
+    assert lane_generators(1, False, False) == (None, None)
 
 
 def test_packing_uses_the_parameter_classes():
