@@ -491,7 +491,13 @@ def run_block(
     p, s, a, hist, ring, normals, uniforms, targets, lane_target, k0, n, every, substeps,
     control_rate, tol, dx, dy, ds, dg, ax, ay, as_, ag, rows,
 ):  # fmt: skip
-    """Advance every lane from control step ``k0`` by ``n`` steps.
+    """Advance every lane from control step ``k0`` by ``n`` steps: the model world's whole
+    control loop, lane after lane (a lane never reads another's numbers, so its result does not
+    depend on its neighbours or on their count). Per step, exactly the sequence of
+    :func:`stereotrack.sim.runner.run`: sense (pose, encoder rates, odometry) → at the perception
+    rate perceive, the timing faults, the follower → the PD law → the running metrics (and the
+    trajectory row, when rows are wanted) → RK4 over the physics substeps. What changes between
+    blocks (the random numbers, the target positions) the caller refills (:mod:`.lanes`).
 
     Args:
         p, s, a: the lanes' parameters, state and running metrics (rows of :mod:`.laws`).
