@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stereotrack.control.follower import TargetFollower
-from stereotrack.control.fuzzy import FuzzyController, load_fis, shipped_fis_path
-from stereotrack.control.pd import SpeedController
-from stereotrack.control.robot import Odometry, RobotParams
+from stereotrack.control import follower as reference
+from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
+from stereotrack.control.robot import RobotParams
 from stereotrack.perception.kalman import ConstantVelocityKF
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain, ImageNoise
@@ -24,7 +23,9 @@ from stereotrack.perception.people.track import PeopleTracker
 from stereotrack.perception.scene import CrossingOcclusion, FieldOfView
 from stereotrack.perception.stage import PerceptionStage
 from stereotrack.sim.config.schema import ScenarioConfig
+from stereotrack.sim.engine.single import Odometry, SpeedController, TargetFollower
 from stereotrack.sim.errors import ConfigError
+from stereotrack.sim.fis_cache import load_fis_cached
 from stereotrack.sim.people_stage import AnalyticPeopleStage
 from stereotrack.sim.worlds.crowd import crowd_routes
 from stereotrack.sim.worlds.model import ModelWorld, PeopleModelWorld
@@ -75,7 +76,7 @@ def load_controller(spec: str, key: str) -> FuzzyController:
             path = shipped_fis_path(spec)
         except ValueError as exc:
             raise ConfigError(f"controller.{key}: {exc}") from None
-    return load_fis(path)
+    return load_fis_cached(path)
 
 
 def with_people(cfg: ScenarioConfig) -> bool:
@@ -122,6 +123,18 @@ def scene_faults(cfg: ScenarioConfig, world: World, perception: PerceptionStage)
     return perception
 
 
+def noisy_perception(cfg: ScenarioConfig, rng: np.random.Generator) -> NoisyPerception:
+    """The stereo error model of ``cfg.camera`` and ``cfg.noise`` with the calibration error,
+    seen through the disparity it corrupts."""
+    n = cfg.noise
+    model = StereoErrorModel(
+        focal_px=cfg.camera.focal_px, baseline=cfg.camera.baseline,
+        sigma_d=n.sigma_d, sigma_u=n.sigma_u,
+    )  # fmt: skip
+    offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
+    return NoisyPerception(model, rng, n.calib_baseline_scale, offset)
+
+
 def make_perception(
     cfg: ScenarioConfig,
     rng: np.random.Generator,
@@ -143,14 +156,7 @@ def make_perception(
     if cfg.perception == "ideal":
         return scene_faults(cfg, world, IdealPerception())
     if cfg.perception == "noisy":
-        n = cfg.noise
-        model = StereoErrorModel(
-            focal_px=cfg.camera.focal_px, baseline=cfg.camera.baseline,
-            sigma_d=n.sigma_d, sigma_u=n.sigma_u,
-        )  # fmt: skip
-        # the calibration error, seen through the disparity it corrupts
-        offset = cfg.camera.focal_px * math.tan(n.calib_yaw) - n.calib_cx_offset
-        return scene_faults(cfg, world, NoisyPerception(model, rng, n.calib_baseline_scale, offset))
+        return scene_faults(cfg, world, noisy_perception(cfg, rng))
     if not hasattr(world, "render_stereo"):
         raise ConfigError(
             f"perception: 'stereo' needs a rendering world (--world pybullet), not {cfg.world!r}"
@@ -245,17 +251,21 @@ class Parts:
 def build(cfg: ScenarioConfig) -> Parts:
     """Build the parts of a run. All randomness comes from one generator seeded by ``cfg.seed``;
     each consumer gets its own child (spawned in a fixed order), so adding a consumer later
-    does not change the others' streams."""
+    does not change the others' streams. The follower, the PD law and the odometry are the
+    compiled laws with one lane (:mod:`stereotrack.sim.engine.single`), the same code the
+    model-world kernel runs; with people, the follower is the reference one
+    (:class:`stereotrack.control.follower.TargetFollower`) with the safety stop, which the
+    kernel does not have."""
     perception_rng, noise_rng, scene_rng = generators(cfg.seed)
     image_noise, fault_stages = cfg.noise.build(noise_rng)
     c = cfg.controller
     speed = SpeedController(cfg.robot, c, period=1.0 / cfg.rates.control)
-    follower = TargetFollower(
-        load_controller(c.distance_fis, "distance_fis"),
-        load_controller(c.angle_fis, "angle_fis"),
-        c,
-        c if cfg.tracker.enabled else None,  # the safety needs perception that sees people
-    )
+    distance = load_controller(c.distance_fis, "distance_fis")
+    angle = load_controller(c.angle_fis, "angle_fis")
+    if cfg.tracker.enabled:  # the safety stop needs perception that sees people
+        follower = reference.TargetFollower(distance, angle, c, c)
+    else:
+        follower = TargetFollower(distance, angle, c)
     odometry = Odometry(cfg.robot)
     world = make_world(cfg, scene_rng)
     try:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.control.errors import wrap_angle
+from stereotrack.sim.engine import laws as L
 from stereotrack.sim.results import COL, IdentitySummary, PerceptionSummary, RunSummary
 
 CAPTURE_TOLERANCE = 0.2
@@ -18,29 +19,13 @@ def _rms(a: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else None
 
 
-CAPTURE_DWELL = 2.0
-"""[s] how long the distance error must stay within the band for the target to count as
-captured: a robot that never moves must not be "captured" by a person walking past it."""
-
-
-def capture_index(
-    t: np.ndarray,
-    distance_error: np.ndarray,
-    tol: float = CAPTURE_TOLERANCE,
-    dwell: float = CAPTURE_DWELL,
-) -> int | None:
-    """First row from which |distance error| stays ≤ ``tol`` for ``dwell`` seconds (all of
-    them within the run), or None."""
-    inside = np.abs(distance_error) <= tol
-    if not inside.any():
-        return None
-    # runs of rows inside the band: a run from row a to row b (inclusive) holds for t[b] − t[a]
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
-    for a, b in zip(edges[::2], edges[1::2] - 1, strict=True):
-        end = t[b] + (t[1] - t[0] if len(t) > 1 else 0.0)  # the row lasts one period
-        if end - t[a] >= dwell - 1e-9:
-            return int(a)
-    return None
+def capture_index(distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE) -> int | None:
+    """First row after which |distance error| stays ≤ tol for the rest of the run, or None."""
+    outside = np.flatnonzero(~(np.abs(distance_error) <= tol))
+    if outside.size == 0:
+        return 0 if distance_error.size else None
+    first_inside = int(outside[-1]) + 1
+    return first_inside if first_inside < distance_error.size else None
 
 
 def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray) -> dict:
@@ -53,13 +38,15 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
     bias happens to cancel the lag; the std does not.
 
     ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
-    ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time from which
-    |e_d| stays within :data:`CAPTURE_TOLERANCE` for :data:`CAPTURE_DWELL`; every figure
-    covers the rest of the run from there, later excursions (a corner, a safety stop, a lost
-    target) included. Without a capture they are None.
+    ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
+    |e_d| stays within :data:`CAPTURE_TOLERANCE`, so a maximum taken after it could
+    never exceed the band; the maximum is taken from the first entry into the band instead, and
+    so shows later excursions (a corner, a lost target). Without a capture the RMS figures are
+    None; without any entry into the band the maximum is None too.
     """
-    k = capture_index(t, e_d_true)
-    max_err = float(np.max(np.abs(e_d_true[k:]))) if k is not None else None
+    inside = np.flatnonzero(np.abs(e_d_true) <= CAPTURE_TOLERANCE)
+    max_err = float(np.max(np.abs(e_d_true[inside[0] :]))) if inside.size else None
+    k = capture_index(e_d_true)
     if k is None:
         return {
             "capture_time": None,
@@ -137,7 +124,8 @@ def summarize(
     renderer: str | None,
     identity: IdentitySummary | None = None,
 ) -> RunSummary:
-    """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order)."""
+    """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order);
+    ``identity`` the people block (None without the people tracker)."""
     col = {name: data[:, i] for name, i in COL.items()}
     tracking = tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"])
     seen = data[perception_rows]
@@ -158,14 +146,79 @@ def summarize(
         renderer=renderer,
         d_d=d_d,
         perception=None,
-        identity=identity,
     )
     if perception_mode != "ideal":
         ok = seen[valid]
         summary["perception"] = perception_metrics(
             *(ok[:, COL[name]] for name in ("est_x", "est_y", "true_x", "true_y"))
         )
-    summary = finite_or_none({k: v for k, v in summary.items() if k != "identity"})
+    summary = finite_or_none(summary)
+    summary["identity"] = identity
+    if summary["perception"] is not None:
+        summary["perception"] = PerceptionSummary(**summary["perception"])
+    return RunSummary(**summary)
+
+
+def running_summary(
+    acc: np.ndarray,
+    *,
+    control_rate: float,
+    seed: int,
+    world: str,
+    perception_mode: str,
+    d_d: float,
+    wall_time: float,
+    interrupted: bool,
+    collisions: int | None,
+    renderer: str | None,
+    identity: IdentitySummary | None = None,
+) -> RunSummary:
+    """The run's summary from its running metrics (:func:`stereotrack.sim.engine.laws.
+    metrics_step` and ``metrics_frame``): the figures of :func:`summarize` without the
+    trajectory (sums in step order instead of numpy's pairwise sums: the same figures to
+    rounding)."""
+    steps = int(acc[L.A_STEPS])
+    n_after = acc[L.A_N_AFTER]
+    k = int(acc[L.A_LAST_OUT]) + 1
+    captured = steps > 0 and k < steps
+    tracking: dict[str, Any] = {
+        "capture_time": k / control_rate if captured else None,
+        "rms_distance_error": math.sqrt(acc[L.A_SUM_ED2] / n_after) if captured else None,
+        "rms_bearing_error_deg": (
+            math.degrees(math.sqrt(acc[L.A_SUM_EPHI2] / n_after)) if captured else None
+        ),
+        "max_distance_error": float(acc[L.A_MAX_IN]) if acc[L.A_FIRST_IN] >= 0 else None,
+        "mean_distance_error": acc[L.A_SUM_ED] / n_after if captured else None,
+        "std_distance_error": math.sqrt(acc[L.A_M2_ED] / n_after) if captured else None,
+    }
+    frames = acc[L.A_FRAMES]
+    summary: dict[str, Any] = dict(
+        tracking,
+        valid_fraction=float(acc[L.A_VALID] / frames) if frames else None,
+        lost_events=int(acc[L.A_LOST]),
+        torque_rms=math.sqrt(acc[L.A_SUM_TAU2] / (2 * steps)) if steps else None,
+        lateral_slip_max=float(acc[L.A_SLIP_MAX]) if steps else None,
+        collisions=collisions,
+        duration=float((steps - 1) / control_rate + 1.0 / control_rate) if steps else 0.0,
+        seed=seed,
+        wall_time=wall_time,
+        interrupted=interrupted,
+        world=world,
+        perception_mode=perception_mode,
+        renderer=renderer,
+        d_d=d_d,
+        perception=None,
+    )
+    if perception_mode != "ideal":
+        seen = acc[L.A_N_SEEN]
+        summary["perception"] = {
+            "range_bias": float(acc[L.A_SUM_RANGE] / seen) if seen else None,
+            "range_rmse": math.sqrt(acc[L.A_SUM_RANGE2] / seen) if seen else None,
+            "bearing_rmse_deg": (
+                math.degrees(math.sqrt(acc[L.A_SUM_BEARING2] / seen)) if seen else None
+            ),
+        }
+    summary = finite_or_none(summary)
     summary["identity"] = identity
     if summary["perception"] is not None:
         summary["perception"] = PerceptionSummary(**summary["perception"])

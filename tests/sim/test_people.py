@@ -96,7 +96,7 @@ def test_a_distractor_walks_round_a_robot_that_stays_in_the_way():
     who = person_motions([Person(LINE), Person(LINE, PersonParams())])[1]
     parked = (0.0, 0.0, 0.3)
     rows = run(who, 14.0, robot=lambda t: parked)
-    t, x, y, waiting = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 6]
+    x, y, waiting = rows[:, 1], rows[:, 2], rows[:, 6]
     gap = np.array([footprint_distance(a, b, parked) for a, b in zip(x, y, strict=True)])
     assert gap.min() >= who.radius  # never touching
     assert waiting.sum() * DT == pytest.approx(PATIENCE, abs=2 * DT)
@@ -212,7 +212,7 @@ def test_crowd_routes_are_drawn_from_the_seed_inside_the_area():
         cfg = load_scenario(
             "follow_crowd", ['world="model"', f"seed={seed}", f"scene.crowd.count={count}"]
         )
-        return cfg, scene_people(cfg)[len(cfg.scene.people):]
+        return cfg, scene_people(cfg)[len(cfg.scene.people) :]
 
     cfg, a = crowd(3, 6)
     _, b = crowd(3, 6)
