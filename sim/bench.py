@@ -37,10 +37,17 @@ The figures:
     exit, with a warm compile cache; baseline: with a cold (empty) one, whose extra time is the
     compile cost of a first use.
 ``loop_overhead``
-    ``follow_circle`` (PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
+    ``follow_circle`` as the single-target case (:data:`PROXY`: the orange proxy in the void,
+    the colour detector; PyBullet world, stereo perception, 320×240 at 30 Hz): wall time of the
     whole loop divided by the time spent inside ``render_stereo`` (TinyRenderer on CPU). 1.0
     would mean everything else — matching, detection, triangulation, controllers, physics,
     logging — is free. The real-time factor and the perception share are printed too.
+``people_render`` / ``people_loop_rtf``
+    ``follow_crowd`` (a furnished room, four dressed walking humanoids; everyone detected from
+    stereo geometry and tracked): the render time of its 320×240 pair against follow_circle's
+    single-target pair measured in the same run, and its loop's real-time factor (target ≥ 0.5
+    on the value; baseline the single-target loop's), with the time per frame inside
+    perception, rendering and the rest.
 ``perception_vs_naive``
     Our pipeline against :mod:`stereotrack.perception.stereo.baseline` (full-frame stock SGBM
     + median over the detected blob) on the same 320×240 frames rendered here, decoded in memory, in
@@ -99,13 +106,13 @@ FULL = {
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": (512, 4096),
     "batch_duration": 30.0,
     "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 25.0,
-    "long_duration": 600.0,
+    "long_duration": 600.0, "people_duration": 20.0,
 }  # fmt: skip
 QUICK = {
     "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
     "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": (256,), "batch_duration": 10.0,
     "perception_pairs": 20, "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0,
-    "long_duration": 120.0,
+    "long_duration": 120.0, "people_duration": 3.0,
 }  # fmt: skip
 """Sizes of the measurements: the full bench takes ≤ 2 minutes here, ``--quick`` ≤ 30 s (with
 ``--quick`` the long run is 2 minutes and its growth is taken between minute 1 and 2)."""
@@ -341,13 +348,21 @@ class RssSampler:
         pass
 
 
-def child_stereo_loop(duration: float, out: str) -> dict[str, Any]:
-    """In a child: follow_circle with stereo perception for ``duration`` s — the time inside
-    rendering and inside the perception pipeline from the world's and the stage's own
-    counters, and the RSS sampled along the way; returns the figures (JSON-able)."""
+PROXY = ["tracker.enabled=false", 'scene.room.layout="none"', 'scene.human.shape="round"']
+"""follow_circle as the single-target case (the orange proxy in the white void, the colour
+detector): what the single-target figures measure, and the people figure's baseline."""
+
+
+def child_stereo_loop(
+    duration: float, out: str, scenario: str = "follow_circle", proxy: bool = True
+) -> dict[str, Any]:
+    """In a child: ``scenario`` with stereo perception for ``duration`` s (``proxy``: as the
+    single-target case) — the time inside rendering and inside the perception pipeline from
+    the world's and the stage's own counters, and the RSS sampled along the way; returns the
+    figures (JSON-able)."""
 
     base = rss_bytes()
-    cfg = load_scenario("follow_circle", [f"duration={duration}"])
+    cfg = load_scenario(scenario, [*(PROXY if proxy else []), f"duration={duration}"])
     parts = build(cfg)
     sampler = RssSampler([min(10.0, duration / 2), duration - 1.0 / cfg.rates.perception])
     res = run(parts, Path(out), observers=(sampler,))
@@ -431,6 +446,39 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
     return figures
 
 
+def bench_people_loop(duration: float) -> list[Figure]:
+    """follow_crowd rendered and everyone tracked from stereo geometry, against follow_circle's
+    single target (the proxy in the void, the colour detector) in the same run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        base = _call_child("child_stereo_loop", duration, str(Path(tmp) / "circle"))
+        crowd = _call_child(
+            "child_stereo_loop", duration, str(Path(tmp) / "crowd"), "follow_crowd", False
+        )
+    r_crowd = 1e3 * crowd["render"] / max(crowd["frames"], 1)
+    r_base = 1e3 * base["render"] / max(base["frames"], 1)
+    rtf = crowd["duration"] / crowd["wall"]
+    return [
+        Figure(
+            "people_render", r_crowd, r_base, r_crowd / r_base, math.inf, "ms/pair", "lower",
+            "follow_crowd's stereo pair at 320x240 (room, four dressed humanoids) vs "
+            "follow_circle's (the proxy in the void)",
+        ),
+        Figure(
+            "people_loop_rtf", rtf, base["duration"] / base["wall"],
+            rtf / (base["duration"] / base["wall"]), 0.5, "x", "higher",
+            f"follow_crowd {duration:g} s, stereo people detection and tracking: real-time factor "
+            "(target on the value); baseline the single-target follow_circle",
+            {
+                "perception_ms_per_frame": 1e3 * crowd["perception"] / max(crowd["frames"], 1),
+                "render_ms_per_pair": r_crowd,
+                "other_ms_per_frame": 1e3 * (crowd["wall"] - crowd["render"]
+                                             - crowd["perception"]) / max(crowd["frames"], 1),
+            },
+            target_on="value",
+        ),
+    ]  # fmt: skip
+
+
 # ------------------------------------------------------------------------------ offline
 def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) -> Path:
     """Render ``n_pairs`` stereo pairs of follow_circle (the person 1 m ahead and walking
@@ -439,7 +487,7 @@ def make_dataset(root: Path, n_pairs: int, width: int = 640, height: int = 480) 
 
     cfg = load_scenario(
         "follow_circle",
-        ["perception=ideal", "rates.perception=30.0", f"duration={n_pairs / 30.0}",
+        [*PROXY, "perception=ideal", "rates.perception=30.0", f"duration={n_pairs / 30.0}",
          f"camera.width={width}", f"camera.height={height}"],
     )  # fmt: skip
     parts = build(cfg)
@@ -555,7 +603,8 @@ def bench_sweep_scaling(n_runs: int, duration: float) -> Figure:
         seeds = ", ".join(str(s) for s in range(n_runs))
         spec_path.write_text(
             f'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
-            f"duration = {duration}\nseeds = [{seeds}]\n[grid]\n",
+            f"duration = {duration}\nseeds = [{seeds}]\n[grid]\n"
+            '"tracker.enabled" = [false]\n"scene.room.layout" = ["none"]\n',
             encoding="utf-8",
         )
         spec = load_spec(spec_path)
@@ -587,6 +636,7 @@ def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> 
         "loop_overhead": lambda: bench_loop_and_memory(
             sizes["loop_duration"], sizes["long_duration"]
         ),
+        "people_loop": lambda: bench_people_loop(sizes["people_duration"]),
         "perception_vs_naive": lambda: [bench_perception(sizes["perception_pairs"])],
         "offline_pairs_per_s": lambda: [bench_offline(sizes["offline_pairs"])],
         "sweep_scaling": lambda: [

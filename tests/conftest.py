@@ -16,6 +16,18 @@ from stereotrack.sim.cli import main
 from stereotrack.sim.results import RunSummary
 from stereotrack.sim.worlds.targets import PolylinePath
 
+PROXY = ("--set", "tracker.enabled=false", "--set", 'scene.room.layout="none"',
+         "--set", 'scene.human.shape="round"')  # fmt: skip
+"""``run`` arguments that turn a follow_* scenario back into the single-target case: the orange
+proxy in the white void, found by its colour, no people tracker (what the colour detector and
+the single-target stereo pipeline are tested on)."""
+
+
+@pytest.fixture(scope="session")
+def proxy():
+    """:data:`PROXY`: a follow_* scenario as the single-target case."""
+    return PROXY
+
 
 def pytest_collection_modifyitems(config, items):
     for item in items:

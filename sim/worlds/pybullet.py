@@ -508,7 +508,8 @@ class PyBulletWorld:
 
         torso_at = (0, 0, leg_len + 0.5 * torso_h)
         leg_at = (0, 0, -0.5 * leg_len)
-        if h.shape == "round":  # an elliptic-cylinder torso (mesh) and cylinder legs
+        # the round proxy, also when no humanoid was given for shape "humanoid" (the default)
+        if h.shape != "box":  # an elliptic-cylinder torso (mesh) and cylinder legs
             verts, idx, uvs, normals = elliptic_cylinder(0.5 * h.depth, 0.5 * h.width, torso_h)
             torso_vis, torso_col = shape(
                 p.GEOM_MESH, torso_at, {"vertices": verts},

@@ -81,7 +81,7 @@ def test_table_1_sign_in_closed_loop(tmp_path):
     scenario = tmp_path / "right.toml"
     scenario.write_text(
         'name = "right"\n[start]\nx = 0.0\ny = 0.0\ntheta = 0.0\n'
-        "[controller]\nd_d = 0.5\n"
+        "[controller]\nd_d = 0.5\n[tracker]\nenabled = false\n"
         '[target]\npath = "polyline"\nwaypoints = [[1.0, -2.0], [1.0, -2.0001]]\nspeed = 0.0001\n'
     )
     out = tmp_path / "out"

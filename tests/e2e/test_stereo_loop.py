@@ -1,5 +1,6 @@
-"""Closed loop on what the stereo pair sees (PyBullet world, stereo perception): the follow
-scenarios, and the search-and-reacquire behaviour when the person walks out of view."""
+"""Closed loop on what the stereo pair sees (PyBullet world, stereo perception): a follow
+scenario with everyone detected from geometry and tracked, the single-target pipeline on the
+orange proxy, and the search-and-reacquire behaviour when the person walks out of view."""
 
 import numpy as np
 import pytest
@@ -7,21 +8,36 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+def test_follow_the_walking_humanoid_by_stereo_geometry(tmp_path, run):
+    """The humanoid in a furnished room, found without a colour prior and tracked: followed
+    from the start, never lost, nobody touched; the followed track is one person."""
+    s, c = run("follow_walker", tmp_path / "walker", "--duration", 20)
+    assert s.perception_mode == "stereo" and s.world == "pybullet"
+    assert s.capture_time is not None and s.rms_distance_error <= 0.15
+    assert s.valid_fraction > 0.97 and s.lost_events == 0 and s.collisions == 0
+    assert abs(s.perception.range_bias) <= 0.08 and s.perception.bearing_rmse_deg <= 6.0
+    ident = s.identity
+    assert ident.wrong_follow_time == 0 and ident.people_collisions == 0
+    followed = c["track_id"][c["est_valid"] > 0.5]
+    assert len(set(followed.tolist())) == 1  # one track throughout
+
+
 @pytest.mark.parametrize("name", ["follow_circle", "follow_rectangle"])
-def test_follow_on_stereo(name, tmp_path, run):
-    s, _ = run(name, tmp_path / name, "--duration", 60)
+def test_follow_the_proxy_on_stereo(name, tmp_path, run, proxy):
+    """The single-target pipeline (colour detector, silhouette range) on the orange proxy."""
+    s, _ = run(name, tmp_path / name, *proxy, "--duration", 60)
     assert s.perception_mode == "stereo" and s.world == "pybullet"
     assert s.capture_time is not None
     assert s.rms_distance_error <= 0.15
     assert s.rms_bearing_error_deg <= 3.0
     assert s.lost_events == 0 and s.collisions == 0
-    assert s.perception.range_rmse is not None
+    assert s.perception.range_rmse is not None and s.identity is None
 
 
-def test_out_of_view_search_and_reacquire(tmp_path, run):
+def test_out_of_view_search_and_reacquire(tmp_path, run, proxy):
     """The person walks behind a pillar, out of view: the robot holds, then turns toward
     where the person went (left, counter-clockwise), finds them again and follows."""
-    s, c = run("follow_occluded", tmp_path / "occ")
+    s, c = run("follow_occluded", tmp_path / "occ", *proxy)
     assert s.lost_events >= 1
     search = c["mode"] == 2
     assert search.any()
@@ -36,13 +52,13 @@ def test_out_of_view_search_and_reacquire(tmp_path, run):
     assert s.collisions == 0
 
 
-def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run):
+def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run, proxy):
     """A box crossing between robot and person blanks a few frames (the scene fault does what
     it claims); hold bridges it and tracking continues. Without the clutter nothing drops."""
-    s, c = run("follow_crossing", tmp_path / "cross")
+    s, c = run("follow_crossing", tmp_path / "cross", *proxy)
     frames = c["est_valid"][::4]
     assert s.lost_events >= 1 and 0.9 < frames.mean() < 1.0
     assert s.capture_time is not None and s.rms_distance_error < 0.15
     assert s.collisions == 0
-    clear, _ = run("follow_crossing", tmp_path / "clear", "--set", "scene.obstacles=[]")
+    clear, _ = run("follow_crossing", tmp_path / "clear", *proxy, "--set", "scene.obstacles=[]")
     assert clear.lost_events == 0 and clear.valid_fraction == 1.0

@@ -187,10 +187,12 @@ def _errors(path):
 
 
 @pytest.mark.slow
-def test_a_dataset_processes_with_the_calibration_as_with_the_truth(qvga_calibration, tmp_path):
+def test_a_dataset_processes_with_the_calibration_as_with_the_truth(
+    qvga_calibration, tmp_path, proxy
+):
     run = tmp_path / "run"
-    assert main(["run", "follow_circle", "--duration", "2", "--dump-images", "--out", str(run),
-                 "--no-plots"]) == 0  # fmt: skip
+    assert main(["run", "follow_circle", *proxy, "--duration", "2", "--dump-images", "--out",
+                 str(run), "--no-plots"]) == 0  # fmt: skip
     truth = load_calibration(run / "frames")
     cal = qvga_calibration
     mounted = StereoCalibration(

@@ -21,9 +21,9 @@ def rows(path):
 
 
 @pytest.fixture(scope="module")
-def live_run(tmp_path_factory):
+def live_run(tmp_path_factory, proxy):
     out = tmp_path_factory.mktemp("live") / "run"
-    assert run_cli("run", "follow_circle", "--duration", 2, "--dump-images",
+    assert run_cli("run", "follow_circle", *proxy, "--duration", 2, "--dump-images",
                    "--out", out, "--no-plots") == 0  # fmt: skip
     return out
 

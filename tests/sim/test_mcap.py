@@ -62,10 +62,10 @@ def matrix_of(tf) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, proxy):
     out = tmp_path_factory.mktemp("mcap") / "run"
     mcap = out.parent / "run.mcap"
-    assert main(["run", "follow_circle", "--duration", "2", "--dump-images", "--mcap",
+    assert main(["run", "follow_circle", *proxy, "--duration", "2", "--dump-images", "--mcap",
                  str(mcap), "--out", str(out), "--no-plots"]) == 0  # fmt: skip
     return out, mcap
 
@@ -153,13 +153,14 @@ def test_process_of_the_mcap_reproduces_the_live_estimates(run, tmp_path):
     assert np.abs(offline["est_y"] - traj["est_y"][rows]).max() <= 1e-9
 
 
-def test_export_is_the_same_file_and_run_without_frames_cleans_up(run, tmp_path, capsys):
+def test_export_is_the_same_file_and_run_without_frames_cleans_up(run, tmp_path, capsys, proxy):
     out, mcap = run
     again = tmp_path / "again.mcap"
     assert main(["export", str(out), "--mcap", str(again)]) == 0
     assert again.read_bytes() == mcap.read_bytes()  # same run, same bytes
     bare = tmp_path / "bare"
-    assert main(["run", "follow_circle", "--duration", "0.5", "--mcap", str(tmp_path / "b.mcap"),
+    assert main(["run", "follow_circle", *proxy, "--duration", "0.5", "--mcap",
+                 str(tmp_path / "b.mcap"),
                  "--out", str(bare), "--no-plots"]) == 0  # fmt: skip
     assert sorted(p.name for p in bare.iterdir()) == ["config.toml", "summary.json",
                                                       "trajectory.csv"]  # fmt: skip

@@ -173,10 +173,11 @@ def test_crossing_keys_validate():
         validate({"scene": {"crossing": {"period": 5.0, "speed": 0.0}}}, "x.toml")
 
 
-def test_crossing_blanks_the_analytic_interval_in_the_model_world(tmp_path, run):
+def test_crossing_blanks_the_analytic_interval_in_the_model_world(tmp_path, run, proxy):
     """Valid exactly outside |t − t_k| ≤ width/(2·speed), t_k = first + k·period."""
     first, period, width, speed = 4.05, 6.0, 0.6, 1.5
-    s, c = run("follow_circle", tmp_path / "cross", "--world", "model", "--perception", "noisy",
+    s, c = run("follow_circle", tmp_path / "cross", *proxy, "--world", "model", "--perception",
+               "noisy",
                "--duration", 20, *sets(scene__crossing__period=period, scene__crossing__first=first,
                                        scene__crossing__width=width, scene__crossing__speed=speed))  # fmt: skip  # noqa: E501
     t = c["t"][::4]  # the perception rows (30 Hz of 120 Hz)
@@ -326,10 +327,12 @@ def test_sweep_grid_takes_the_nested_keys():
 
 # --------------------------------------------------------------------------- rendered world
 @pytest.mark.slow
-def test_crossing_blanks_frames_around_the_predicted_times_and_tracking_survives(tmp_path, run):
+def test_crossing_blanks_frames_around_the_predicted_times_and_tracking_survives(
+    tmp_path, run, proxy
+):
     """PyBullet, stereo: the rendered box hides the person near each t_k; hold bridges it."""
     first, period, width, speed = 3.0, 4.0, 0.5, 1.0
-    s, c = run("follow_crossing", tmp_path / "cross", "--duration", 10,
+    s, c = run("follow_crossing", tmp_path / "cross", *proxy, "--duration", 10,
                "--set", "scene.obstacles=[]",
                *sets(scene__crossing__period=period, scene__crossing__first=first,
                      scene__crossing__width=width, scene__crossing__speed=speed))  # fmt: skip
@@ -347,10 +350,10 @@ def test_crossing_blanks_frames_around_the_predicted_times_and_tracking_survives
 
 
 @pytest.mark.slow
-def test_sidestep_leaves_the_view_and_the_follower_reacquires(tmp_path, run):
+def test_sidestep_leaves_the_view_and_the_follower_reacquires(tmp_path, run, proxy):
     """A 3 m dart to the left and back (ramps of 1 s) at 1 m: the camera loses the person,
     the follower holds, searches and finds them again."""
-    s, c = run("follow_crossing", tmp_path / "side", "--duration", 12,
+    s, c = run("follow_crossing", tmp_path / "side", *proxy, "--duration", 12,
                "--set", "scene.obstacles=[]", "--set", "controller.d_d=1.0",
                *sets(scene__sidestep__time=4, scene__sidestep__offset=3,
                      scene__sidestep__duration=3, scene__sidestep__ramp=1))  # fmt: skip

@@ -15,7 +15,7 @@ from stereotrack.sim.sweep.run import TIMING, run_sweep, tasks
 from stereotrack.sim.sweep.spec import load_spec, plan
 
 SPEC = """\
-scenario = "follow_circle"
+scenario = "circle.toml"
 world = "model"
 perception = "noisy"
 duration = 3.0
@@ -25,9 +25,18 @@ seeds = [0, 1]
 """
 
 
+SHIPPED = Path(__file__).parents[2] / "data" / "scenarios"
+
+
 def write_spec(folder: Path, text: str = SPEC, name: str = "spec.toml") -> Path:
+    """The spec, beside ``circle.toml``: follow_circle with the single target (no people
+    tracker, no room), which the model world's kernel runs in batches."""
     path = folder / name
     path.write_text(text, encoding="utf-8")
+    circle = (SHIPPED / "follow_circle.toml").read_text(encoding="utf-8")
+    circle = circle.replace('name = "follow_circle"', 'name = "circle"')
+    circle = circle.replace('layout = "room"', 'layout = "none"') + "\n[tracker]\nenabled = false\n"
+    (folder / "circle.toml").write_text(circle, encoding="utf-8")
     return path
 
 
@@ -139,7 +148,7 @@ def test_a_failing_run_is_recorded_and_the_others_finish(tmp_path):
         (SPEC + "\n[extra]\nx = 1\n", "extra: unknown key"),
         (SPEC.replace("[0.25, 1.0]", "[]"), "grid.noise.sigma_d: empty list"),
         (SPEC.replace("[0.25, 1.0]", "0.5"), "grid.noise.sigma_d: a list of values"),
-        (SPEC.replace('"follow_circle"', '"no_such_scenario"'), "scenario: "),
+        (SPEC.replace('"circle.toml"', '"no_such_scenario"'), "scenario: "),
         (SPEC.replace("noise.sigma_d", "noise.sigma_dd"), "grid.noise.sigma_dd = 0.25: "),
         (SPEC.replace("[0.25, 1.0]", "[0.25, -1.0]"), "grid.noise.sigma_d = -1.0: "),
         (SPEC.replace("seeds = [0, 1]", "seeds = []"), "seeds: "),
@@ -174,7 +183,7 @@ def test_folder_names_are_deterministic(tmp_path):
     spec = load_spec(write_spec(tmp_path))
     a, b = plan(spec, tmp_path), plan(spec, tmp_path / "elsewhere")
     assert [p.folder.name for p in a] == [p.folder.name for p in b]
-    assert a[0].folder.name.startswith("0000-follow_circle-")
+    assert a[0].folder.name.startswith("0000-circle-")
     assert len({p.folder.name for p in a}) == 4
 
 
