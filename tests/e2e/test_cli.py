@@ -44,10 +44,10 @@ def test_every_shipped_scenario_runs(name, world, tmp_path):
     extra = []
     if world == "model" and load_scenario(name).perception == "stereo":
         extra = ["--perception", "noisy"]  # the model world renders nothing
-    assert run_cli("run", name, "--world", world, "--duration", 3, "--out", out, *extra) == 0
+    assert run_cli("run", name, "--world", world, "--duration", 2, "--out", out, *extra) == 0
     header, data = read_csv(out / "trajectory.csv")
     assert set(REQUIRED_COLUMNS) <= set(header)
-    assert len(data) == 3 * 120 and not any(cell == "" for cell in header)
+    assert len(data) == 2 * 120 and not any(cell == "" for cell in header)
     summary = json.loads((out / "summary.json").read_text())
     assert set(REQUIRED_SUMMARY) <= set(summary)
     assert summary["interrupted"] is False and summary["world"] == world

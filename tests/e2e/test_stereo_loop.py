@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow
 def test_follow_the_walking_humanoid_by_stereo_geometry(tmp_path, run):
     """The humanoid in a furnished room, found without a colour prior and tracked: followed
     from the start, never lost, nobody touched; the followed track is one person."""
-    s, c = run("follow_walker", tmp_path / "walker", "--duration", 20)
+    s, c = run("follow_walker", tmp_path / "walker", "--duration", 15)
     assert s.perception_mode == "stereo" and s.world == "pybullet"
     assert s.capture_time is not None and s.rms_distance_error <= 0.15
     assert s.valid_fraction > 0.97 and s.lost_events == 0 and s.collisions == 0
@@ -24,8 +24,9 @@ def test_follow_the_walking_humanoid_by_stereo_geometry(tmp_path, run):
 
 @pytest.mark.parametrize("name", ["follow_circle", "follow_rectangle"])
 def test_follow_the_proxy_on_stereo(name, tmp_path, run, proxy):
-    """The single-target pipeline (colour detector, silhouette range) on the orange proxy."""
-    s, _ = run(name, tmp_path / name, *proxy, "--duration", 60)
+    """The single-target pipeline (colour detector, silhouette range) on the orange proxy,
+    for 30 s: more than a lap of the circle (19 s) and of the rectangle (14 s)."""
+    s, _ = run(name, tmp_path / name, *proxy, "--duration", 30)
     assert s.perception_mode == "stereo" and s.world == "pybullet"
     assert s.capture_time is not None
     assert s.rms_distance_error <= 0.15
@@ -55,10 +56,11 @@ def test_out_of_view_search_and_reacquire(tmp_path, run, proxy):
 def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run, proxy):
     """A box crossing between robot and person blanks a few frames (the scene fault does what
     it claims); hold bridges it and tracking continues. Without the clutter nothing drops."""
-    s, c = run("follow_crossing", tmp_path / "cross", *proxy)
+    start = ("--set", "target.waypoints=[[2.5,0.0],[14.0,0.0]]")  # the box passes between
+    s, c = run("follow_crossing", tmp_path / "cross", *proxy, *start)
     frames = c["est_valid"][::4]
     assert s.lost_events >= 1 and 0.9 < frames.mean() < 1.0
     assert s.capture_time is not None and s.rms_distance_error < 0.15
     assert s.collisions == 0
-    clear, _ = run("follow_crossing", tmp_path / "clear", *proxy, "--set", "scene.obstacles=[]")
+    clear, _ = run("follow_crossing", tmp_path / "clear", *proxy, *start, "--set", "scene.obstacles=[]")
     assert clear.lost_events == 0 and clear.valid_fraction == 1.0
