@@ -18,6 +18,7 @@ from stereotrack.sim.commands.export import (
 from stereotrack.sim.config import load_scenario, scenario_description, scenario_names
 from stereotrack.sim.errors import EXIT_INTERRUPTED, UsageError
 from stereotrack.sim.output.recording import FrameRecorder
+from stereotrack.sim.sweep.spec import slug
 
 DEFAULT_SCENARIO = "follow_circle"
 """What ``stereotrack run`` runs without a SCENARIO: the robot following the circling person
@@ -40,7 +41,7 @@ def main_run(args: argparse.Namespace) -> int:
     cfg = load_scenario(args.scenario, overrides)
     if (args.dump_images or args.video) and cfg.world != "pybullet":
         raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
-    out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or Path("runs") / f"{slug(cfg.name)}-{time.strftime('%Y%m%d-%H%M%S')}"
     refuse_existing_run(out)
     check_export_targets(args)
     parts = build(cfg)  # validates worlds, perception and .fis files before writing

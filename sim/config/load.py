@@ -4,8 +4,11 @@ the file, the dotted key and the reason (:class:`~stereotrack.sim.errors.ConfigE
 
 from __future__ import annotations
 
+import difflib
 import re
 import tomllib
+import types
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -54,12 +57,58 @@ def describe(exc: pydantic.ValidationError) -> tuple[str, str]:
     return loc, " ".join(msg.split())
 
 
-def validate(raw: dict[str, Any], source: str) -> ScenarioConfig:
-    """Validate a raw mapping (from TOML) into a ScenarioConfig; errors name ``source``."""
+def _fields(kind: Any) -> dict[str, Any]:
+    """The fields of a pydantic model or pydantic dataclass (name → FieldInfo), else {}."""
+    fields = getattr(kind, "__pydantic_fields__", None)
+    return dict(fields) if isinstance(kind, type) and isinstance(fields, dict) else {}
+
+
+def _kinds(annotation: Any) -> list[Any]:
+    """The models or dataclasses an annotation can hold (a union or ``Annotated`` unwrapped)."""
+    if _fields(annotation):
+        return [annotation]
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return _kinds(typing.get_args(annotation)[0])
+    if origin in (typing.Union, types.UnionType):
+        return [k for a in typing.get_args(annotation) for k in _kinds(a)]
+    return []
+
+
+def known_keys(section: list[str]) -> list[str]:
+    """The keys a section of the scenario (dotted parts, ``[]`` for the top) can hold; for the
+    target, the keys of every path kind."""
+    kinds: list[Any] = [ScenarioConfig]
+    for part in section:
+        kinds = [k for kind in kinds if part in _fields(kind)
+                 for k in _kinds(_fields(kind)[part].annotation)]  # fmt: skip
+    return sorted({name for kind in kinds for name in _fields(kind)})
+
+
+def suggest(loc: str) -> str:
+    """`` (did you mean KEY?)`` for an unknown dotted key close to a real one, else ``""``."""
+    *section, last = loc.split(".")
+    near = difflib.get_close_matches(last, known_keys(section), n=1, cutoff=0.6)
+    return f" (did you mean {'.'.join([*section, near[0]])}?)" if near else ""
+
+
+def validate(
+    raw: dict[str, Any], source: str, overrides: list[str] | None = None
+) -> ScenarioConfig:
+    """Validate a raw mapping (from TOML) into a ScenarioConfig. An error names the ``--set``
+    item that set the key when one did, else ``source``; an unknown key gets the nearest known
+    one as a suggestion."""
     try:
         return ScenarioConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
         loc, msg = describe(exc)
+        if msg.startswith("unknown key"):
+            msg += suggest(loc)
+        for item in reversed(overrides or []):
+            key = item.partition("=")[0].strip()
+            if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):
+                source = f"--set {item!r}"
+                break
         raise ConfigError(f"{source}: {loc}: {msg}") from None
 
 
@@ -125,6 +174,8 @@ def read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
 
@@ -145,7 +196,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scen
                 candidate = path.parent / value
                 if candidate.is_file():
                     controller[key] = str(candidate.resolve())
-    return validate(raw, str(path))
+    return validate(raw, str(path), overrides)
 
 
 def scenario_description(name: str) -> str:

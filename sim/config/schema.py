@@ -20,6 +20,7 @@ from pydantic import (
     StrictFloat,
     StrictInt,
     StrictStr,
+    field_validator,
     model_validator,
 )
 from pydantic.dataclasses import dataclass
@@ -163,6 +164,16 @@ class ScenarioConfig(BaseModel):
     filter: FilterConfig = Field(default_factory=FilterConfig)
     tracker: TrackerConfig = Field(default_factory=TrackerConfig)
     scene: SceneParams = Field(default_factory=SceneParams)
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, name: str) -> str:
+        # the name becomes part of the default output folder: no path, no control characters
+        if not 0 < len(name) <= 100:
+            raise ValueError("1 to 100 characters")
+        if name.startswith(".") or any(c in "/\\" or not c.isprintable() for c in name):
+            raise ValueError("no '/', '\\', leading '.' or control characters")
+        return name
 
     def to_toml(self) -> str:
         """The fully resolved configuration as TOML (unset optional values are left out)."""

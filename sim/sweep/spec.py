@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, get_args
@@ -109,7 +110,9 @@ def load_spec(path: Path | str) -> SweepSpec:
                 try:
                     load_scenario(s, [*base, *overrides({key: v})])
                 except ConfigError as exc:
-                    raise _fail(path, f"grid.{key} = {toml_value(v)}", str(exc)) from None
+                    # the item is the grid's, named already: keep the key and the reason
+                    reason = re.sub(r"^--set '[^']*': ", "", str(exc))
+                    raise _fail(path, f"grid.{key} = {toml_value(v)}", reason) from None
     return spec
 
 

@@ -62,5 +62,7 @@ def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run, proxy
     assert s.lost_events >= 1 and 0.9 < frames.mean() < 1.0
     assert s.capture_time is not None and s.rms_distance_error < 0.15
     assert s.collisions == 0
-    clear, _ = run("follow_crossing", tmp_path / "clear", *proxy, *start, "--set", "scene.obstacles=[]")
+    clear, _ = run(
+        "follow_crossing", tmp_path / "clear", *proxy, *start, "--set", "scene.obstacles=[]"
+    )
     assert clear.lost_events == 0 and clear.valid_fraction == 1.0
