@@ -24,6 +24,7 @@ row with ``valid = 0`` and the reason; with ``strict`` the first one raises
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -67,21 +68,45 @@ def _images(folder: Path) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES}
 
 
-def _read_table(path: Path, columns: tuple[str, ...]) -> dict[int, tuple[float, ...]]:
-    """A CSV with a header naming at least ``columns`` (first is the int frame index)."""
+def _read_table(
+    path: Path, columns: tuple[str, ...], increasing: str | None = None
+) -> dict[int, tuple[float, ...]]:
+    """A CSV with a header naming at least ``columns`` (first is the int frame index, the rest
+    finite numbers). A frame listed twice is refused (it would take another row's values), and
+    so is a column named by ``increasing`` that does not rise strictly with the frame."""
     if not path.is_file():
         return {}
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in columns if c not in (reader.fieldnames or [])]
-        if missing:
-            raise DatasetError(f"{path}: missing column(s) {', '.join(missing)}")
-        out: dict[int, tuple[float, ...]] = {}
-        for line, row in enumerate(reader, start=2):
-            try:
-                out[int(row[columns[0]])] = tuple(float(row[c]) for c in columns[1:])
-            except (TypeError, ValueError):
-                raise DatasetError(f"{path}: line {line}: not a number") from None
+    out: dict[int, tuple[float, ...]] = {}
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in columns if c not in (reader.fieldnames or [])]
+            if missing:
+                raise DatasetError(f"{path}: missing column(s) {', '.join(missing)}")
+            for line, row in enumerate(reader, start=2):
+                try:
+                    frame = int(row[columns[0]])
+                    values = tuple(float(row[c]) for c in columns[1:])
+                except (TypeError, ValueError):
+                    raise DatasetError(f"{path}: line {line}: not a number") from None
+                if not all(math.isfinite(v) for v in values):
+                    raise DatasetError(f"{path}: line {line}: not a finite number")
+                if frame in out:
+                    raise DatasetError(f"{path}: line {line}: frame {frame} listed twice")
+                out[frame] = values
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a text CSV file (not UTF-8)") from None
+    except csv.Error as exc:
+        raise DatasetError(f"{path}: not a CSV file: {exc}") from None
+    if increasing is not None and out:
+        col = columns.index(increasing) - 1
+        frames = sorted(out)
+        for a, b in itertools.pairwise(frames):
+            if not out[b][col] > out[a][col]:
+                raise DatasetError(
+                    f"{path}: {increasing} of frame {b} ({out[b][col]:g}) is not after "
+                    f"frame {a}'s ({out[a][col]:g}); times must rise with the frame"
+                )
     return out
 
 
@@ -90,8 +115,8 @@ def _truth_columns(root: Path) -> tuple[str, ...]:
     uses); datasets written before the rename call them ``target_x, target_y``."""
     path = root / "ground_truth.csv"
     if path.is_file():
-        with open(path, newline="") as f:
-            header = next(csv.reader(f), [])
+        with open(path, newline="", encoding="utf-8", errors="replace") as f:
+            header = next(csv.reader(f), [])  # not text: _read_table says so
         if "true_x" not in header and "target_x" in header:
             return ("frame", "t", "target_x", "target_y")
     return ("frame", "t", "true_x", "true_y")
@@ -123,7 +148,10 @@ class Dataset:
             raise DatasetError(f"{self.root}: no such dataset folder")
         left, right = _images(self.root / "left"), _images(self.root / "right")
         if not left and not right:
-            raise DatasetError(f"{self.root}: no images in left/ and right/")
+            hint = ""
+            if (self.root / "frames" / "left").is_dir():
+                hint = f" (a run's images are in {self.root / 'frames'}: process that folder)"
+            raise DatasetError(f"{self.root}: no images in left/ and right/{hint}")
         names = sorted(set(left) | set(right))
         self.pairs = [FramePair(i, n, left.get(n), right.get(n)) for i, n in enumerate(names)]
         self.masks = _images(self.root / "mask")
@@ -132,7 +160,7 @@ class Dataset:
             calib_path = self.root
         self.calib: StereoCalibration = load_calibration(calib_path)
         self.timestamps = {k: v[0] for k, v in _read_table(
-            self.root / "timestamps.csv", ("frame", "t")).items()}  # fmt: skip
+            self.root / "timestamps.csv", ("frame", "t"), increasing="t").items()}  # fmt: skip
         self.ground_truth = _read_table(self.root / "ground_truth.csv", _truth_columns(self.root))
 
     def __len__(self) -> int:

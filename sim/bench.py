@@ -397,9 +397,9 @@ def child_baseline_rss() -> dict[str, Any]:
     """In a child: the RSS of an interpreter with stereotrack's heavy imports loaded."""
     # imported here on purpose: what they take is what this measures
     import cv2  # noqa: F401
-    import pybullet  # noqa: F401
 
     from stereotrack.sim import runner  # noqa: F401
+    from stereotrack.sim.worlds.bullet import p  # noqa: F401
 
     return {"rss": rss_bytes(), "peak": peak_rss_bytes()}
 

@@ -75,6 +75,20 @@ def _finite(text: str) -> float:
     return value
 
 
+MAX_DISPARITIES = 1024
+"""The widest disparity search the matchers take [px] (OpenCV's block matchers slow with it)."""
+
+
+def _disparities(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= value <= MAX_DISPARITIES:
+        raise argparse.ArgumentTypeError(f"must be 1 to {MAX_DISPARITIES} px, got {text!r}")
+    return value
+
+
 CALIBRATION_FORMATS = (
     "OpenCV FileStorage YAML (M1 D1 M2 D2 R T ...), a ROS camera_info pair (left.yaml / "
     "right.yaml), Middlebury calib.txt or KITTI calib_cam_to_cam.txt"
@@ -158,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
     p.add_argument(
         "--num-disparities",
-        type=int,
+        type=_disparities,
         help="disparity search range [px], rounded up to a multiple of 16 (default: the "
         "calibration's ndisp, else 64)",
     )
@@ -187,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
     p.add_argument(
         "--num-disparities",
-        type=int,
+        type=_disparities,
         help="disparity search range [px], rounded up to a multiple of 16 (default: the "
         "calibration's ndisp, else 64)",
     )

@@ -108,6 +108,7 @@ def _run_loop(
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
         stream = open(out_dir / "trajectory.csv", "wb")
     bar = _progress_bar(n_steps, progress)
+    bar_every = max(1, round(loop.control_rate))
 
     rows: list[tuple] = []
     blocks: list[np.ndarray] = []
@@ -173,14 +174,14 @@ def _run_loop(
             )  # fmt: skip
             apply_torques(tau_r, tau_l)
             step(substeps)
+            if bar is not None and (k + 1) % bar_every == 0:
+                bar.update(bar_every)  # every simulated second, with the ETA
             if len(rows) == _FLUSH_ROWS:
                 _flush(rows, stream, blocks if keep else None, header)
                 header = False
                 if people is not None:
                     people.flush()
                 rows.clear()
-                if bar is not None:
-                    bar.update(_FLUSH_ROWS)
         if rows or (header and stream is not None):
             _flush(rows, stream, blocks if keep else None, header)
         if stream is not None:

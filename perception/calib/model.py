@@ -140,8 +140,11 @@ class StereoCalibration:
             put(self, n, check_matrix(n, v, RECT_SHAPES[n]))
         if not self.P1[0, 0] > 0:
             raise CalibrationError("P1: rectified focal length P1[0,0] must be positive")
+        rectified_geometry(self.P1, self.P2)  # a singular P, a vertical pair or B <= 0: refused
         if self.ndisp is not None:
             put(self, "ndisp", check_positive_int("ndisp", self.ndisp))
+            if self.ndisp > 1024:
+                raise CalibrationError(f"ndisp: at most 1024 px, got {self.ndisp}")
         if self.T_robot_cam is not None:
             put(self, "T_robot_cam", check_rigid_transform("T_robot_cam", self.T_robot_cam))
 
@@ -344,6 +347,19 @@ def load_calibration(path: str | os.PathLike) -> StereoCalibration:
     one naming the path and what was looked for.
     """
     path = Path(path)
+    try:
+        return _load_calibration(path)
+    except CalibrationError as exc:
+        head = str(exc).partition(": ")[0]
+        if (
+            Path(head).suffix.lower() in (".yaml", ".yml", ".xml", ".json", ".txt")
+            or Path(head).exists()
+        ):
+            raise  # names its file already
+        raise CalibrationError(f"{path}: {exc}") from None  # a check that did not name the file
+
+
+def _load_calibration(path: Path) -> StereoCalibration:
     if path.is_dir():
         for name in ("calib.yaml", "calib.yml"):
             if (path / name).is_file():

@@ -129,9 +129,11 @@ def matcher_for(
     """A matcher for a recorded pair: ``num_disparities`` if given, else a calibration's
     ``ndisp`` (its disparity range, e.g. Middlebury's), else the default range; rounded up to
     the next multiple of 16 (OpenCV's matchers need one), so the whole range is searched."""
-    n = num_disparities or ndisp
+    n = num_disparities if num_disparities is not None else ndisp
     if n is None:
         return MatcherConfig(kind=kind)
+    if not 1 <= int(n) <= 1024:
+        raise ValueError(f"num_disparities: must be 1 to 1024 px, got {n}")
     return MatcherConfig(kind=kind, num_disparities=int(-(-int(n) // 16) * 16))
 
 

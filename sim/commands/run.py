@@ -31,6 +31,16 @@ REPORTED = (
 """The summary figures printed after a run (all are in summary.json)."""
 
 
+NOT_MEASURED = {
+    "capture_time": "never (the error did not settle in the band)",
+    "rms_distance_error": "- (not captured)",
+    "max_distance_error": "- (not captured)",
+    "rms_bearing_error_deg": "- (not captured)",
+    "collisions": "- (the model world has no bodies)",
+}
+"""What the summary prints for a figure the run has none of."""
+
+
 def main_run(args: argparse.Namespace) -> int:
     """Run a scenario into a new output folder and print its summary."""
     overrides = list(args.overrides)
@@ -72,6 +82,8 @@ def main_run(args: argparse.Namespace) -> int:
     print(f"{cfg.name}: {cfg.world} world, {cfg.perception} perception, {s.duration:.2f} s")
     for key in REPORTED:
         value = getattr(s, key)
+        if value is None:
+            value = NOT_MEASURED.get(key, "-")
         print(f"  {key:24s} {value:.4g}" if isinstance(value, float) else f"  {key:24s} {value}")
     if s.perception is not None:
         for key, value in s.flat().items():

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pybullet as p
 
+from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.camera import StereoRig
 
 __all__ = ["BoardRender", "ChessboardScene", "board_object_points"]

@@ -155,7 +155,9 @@ class StereoRig(CameraParams):
     @cached_property
     def projection_matrix(self) -> list[float]:
         """PyBullet's 16-float OpenGL projection matrix, computed once."""
-        import pybullet as p  # lazily: the rig's geometry is used without the simulator
+        from stereotrack.sim.worlds.bullet import (
+            p,  # lazily: the rig's geometry is used without the simulator
+        )
 
         return list(
             p.computeProjectionMatrixFOV(

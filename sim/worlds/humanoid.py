@@ -41,10 +41,10 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pybullet_data
 
 from stereotrack.sim.worlds import clothing as cl
+from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.meshes import MeshBuilder, cap, ellipsoid, loft
 
 URDF = "humanoid/humanoid.urdf"

@@ -71,10 +71,10 @@ from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import pybullet as p
 import pybullet_data
 
 from stereotrack.control.robot import RobotParams
+from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.camera import CalibrationError, CameraParams, StereoRig
 from stereotrack.sim.worlds.clothing import draw_clothing
 from stereotrack.sim.worlds.humanoid import HumanoidBody

@@ -10,9 +10,9 @@ from collections.abc import Mapping, Sequence
 from glob import glob
 
 import numpy as np
-import pybullet as p
 from numpy.typing import ArrayLike
 
+from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.camera import CalibrationError, StereoFrame, StereoRig
 
 

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
+from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.meshes import MeshBuilder
 from stereotrack.sim.worlds.room import (
     DOOR_HEIGHT,

@@ -691,7 +691,6 @@ def test_rectifier_aligns_rows_of_a_distorted_pair():
     assert u8[0].dtype == np.uint8 and u8[0].shape == (h, w)
 
 
-def test_rectifier_rejects_vertical_stereo():
-    c = StereoCalibration(K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.05, 0.2, 0.0], SIZE)
+def test_a_vertical_pair_is_refused():
     with pytest.raises(CalibrationError, match=r"^P2: vertical stereo"):
-        Rectifier(c)
+        StereoCalibration(K, np.zeros(5), K, np.zeros(5), np.eye(3), [-0.05, 0.2, 0.0], SIZE)

@@ -138,3 +138,74 @@ def test_disparity_command_bad_input(motorcycle, tmp_path, capsys):
     assert run_cli("disparity", root / "im0.png", root / "im1.png", "--out",
                    tmp_path / "d.tiff") == 2  # fmt: skip
     assert not (tmp_path / "d.tiff").exists()
+
+
+TIMESTAMP_CASES = {
+    "nan": ("frame,t\n0,0.0\n1,nan\n", "line 3: not a finite number"),
+    "inf": ("frame,t\n0,0.0\n1,inf\n", "line 3: not a finite number"),
+    "duplicate frame": ("frame,t\n0,0.0\n1,0.1\n1,0.2\n", "line 4: frame 1 listed twice"),
+    "out of order": ("frame,t\n0,0.2\n1,0.1\n", "t of frame 1 (0.1) is not after frame 0's"),
+    "equal times": ("frame,t\n0,0.1\n1,0.1\n", "t of frame 1 (0.1) is not after frame 0's"),
+    "binary": (b"\xff\xfe\x00\x01" * 40, "not a text CSV file"),
+    "no t column": ("frame,time\n0,0.0\n", "missing column(s) t"),
+    "word": ("frame,t\n0,zero\n", "line 2: not a number"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(TIMESTAMP_CASES))
+def test_bad_timestamps_are_refused_naming_the_file(case, live_run, tmp_path, capsys):
+    """A dataset's timestamps.csv must be finite, one row per frame, rising with the frame."""
+    data = tmp_path / "frames"
+    shutil.copytree(live_run / "frames", data)
+    content, want = TIMESTAMP_CASES[case]
+    path = data / "timestamps.csv"
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    assert run_cli("process", data, "--out", tmp_path / "e.csv") == 2
+    err = capsys.readouterr().err
+    assert f"{path}: " in err and want in err and err.count("\n") == 1, err
+    assert not (tmp_path / "e.csv").exists()
+
+
+def test_binary_ground_truth_is_refused(live_run, tmp_path, capsys):
+    data = tmp_path / "frames"
+    shutil.copytree(live_run / "frames", data)
+    (data / "ground_truth.csv").write_bytes(b"\x89PNG\r\n\x1a\n\xff" * 30)
+    assert run_cli("process", data, "--out", tmp_path / "e.csv") == 2
+    err = capsys.readouterr().err
+    assert "ground_truth.csv: not a text CSV file" in err and err.count("\n") == 1
+
+
+def test_a_run_folder_points_at_its_frames(live_run, tmp_path, capsys):
+    assert run_cli("process", live_run, "--out", tmp_path / "e.csv") == 2
+    assert "process that folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("n", ["0", "-16", "100000", "1025", "x"])
+def test_disparity_range_out_of_bounds_is_refused(n, motorcycle, tmp_path, capsys):
+    root, _ = motorcycle
+    assert run_cli("disparity", root / "im0.png", root / "im1.png", "--num-disparities", n,
+                   "--out", tmp_path / "d.npy") == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "--num-disparities" in err and err.count("\n") == 1
+    assert not (tmp_path / "d.npy").exists()
+
+
+def test_calibration_problems_name_the_file(live_run, tmp_path, capsys):
+    """A calibration that parses but cannot be a horizontal pair (B <= 0, singular P1, an
+    ndisp no matcher takes) is refused with the file named."""
+    text = (live_run / "frames" / "calib.yaml").read_text()
+    p2 = text.index("P2:")
+    data = text.index("data:", p2)
+    row = text[data : text.index("]", data)]
+    f_b = row.split(",")[3].strip()
+    bad = {
+        "baseline": text[:data] + row.replace(f_b, f_b.lstrip("-"), 1) + text[data + len(row) :],
+        "ndisp": text.replace("ndisp: 64", "ndisp: 5000"),
+    }
+    for name, content in bad.items():
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(content)
+        assert run_cli("process", live_run / "frames", "--calib", path,
+                       "--out", tmp_path / "e.csv") == 2  # fmt: skip
+        err = capsys.readouterr().err
+        assert err.startswith(f"stereotrack: error: {path}: ") and err.count("\n") == 1, err
