@@ -18,7 +18,8 @@ LAZY_OK = {
     "pybullet", "pybullet_data", "matplotlib", "dask", "distributed", "skfuzzy",
     "scipy", "pybullet_utils", "cv2", "rosbags", "mcap", "rerun",
     "stereotrack.sim.output.rerun", "stereotrack.sim.output.calib_plots",
-    "stereotrack.sim.worlds.pybullet", "stereotrack.sim.stereo_stage",
+    "stereotrack.sim.worlds.pybullet", "stereotrack.sim.worlds.bullet",
+    "stereotrack.sim.stereo_stage",
     "stereotrack.sim.output.plots", "stereotrack.sim", "stereotrack.sim.runner",
 }  # fmt: skip
 """Modules that may be imported inside a function: optional extras, or slow to import

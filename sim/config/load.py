@@ -88,7 +88,10 @@ def known_keys(section: list[str]) -> list[str]:
 def suggest(loc: str) -> str:
     """`` (did you mean KEY?)`` for an unknown dotted key close to a real one, else ``""``."""
     *section, last = loc.split(".")
-    near = difflib.get_close_matches(last, known_keys(section), n=1, cutoff=0.6)
+    keys = known_keys(section)
+    if last in keys:  # a key of another kind (a circle's key on a polyline): no near miss
+        return ""
+    near = difflib.get_close_matches(last, keys, n=1, cutoff=0.6)
     return f" (did you mean {'.'.join([*section, near[0]])}?)" if near else ""
 
 
@@ -103,7 +106,7 @@ def validate(
     except pydantic.ValidationError as exc:
         loc, msg = describe(exc)
         if msg.startswith("unknown key"):
-            msg += suggest(loc)
+            msg = msg.replace("unknown key", "unknown key" + suggest(loc), 1)
         for item in reversed(overrides or []):
             key = item.partition("=")[0].strip()
             if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):

@@ -13,12 +13,12 @@ def _quiet_import():
     try:
         saved = os.dup(1)
     except OSError:  # no stdout to protect
-        import pybullet
+        import pybullet  # here, not at the top: the import is what is redirected
 
         return pybullet
     try:
         os.dup2(2, 1)
-        import pybullet
+        import pybullet  # here, not at the top: the import is what is redirected
 
         ctypes.CDLL(None).fflush(None)  # the banner sits in C's buffer: out while fd 1 is stderr
     finally:

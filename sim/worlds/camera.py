@@ -155,9 +155,8 @@ class StereoRig(CameraParams):
     @cached_property
     def projection_matrix(self) -> list[float]:
         """PyBullet's 16-float OpenGL projection matrix, computed once."""
-        from stereotrack.sim.worlds.bullet import (
-            p,  # lazily: the rig's geometry is used without the simulator
-        )
+        # lazily: the rig's geometry is used without the simulator
+        from stereotrack.sim.worlds.bullet import p
 
         return list(
             p.computeProjectionMatrixFOV(

@@ -87,6 +87,10 @@ class PolylinePath:
             raise ValueError(
                 f"pauses: {len(self.pauses)} entries for {len(self.waypoints)} waypoints"
             )
+        pts = np.asarray(self.waypoints, dtype=float)
+        length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+        if self.loop and length == 0.0 and not any(self.pauses or ()):
+            raise ValueError("waypoints: a looping path needs two different points or a pause")
         return self
 
     def __post_init__(self) -> None:

@@ -113,3 +113,18 @@ def test_deeply_nested_toml_is_one_line(capsys, tmp_path):
 def test_known_keys_are_the_schemas():
     assert {"d_d", "kpv", "torque_limit"} <= set(known_keys(["controller"]))
     assert {"radius", "width", "waypoints"} <= set(known_keys(["target"]))
+
+
+def test_a_key_of_another_path_kind_is_not_suggested_as_itself(capsys, tmp_path):
+    err = refused(capsys, tmp_path, "paper_circle", "--set", 'target.path="polyline"',
+                  "--set", "target.waypoints=[[1.0,1.0],[3.0,2.0]]")  # fmt: skip
+    assert "target.center: unknown key" in err and "did you mean" not in err
+
+
+@pytest.mark.parametrize("waypoints", ["[[2.0,2.0],[2.0,2.0]]", "[[1.0,1.0],[1.0,1.0],[1.0,1.0]]"])
+def test_a_looping_path_of_no_length_is_refused(waypoints, capsys, tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text('name = "s"\n[target]\npath = "polyline"\n'
+                    "waypoints = [[0.0, 0.0], [1.0, 0.0]]\nspeed = 1.0\nloop = true\n")  # fmt: skip
+    err = refused(capsys, tmp_path, spec, "--set", f"target.waypoints={waypoints}")
+    assert "target.waypoints: a looping path needs two different points or a pause" in err
