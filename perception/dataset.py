@@ -26,6 +26,7 @@ from __future__ import annotations
 import csv
 import itertools
 import math
+import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -245,12 +246,28 @@ def process_frames(
 ) -> dict[str, int]:
     """Estimate the target in every frame pair (rectified with ``calib``); stream one row per
     job to ``out_csv``: :data:`OUTPUT_COLUMNS`, then ``err_x, err_y`` when ``has_gt``, then
-    ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``."""
+    ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``.
+
+    The rows go to ``NAME.partial.csv`` beside ``out_csv``, renamed to ``out_csv`` once every
+    job is done: an output that stopped early (``--strict``'s bad frame, Ctrl-C) says so by its
+    name, and an earlier ``out_csv`` is kept until the new one is whole."""
     rectifier = Rectifier(calib)
     pipeline = pipeline_for(rectifier, calib, cfg)
     columns = OUTPUT_COLUMNS + (("err_x", "err_y") if has_gt else ()) + extra_columns
+    partial = out_csv.with_name(f"{out_csv.stem}.partial{out_csv.suffix}")
+    try:
+        counts = _stream_rows(jobs, rectifier, pipeline, cfg, partial, columns, has_gt, strict)
+    except DatasetError as exc:
+        raise DatasetError(f"{exc} (the rows before it are in {partial})") from None
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"the rows so far are in {partial}") from None
+    os.replace(partial, out_csv)
+    return counts
+
+
+def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) -> dict[str, int]:
     counts = {"frames": 0, "valid": 0, "bad": 0}
-    with open(out_csv, "w", newline="\n", encoding="utf-8") as f:
+    with open(path, "w", newline="\n", encoding="utf-8") as f:
         f.write(",".join(columns) + "\n")
         for job in jobs:
             counts["frames"] += 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from importlib.metadata import version
 from pathlib import Path
@@ -35,7 +36,7 @@ from stereotrack.sim.commands.stereo import main_disparity, main_process
 from stereotrack.sim.commands.sweep import main_sweep
 from stereotrack.sim.config import describe
 from stereotrack.sim.config.schema import PerceptionName, WorldName
-from stereotrack.sim.errors import EXIT_USAGE, ConfigError, UsageError
+from stereotrack.sim.errors import EXIT_INTERRUPTED, EXIT_USAGE, ConfigError, UsageError
 from stereotrack.sim.output.mcap import RunFolderError
 from stereotrack.sim.sweep.executors import ExecutorName
 
@@ -288,6 +289,14 @@ def main(argv: list[str] | None = None) -> int:
         key, reason = describe(exc)
         print(f"stereotrack: error: {key}: {reason}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt as exc:  # Ctrl-C outside a run's own handler (start-up, process)
+        said = f": {exc}" if str(exc) else ""
+        print(f"stereotrack: interrupted{said}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `stereotrack … | head -1`: the reader has what it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail again
+        return 0
 
 
 if __name__ == "__main__":

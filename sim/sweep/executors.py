@@ -4,9 +4,11 @@ single-threaded worker processes, or an existing scheduler)."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import multiprocessing
 import os
 import signal
+import sys
 from typing import Literal
 
 from stereotrack.sim.errors import ConfigError, UsageError
@@ -15,10 +17,21 @@ ExecutorName = Literal["local", "dask"]
 DASK_HINT = "install it: pip install 'stereotrack[dask]'"
 
 
+PR_SET_PDEATHSIG = 1
+"""Linux prctl(2) option: the signal a process gets when its parent dies."""
+
+
 def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole process group: an idle worker ignores it, a running one stops its
     # run cleanly (runner installs its own handler) and reports it as interrupted.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A worker ends with the sweep: if the main process is killed (SIGKILL), the kernel sends
+    # this worker SIGTERM instead of leaving it to run on, re-parented to init. Linux only.
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os._exit(1)
 
 
 class LocalPool:

@@ -63,6 +63,9 @@ def test_bad_frames_are_skipped_with_a_reason(live_run, tmp_path, capsys):
     assert run_cli("process", data, "--out", tmp_path / "strict.csv", "--strict") == 2
     err = capsys.readouterr().err
     assert "missing right image" in err and err.count("\n") == 1
+    # stopped at frame 3: the rows before it, under a name that says the output is partial
+    assert not (tmp_path / "strict.csv").exists() and "strict.partial.csv" in err
+    assert [int(r["frame"]) for r in rows(tmp_path / "strict.partial.csv")] == [0, 1, 2]
 
 
 def test_bad_calibration_exits_2(live_run, tmp_path, capsys):

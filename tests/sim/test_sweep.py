@@ -1,6 +1,7 @@
 """Parameter sweeps: executors agree, resume, failures, bad specs, the report."""
 
 import csv
+import os
 import sys
 from pathlib import Path
 
@@ -311,3 +312,73 @@ def test_report_splits_by_the_other_keys(tmp_path):
             cells = line.split(" | ")
             valid_cell = cells[2 + 4]  # runs, key, then REPORT_METRICS; valid_fraction is 5th
             assert valid_cell.startswith(f"{mean:.4g}") and "(n=2)" in valid_cell
+
+
+def _children(pid: int) -> set[int]:
+    """The pids whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal is Linux's")
+def test_workers_end_when_the_sweep_is_killed(tmp_path):
+    """SIGKILL of the sweep's main process (no handler can run): its workers end too, instead
+    of running on re-parented to init."""
+    import signal
+    import subprocess
+    import time
+
+    spec = write_spec(
+        tmp_path,
+        'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
+        "duration = 600.0\nseeds = [0, 1]\n[grid]\n",
+    )
+    cmd = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--workers", "2",
+           "--out", str(tmp_path / "out")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    workers: set[int] = set()
+    while time.monotonic() < deadline and len(workers) < 2:
+        workers = {
+            c for c in _children(proc.pid)
+            if b"multiprocessing" in Path(f"/proc/{c}/cmdline").read_bytes()
+            and b"resource_tracker" not in Path(f"/proc/{c}/cmdline").read_bytes()
+        }  # fmt: skip
+        time.sleep(0.1)
+    assert len(workers) == 2, "the sweep's workers never started"
+    time.sleep(2.0)  # the workers are running their runs now
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    left = [w for w in workers if _alive(w)]
+    for w in left:  # do not leave them behind whatever the outcome
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"workers {left} outlived the sweep"
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    """`stereotrack scenarios | head -1`: the reader went away; no BrokenPipeError."""
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-m", "stereotrack.sim.cli", "scenarios"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    proc.stdout.close()  # before anything is written: every write meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and "Traceback" not in err and "Broken" not in err, err
