@@ -21,6 +21,7 @@ LAZY_OK = {
     "stereotrack.sim.worlds.pybullet", "stereotrack.sim.worlds.bullet",
     "stereotrack.sim.stereo_stage",
     "stereotrack.sim.output.plots", "stereotrack.sim", "stereotrack.sim.runner",
+    "stereotrack.sim.cli",
 }  # fmt: skip
 """Modules that may be imported inside a function: optional extras, or slow to import
 (pybullet prints on import and takes its time; matplotlib, skfuzzy, scipy's submodules; the
@@ -104,7 +105,8 @@ def test_nothing_imports_the_cli():
         f"{name} (line {line})"
         for name, path in MODULES.items()
         for target, line, _ in imports(path, name)
-        if target == "stereotrack.sim.cli" and name != "stereotrack.sim.cli"
+        if target == "stereotrack.sim.cli"
+        and name not in ("stereotrack.sim.cli", "stereotrack.sim.launch")  # the console script
     ]
     assert not bad
 

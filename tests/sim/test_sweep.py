@@ -382,3 +382,30 @@ def test_a_closed_pipe_ends_quietly(tmp_path):
     proc.stdout.close()  # before anything is written: every write meets a closed pipe
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0 and "Traceback" not in err and "Broken" not in err, err
+
+
+CONSOLE_SCRIPT = [sys.executable, "-c", "import sys; from stereotrack.sim.launch import main; "
+                  "sys.exit(main())"]  # fmt: skip
+"""What the ``stereotrack`` console script runs."""
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.4, 1.0, 3.0])
+def test_ctrl_c_at_any_moment_is_one_line(delay, tmp_path):
+    """Ctrl-C during start-up (the imports), before the run or in it: exit 130, one line of
+    its own on stderr, never a traceback."""
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [*CONSOLE_SCRIPT, "run", "follow_circle", "--duration", "5", "--out", str(out),
+         "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    lines = [x for x in err.splitlines() if not x.startswith("pybullet build time")]
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert len(lines) == 1 and "interrupted" in lines[0], err
