@@ -265,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_SYSTEM = 1
+"""Exit status when the machine failed the run (disk full, no permission): not bad input."""
+
 BAD_INPUT = (UsageError, ConfigError, FisError, CalibrationError, DatasetError, RunFolderError)
 """The errors that are the user's input, reported as one line with exit status 2."""
 
@@ -289,6 +292,10 @@ def main(argv: list[str] | None = None) -> int:
         key, reason = describe(exc)
         print(f"stereotrack: error: {key}: {reason}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # the machine's, not the input's: a full disk, a file-size limit
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"stereotrack: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_SYSTEM
     except KeyboardInterrupt as exc:  # Ctrl-C outside a run's own handler (start-up, process)
         said = f": {exc}" if str(exc) else ""
         print(f"stereotrack: interrupted{said}", file=sys.stderr)

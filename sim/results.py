@@ -12,6 +12,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from stereotrack.sim.output.files import write_text_atomic
+
 
 @dataclass(frozen=True)
 class Column:
@@ -179,9 +181,7 @@ class RunSummary:
     def write(self, out_dir: Path) -> None:
         """summary.json (written last, atomically: a complete summary marks a finished run)."""
         text = json.dumps(self.to_json(), indent=2, sort_keys=True, allow_nan=False) + "\n"
-        tmp = out_dir / "summary.json.tmp"
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(out_dir / "summary.json")
+        write_text_atomic(out_dir / "summary.json", text)
 
     def flat(self) -> dict[str, Any]:
         """Every figure under a dotted key (``perception.range_rmse``), for tables."""

@@ -106,7 +106,7 @@ def _run_loop(
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
-        stream = open(out_dir / "trajectory.csv", "wb")
+        stream = open(out_dir / "trajectory.csv", "wb", buffering=0)
     bar = _progress_bar(n_steps, progress)
     bar_every = max(1, round(loop.control_rate))
 

@@ -12,6 +12,7 @@ that product is not exact, are formatted by Python instead.
 from __future__ import annotations
 
 import math
+import os
 from typing import BinaryIO
 
 import numpy as np
@@ -200,8 +201,37 @@ def encode(rows: np.ndarray) -> bytes:
 
 
 def write_rows(f: BinaryIO, rows: np.ndarray, header_first: bool) -> None:
-    """Append rows to an open trajectory.csv (the header first if asked), then flush."""
-    if header_first:
-        f.write(header())
-    f.write(encode(rows))
-    f.flush()
+    """Append rows to an open trajectory.csv (the header first if asked), then flush.
+
+    Whole rows only: if the write fails (a full disk, a file-size limit), the file is cut back
+    to where it was, so what is on disk stays a valid CSV prefix, and the OSError is raised.
+    ``f`` is best an unbuffered file (``open(path, "wb", buffering=0)``): nothing is then left
+    in a buffer to be written, torn, when it is closed."""
+    data = memoryview((header() if header_first else b"") + encode(rows))
+    start = f.tell()
+    try:
+        done = 0
+        while done < len(data):
+            done += f.write(data[done:]) or 0
+        f.flush()
+    except OSError as exc:
+        _keep_whole_rows(f, start, data)
+        raise OSError(exc.errno, exc.strerror, getattr(f, "name", None)) from None
+
+
+def _keep_whole_rows(f: BinaryIO, start: int, data: memoryview) -> None:
+    """After a failed write at ``start``: as many whole rows of ``data`` as still fit, and the
+    file cut after the last of them."""
+    os.ftruncate(f.fileno(), start)
+    f.seek(start)
+    end = start
+    for line in bytes(data).splitlines(keepends=True):
+        try:
+            done = 0
+            while done < len(line):
+                done += f.write(line[done:]) or 0
+        except OSError:
+            break
+        end += len(line)
+    os.ftruncate(f.fileno(), end)
+    f.seek(end)

@@ -204,7 +204,7 @@ def simulate(
         if d is not None:
             d.mkdir(parents=True, exist_ok=True)
             (d / "config.toml").write_text(lanes.cfgs[i].to_toml(), encoding="utf-8")
-            streams[i] = open(d / "trajectory.csv", "wb")
+            streams[i] = open(d / "trajectory.csv", "wb", buffering=0)
     kept: list[list[np.ndarray]] = [[] for _ in range(n)] if keep_data else []
     p, s, a = lanes.p, lanes.s, lanes.a
     _load_compiled(lanes, rows)  # the first use in a process loads the kernel: not the run's time

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.perception.model import StereoErrorModel
+from stereotrack.sim.output.files import write_text_atomic
 from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, slug, toml_value
 
 REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_error",
@@ -136,9 +137,7 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
             "![range error](plots/range_error.png)",
             "",
         ]
-    tmp = out / "report.md.tmp"
-    tmp.write_text("\n".join(lines), encoding="utf-8")
-    tmp.replace(out / "report.md")
+    write_text_atomic(out / "report.md", "\n".join(lines))
 
 
 def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None:

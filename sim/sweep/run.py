@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from stereotrack.sim import batch, runner
 from stereotrack.sim.build import build
+from stereotrack.sim.output.files import write_text_atomic
 from stereotrack.sim.results import IdentitySummary, PerceptionSummary, RunSummary
 from stereotrack.sim.sweep.executors import make_executor
 from stereotrack.sim.sweep.report import write_report
@@ -152,9 +153,7 @@ def write_results(path: Path, spec: SweepSpec, rows: list[dict]) -> None:
     w.writerow(cols)
     for row in sorted(rows, key=lambda r: r["index"]):
         w.writerow([_cell(row.get(c)) for c in cols])
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue(), encoding="utf-8")
-    tmp.replace(path)
+    write_text_atomic(path, buf.getvalue())
 
 
 MAX_CHUNK = 256
