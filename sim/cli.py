@@ -292,10 +292,6 @@ def main(argv: list[str] | None = None) -> int:
         key, reason = describe(exc)
         print(f"stereotrack: error: {key}: {reason}", file=sys.stderr)
         return EXIT_USAGE
-    except OSError as exc:  # the machine's, not the input's: a full disk, a file-size limit
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"stereotrack: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return EXIT_SYSTEM
     except KeyboardInterrupt as exc:  # Ctrl-C outside a run's own handler (start-up, process)
         said = f": {exc}" if str(exc) else ""
         print(f"stereotrack: interrupted{said}", file=sys.stderr)
@@ -304,6 +300,11 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail again
         return 0
+
+    except OSError as exc:  # the machine's, not the input's: a full disk, a file-size limit
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"stereotrack: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_SYSTEM
 
 
 if __name__ == "__main__":
