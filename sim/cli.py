@@ -300,7 +300,6 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail again
         return 0
-
     except OSError as exc:  # the machine's, not the input's: a full disk, a file-size limit
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"stereotrack: error: {where}{exc.strerror or exc}", file=sys.stderr)
