@@ -220,7 +220,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=main_process)
 
-    p = sub.add_parser("sweep", help="a parameter sweep: many runs, results.csv, report.md")
+    p = sub.add_parser(
+        "sweep",
+        help="a parameter sweep: many runs, results.csv, report.md",
+        description="Run every scenario x grid x seed combination of SPEC into --out, "
+        "skipping runs that finished there before. Exit status: 0 all runs finished, 2 bad "
+        "input, 3 some runs failed (their error is in results.csv), 130 interrupted "
+        "(re-run the same command to finish).",
+    )
     p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
     p.add_argument("--workers", type=int, help="parallel runs (default: the number of CPUs)")
     p.add_argument("--executor", choices=get_args(ExecutorName), default="local")

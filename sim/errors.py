@@ -7,6 +7,8 @@ EXIT_USAGE = 2
 """Exit status for bad input (an option, a file, a value)."""
 EXIT_INTERRUPTED = 130
 """Exit status when Ctrl-C stopped the work (128 + SIGINT)."""
+EXIT_RUNS_FAILED = 3
+"""Exit status of a sweep that finished with one or more failed runs."""
 
 
 class UsageError(Exception):

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from stereotrack.sim.commands.common import interactive
-from stereotrack.sim.errors import EXIT_INTERRUPTED, ConfigError
+from stereotrack.sim.errors import EXIT_INTERRUPTED, EXIT_RUNS_FAILED, ConfigError
 from stereotrack.sim.sweep.run import run_sweep
 from stereotrack.sim.sweep.spec import load_spec, slug
 
@@ -42,4 +42,7 @@ def main_sweep(args: argparse.Namespace) -> int:
     if outcome.interrupted:
         print("interrupted: re-run the same command to finish the sweep", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if failed:
+        print(f"{failed} run(s) failed: see the error column of results.csv", file=sys.stderr)
+        return EXIT_RUNS_FAILED
     return 0

@@ -19,7 +19,9 @@ import json
 import math
 import os
 import shutil
+import signal
 import traceback
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,6 +190,62 @@ class SweepOutcome:
     interrupted: bool
 
 
+def _hold_sigint() -> Any:
+    """Ignore further Ctrl-C while a pool winds down (a second one inside the executor's
+    shutdown would hang it); returns what to restore, or None off the main thread."""
+    try:
+        return signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:
+        return None
+
+
+def _run_tasks(todo, executor, n, scheduler, batched, record, rows) -> list[list[RunPlan]]:
+    """Run tasks on a new pool of ``n`` workers, passing each finished task's rows to
+    ``record``; returns the tasks lost to a dead worker (BrokenProcessPool). Ctrl-C stops
+    after the runs in flight, whose rows are recorded too, and is raised again."""
+    pool = make_executor(executor, n, scheduler)
+    run = functools.partial(run_chunk, batched=batched)
+    futures = {}
+    broken: list[list[RunPlan]] = []
+    stopped = False
+    try:
+        for task in todo:
+            key = f"runs-{task[0].folder.name}-{len(task)}"
+            futures[pool.submit(run, task, key)] = task
+        for fut in pool.as_completed(list(futures)):
+            try:
+                done = fut.result()
+            except BrokenProcessPool:
+                broken.append(futures[fut])
+                continue
+            except Exception as exc:  # a worker that failed otherwise (Dask: it died)
+                message = " ".join(f"{type(exc).__name__}: {exc}".split())
+                done = [_row(p, "failed", message, None) for p in futures[fut]]
+            record(done)
+    except KeyboardInterrupt:
+        stopped = True
+    finally:
+        previous = _hold_sigint()
+        try:
+            pool.close()  # waits for the runs in flight (they stop on the Ctrl-C too)
+            # runs that finished while the pool wound down are kept, so results.csv matches
+            # what is on disk
+            for fut, task in futures.items():
+                if all(p.index in rows for p in task) or not fut.done() or fut.cancelled():
+                    continue
+                try:
+                    done = fut.result()
+                except Exception:  # lost to the interrupt: the next sweep re-runs them
+                    continue
+                record([r for r in done if r["index"] not in rows])
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+    if stopped:
+        raise KeyboardInterrupt
+    return broken
+
+
 def run_sweep(
     spec: SweepSpec,
     out: Path,
@@ -223,47 +281,42 @@ def run_sweep(
     if progress:
         bar = tqdm(total=len(plans), initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
     interrupted = False
-    futures: dict = {}
     if todo:
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-        pool = make_executor(executor, n, scheduler)
+
+        def record(done: list[dict]) -> None:
+            nonlocal interrupted
+            for row in done:
+                rows[row["index"]] = row
+                interrupted = interrupted or row["status"] == "interrupted"
+            write_results(results, spec, list(rows.values()))
+            if bar is not None:
+                bar.update(len(done))
+
         try:
-            run = functools.partial(run_chunk, batched=batch)
-            futures = {}
-            for task in tasks(todo, n, batched=batch):
-                key = f"runs-{task[0].folder.name}-{len(task)}"
-                futures[pool.submit(run, task, key)] = task
-            for fut in pool.as_completed(list(futures)):
-                try:
-                    done = fut.result()
-                except Exception as exc:  # the worker died (a crash in native code, OOM …)
-                    message = " ".join(f"{type(exc).__name__}: {exc}".split())
-                    done = [_row(p, "failed", message, None) for p in futures[fut]]
-                for row in done:
-                    rows[row["index"]] = row
-                    interrupted = interrupted or row["status"] == "interrupted"
-                write_results(results, spec, list(rows.values()))
-                if bar is not None:
-                    bar.update(len(done))
+            suspects = _run_tasks(tasks(todo, n, batched=batch), executor, n, scheduler, batch,
+                                  record, rows)  # fmt: skip
+            # a worker died (a crash in native code, the OOM killer, a kill) and took the
+            # pool's pending tasks with it: they run again in a fresh pool; the ones lost
+            # again run each alone, so only a task that kills its own worker is marked failed
+            if suspects:
+                suspects = _run_tasks(suspects, executor, n, scheduler, batch, record, rows)
+            for task in suspects:
+                for t in _run_tasks([task], executor, 1, scheduler, batch, record, rows):
+                    message = "the worker process died while running it"
+                    record([_row(q, "failed", message, None) for q in t])
         except KeyboardInterrupt:
             interrupted = True
         finally:
             if bar is not None:
                 bar.close()
-            pool.close()  # waits for the runs in flight (workers ignore SIGINT)
-        # runs that finished while the pool wound down (in flight, or already queued to a
-        # worker) are kept too, so results.csv matches what is on disk
-        for fut, task in futures.items():
-            if all(p.index in rows for p in task) or not fut.done() or fut.cancelled():
-                continue
-            try:
-                done = fut.result()
-            except Exception:  # runs lost to the interrupt: the next sweep re-runs them
-                continue
-            for row in done:
-                rows.setdefault(row["index"], row)
     all_rows = [rows[i] for i in sorted(rows)]
-    write_results(results, spec, all_rows)
-    if report:
-        write_report(out, spec, plans, all_rows)
+    previous = _hold_sigint()  # a Ctrl-C now would leave the report unwritten
+    try:
+        write_results(results, spec, all_rows)
+        if report:
+            write_report(out, spec, plans, all_rows)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     return SweepOutcome(all_rows, len(rows) - skipped, skipped, interrupted)

@@ -409,3 +409,78 @@ def test_ctrl_c_at_any_moment_is_one_line(delay, tmp_path):
     lines = [x for x in err.splitlines() if not x.startswith("pybullet build time")]
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert len(lines) == 1 and "interrupted" in lines[0], err
+
+
+def _sweep_process(tmp_path, seeds: int, duration: float, workers: int):
+    import signal
+    import subprocess
+
+    spec = write_spec(
+        tmp_path,
+        'scenario = "follow_circle"\nworld = "pybullet"\nperception = "ideal"\n'
+        f"duration = {duration}\nseeds = {list(range(seeds))}\n[grid]\n",
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--workers",
+           str(workers), "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    return proc, out
+
+
+def _wait_for(condition, proc, seconds=300.0):
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and proc.poll() is None and not condition():
+        time.sleep(0.05)
+    return condition()
+
+
+def test_a_killed_worker_costs_no_run(tmp_path):
+    """SIGKILL of one worker mid-sweep: the pool is rebuilt, the runs it took down run again,
+    every run finishes and the sweep exits 0."""
+    import signal
+
+    proc, out = _sweep_process(tmp_path, seeds=6, duration=4.0, workers=2)
+    workers: set[int] = set()
+
+    def started():
+        workers.update(
+            c for c in _children(proc.pid)
+            if b"resource_tracker" not in Path(f"/proc/{c}/cmdline").read_bytes()
+            and b"multiprocessing" in Path(f"/proc/{c}/cmdline").read_bytes()
+        )  # fmt: skip
+        return len(workers) >= 2 and len(list(out.glob("*/summary.json"))) >= 1
+
+    assert _wait_for(started, proc), "the sweep never got going"
+    os.kill(min(workers), signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows), rows
+    assert len(list(out.glob("*/summary.json"))) == 6 and (out / "report.md").is_file()
+
+
+@pytest.mark.parametrize("presses", [2, 5])
+def test_any_number_of_ctrl_c_stops_the_sweep_and_keeps_what_finished(presses, tmp_path):
+    """Ctrl-C pressed again and again while the sweep winds down: it still stops (exit 130),
+    results.csv lists every run that finished, report.md is written, and a re-run resumes."""
+    import signal
+    import time
+
+    proc, out = _sweep_process(tmp_path, seeds=8, duration=6.0, workers=2)
+    assert _wait_for(lambda: len(list(out.glob("*/summary.json"))) >= 1, proc)
+    for _ in range(presses):
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.2)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    with open(out / "results.csv", newline="") as f:
+        finished = {r["folder"] for r in csv.DictReader(f) if r["status"] == "ok"}
+    assert finished == {p.parent.name for p in out.glob("*/summary.json")
+                        if '"interrupted": false' in p.read_text()}  # fmt: skip
+    assert 1 <= len(finished) < 8 and (out / "report.md").is_file()
