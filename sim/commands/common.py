@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -23,6 +24,20 @@ def refuse_existing_run(out: Path, option: str = "--out") -> None:
             )
     if out.exists() and not out.is_dir():
         raise UsageError(f"{option} {out}: exists and is not a folder")
+
+
+def check_output_file(path: Path, option: str = "--out") -> None:
+    """Refuse an output file path that cannot be written, before any work: its folder must
+    exist and be writable, and the path must not be a folder."""
+    parent = path.parent
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name")
+    if not parent.exists():
+        raise UsageError(f"{option} {path}: the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: the folder {parent} is not writable")
 
 
 def interactive() -> bool:

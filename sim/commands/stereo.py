@@ -13,7 +13,7 @@ from stereotrack.perception.dataset import Dataset, process_dataset, read_pair
 from stereotrack.perception.dispio import SUPPORTED_SUFFIXES, write_disparity, write_preview
 from stereotrack.perception.stereo.matcher import DisparityMatcher, matcher_for, to_gray
 from stereotrack.perception.stereo.pipeline import PipelineConfig
-from stereotrack.sim.commands.common import progress
+from stereotrack.sim.commands.common import check_output_file, progress
 from stereotrack.sim.errors import UsageError
 
 
@@ -21,6 +21,9 @@ def main_disparity(args: argparse.Namespace) -> int:
     """One (rectified or rectified-here) pair to a float32 disparity map file."""
     if args.out.suffix.lower() not in SUPPORTED_SUFFIXES:
         raise UsageError(f"--out {args.out}: use one of {', '.join(SUPPORTED_SUFFIXES)}")
+    check_output_file(args.out)
+    if args.preview is not None:
+        check_output_file(args.preview, "--preview")
     left, right = read_pair(args.left, args.right, f"{args.left} / {args.right}")
     calib = None
     if args.calib is not None:
@@ -44,6 +47,7 @@ def main_process(args: argparse.Namespace) -> int:
         return main_process_bag(args)
     dataset = Dataset(args.dataset, args.calib)
     out = args.out or args.dataset / "estimates.csv"
+    check_output_file(out)
     matcher = matcher_for(args.matcher, dataset.calib.ndisp, args.num_disparities)
     cfg = PipelineConfig(matcher=matcher, detector=args.detector)
 
@@ -68,6 +72,7 @@ def main_process_bag(args: argparse.Namespace) -> int:
     bag = StereoBag.open(args.dataset, params, calib)
     folder = args.dataset.parent if args.dataset.is_file() else args.dataset
     out = args.out or folder / "estimates.csv"
+    check_output_file(out)
     matcher = matcher_for(args.matcher, bag.calib.ndisp, args.num_disparities)
     cfg = PipelineConfig(matcher=matcher, detector=args.detector)
 

@@ -212,3 +212,24 @@ def test_calibration_problems_name_the_file(live_run, tmp_path, capsys):
                        "--out", tmp_path / "e.csv") == 2  # fmt: skip
         err = capsys.readouterr().err
         assert err.startswith(f"stereotrack: error: {path}: ") and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("case", ["missing folder", "file as folder", "folder as file"])
+def test_an_output_path_that_cannot_be_written_is_refused_first(case, live_run, tmp_path, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for name in ("dir.csv", "dir.npy"):
+        (tmp_path / name).mkdir()
+    where = {"missing folder": tmp_path / "nope", "file as folder": a_file,
+             "folder as file": tmp_path}[case]  # fmt: skip
+    want = {"missing folder": "does not exist", "file as folder": "is not a folder",
+            "folder as file": "is a folder"}[case]  # fmt: skip
+    frames = live_run / "frames"
+    for args in (["process", frames, "--out", where / "dir.csv"],
+                 ["disparity", frames / "left" / "000000.png", frames / "right" / "000000.png",
+                  "--out", where / "dir.npy"]):  # fmt: skip
+        assert run_cli(*args) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("stereotrack: error: --out ") and want in err, err
+        assert err.count("\n") == 1
+    assert not list(tmp_path.rglob("*.tmp")) and not list(tmp_path.rglob("*.partial.csv"))
