@@ -19,8 +19,11 @@ def refuse_existing_run(out: Path, option: str = "--out") -> None:
     """Refuse an output folder that already holds a run (nothing is ever overwritten)."""
     for name in ("trajectory.csv", "summary.json", "step.csv"):
         if (out / name).exists():
+            unfinished = name == "trajectory.csv" and not (out / "summary.json").exists()
+            what = "an unfinished run (no summary.json)" if unfinished else f"a run ({name})"
             raise UsageError(
-                f"{option} {out}: already holds a run ({name}); choose another folder or remove it"
+                f"{option} {out}: already holds {what}; choose another folder, or remove "
+                f"this one to run into it again (rm -r {out})"
             )
     if out.exists() and not out.is_dir():
         raise UsageError(f"{option} {out}: exists and is not a folder")

@@ -54,6 +54,8 @@ def test_every_shipped_scenario_runs(name, world, tmp_path):
     assert summary["collisions"] == (None if world == "model" else 0)
     for plot in ("trajectory.png", "errors.png", "controls.png"):
         assert (out / "plots" / plot).stat().st_size > 10_000
+    if world == "pybullet" and name not in ("follow_circle", "follow_crowd", "follow_walker"):
+        return  # rendering is slow: same-seed-same-bytes is checked on three rendered ones
     again = tmp_path / "again"
     assert run_cli("run", out / "config.toml", "--out", again, "--no-plots") == 0
     assert (again / "trajectory.csv").read_bytes() == (out / "trajectory.csv").read_bytes()

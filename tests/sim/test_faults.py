@@ -14,8 +14,8 @@ import pytest
 
 from stereotrack.sim.results import COLUMNS
 
-LIMIT = 300_000
-"""[bytes] the file-size limit: about a thousand trajectory rows."""
+LIMIT = 100_000
+"""[bytes] the file-size limit: about 350 trajectory rows (3 simulated seconds)."""
 
 
 def _limited():
@@ -27,7 +27,7 @@ def _limited():
     "args",
     [
         ["paper_circle", "--duration", "60"],  # the model world's compiled kernel
-        ["follow_circle", "--duration", "12", "--set", "tracker.enabled=false"],  # the loop
+        ["follow_circle", "--duration", "5", "--set", "tracker.enabled=false"],  # the loop
     ],
     ids=["model", "pybullet"],
 )
