@@ -31,6 +31,7 @@ import numpy as np
 from pydantic import Field, StrictFloat
 from pydantic.dataclasses import dataclass as params_dataclass
 
+from stereotrack.sim.output.files import write_image
 from stereotrack.sim.params import PARAMS
 
 Pattern = Literal["plain", "stripes", "checks", "print"]
@@ -342,4 +343,4 @@ def clothing_atlas(c: Clothing) -> np.ndarray:
 
 def write_atlas(c: Clothing, path) -> None:
     """Write :func:`clothing_atlas` of ``c`` as a PNG (for ``p.loadTexture``)."""
-    cv2.imwrite(str(path), cv2.cvtColor(clothing_atlas(c), cv2.COLOR_RGB2BGR))
+    write_image(path, cv2.cvtColor(clothing_atlas(c), cv2.COLOR_RGB2BGR))

@@ -74,6 +74,7 @@ import numpy as np
 import pybullet_data
 
 from stereotrack.control.robot import RobotParams
+from stereotrack.sim.output.files import write_image
 from stereotrack.sim.worlds.bullet import p
 from stereotrack.sim.worlds.camera import CalibrationError, CameraParams, StereoRig
 from stereotrack.sim.worlds.clothing import draw_clothing
@@ -293,7 +294,7 @@ def _texture(path: Path, size: int, hsv_fn) -> Path:
     rng = np.random.default_rng(TEXTURE_SEED)
     hsv = hsv_fn(rng, size)
     bgr = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2BGR)
-    cv2.imwrite(str(path), bgr)
+    write_image(path, bgr)
     return path
 
 

@@ -36,6 +36,7 @@ import numpy as np
 from pydantic import Field, StrictBool, StrictFloat, StrictInt, model_validator
 from pydantic.dataclasses import dataclass as params_dataclass
 
+from stereotrack.sim.output.files import write_image
 from stereotrack.sim.params import PARAMS
 
 RoomLayout = Literal["none", "room", "corridor"]
@@ -657,5 +658,5 @@ def poster_atlas(posters: Sequence[Poster], rng: np.random.Generator) -> np.ndar
 
 
 def _write(img: np.ndarray, path: Path) -> Path:
-    cv2.imwrite(str(path), cv2.cvtColor((img * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR))
+    write_image(path, cv2.cvtColor((img * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR))
     return path

@@ -14,20 +14,20 @@ import pytest
 
 from stereotrack.sim.results import COLUMNS
 
-LIMIT = 100_000
-"""[bytes] the file-size limit: about 350 trajectory rows (3 simulated seconds)."""
+LIMIT = 300_000
+"""[bytes] the file-size limit: about a thousand trajectory rows (8.5 simulated seconds)."""
 
 
-def _limited():
+def _limited(limit: int = LIMIT):
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG)
-    resource.setrlimit(resource.RLIMIT_FSIZE, (LIMIT, LIMIT))
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
 
 @pytest.mark.parametrize(
     "args",
     [
         ["paper_circle", "--duration", "60"],  # the model world's compiled kernel
-        ["follow_circle", "--duration", "5", "--set", "tracker.enabled=false"],  # the loop
+        ["follow_circle", "--duration", "10", "--set", "tracker.enabled=false"],  # the loop
     ],
     ids=["model", "pybullet"],
 )
@@ -46,3 +46,16 @@ def test_a_full_disk_leaves_whole_rows_and_one_line(args, tmp_path):
     assert all(len(r) == len(COLUMNS) for r in rows)  # no torn last row
     assert [float(r[0]) for r in rows[1:4]] == pytest.approx([0.0, 1 / 120, 2 / 120])
     assert not list(out.glob("*.tmp")) and not (out / "summary.json").exists()
+
+
+def test_a_texture_that_cannot_be_written_is_one_line(tmp_path):
+    """The rendered world writes its textures at start: a full disk there is one line naming
+    the image, not the renderer's "Error loading texture" traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "stereotrack.sim.cli", "run", "follow_circle", "--duration", "1",
+         "--out", str(tmp_path / "run"), "--no-plots"], capture_output=True, text=True,
+        preexec_fn=lambda: _limited(50_000), timeout=600,
+    )  # fmt: skip
+    last = proc.stderr.strip().splitlines()[-1]
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert last.startswith("stereotrack: error: ") and ".png: cannot write the image" in last
