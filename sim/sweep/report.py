@@ -22,16 +22,60 @@ IDENTITY_METRICS = ("identity.wrong_follow_time", "identity.identity_switches",
 """Reported too when the sweep's runs tracked people."""
 
 
-def t_interval(values: list[float]) -> tuple[float, float, float]:
-    """Mean and the 95 % Student-t confidence interval of the mean (nan bounds for n < 2)."""
-    from scipy import stats  # slow to import: only for the report
+BOOTSTRAP_RESAMPLES = 2000
+"""Resamples of the bootstrap interval (its seed is fixed: the same runs, the same report)."""
 
+
+def bootstrap_interval(values: list[float]) -> tuple[float, float, float]:
+    """Mean and the 95 % percentile-bootstrap interval of the mean (nan bounds for n < 2).
+    Its bounds are means of resamples of the values, so they stay within the values' range:
+    a quantity that cannot be negative never gets a negative bound (a t interval can)."""
     a = np.asarray(values, dtype=float)
     mean = float(np.mean(a))
     if len(a) < 2:
         return mean, math.nan, math.nan
-    half = float(stats.t.ppf(0.975, len(a) - 1) * np.std(a, ddof=1) / math.sqrt(len(a)))
-    return mean, mean - half, mean + half
+    rng = np.random.default_rng(0)
+    means = a[rng.integers(0, len(a), size=(BOOTSTRAP_RESAMPLES, len(a)))].mean(axis=1)
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    return mean, float(min(lo, mean)), float(max(hi, mean))
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float, float]:
+    """A rate and its 95 % Wilson score interval (within [0, 1] by construction)."""
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    z = 1.959963984540054
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return p, lo, hi
+
+
+CENSORED = ("rms_distance_error", "std_distance_error", "rms_bearing_error_deg")
+"""Errors after capture: for a run that never captured, the error over the whole run is
+averaged in (read from its trajectory.csv), so the runs that fail are not left out."""
+
+
+def whole_run_errors(folder: Path) -> dict[str, float] | None:
+    """The :data:`CENSORED` errors over the whole run (from ``folder/trajectory.csv``)."""
+    path = folder / "trajectory.csv"
+    try:
+        with open(path, newline="") as f:
+            header = f.readline().strip().split(",")
+            data = np.loadtxt(f, delimiter=",", ndmin=2)
+    except (OSError, ValueError):
+        return None
+    if data.size == 0:
+        return None
+    col = {name: data[:, i] for i, name in enumerate(header)}
+    e_d, e_phi = col["e_d_true"], col["e_phi_true"]
+    return {
+        "rms_distance_error": float(np.sqrt(np.mean(e_d**2))),
+        "std_distance_error": float(np.std(e_d)),
+        "rms_bearing_error_deg": float(np.degrees(np.sqrt(np.mean(e_phi**2)))),
+    }
 
 
 def _fmt(x: Any) -> str:
@@ -82,28 +126,47 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
         f"{', '.join(map(str, spec.seeds))}.",
         "",
         "Each cell is the mean over the runs with that value and its 95 % confidence interval "
-        "(Student t, n − 1 degrees of freedom) over seeds. Where the other swept keys have at "
-        f"most {SPLIT_LIMIT} combinations, each combination is a row of its own (and a line in "
-        "the plot); beyond that the cells pool over them too. Runs with no value (e.g. never "
-        "captured) are left out and n counts the runs used.",
+        f"(percentile bootstrap of the mean, {BOOTSTRAP_RESAMPLES} resamples; it stays within "
+        "the range of the values, so a quantity that cannot be negative gets no negative "
+        "bound); `capture_rate` is the fraction of runs that captured, with its Wilson "
+        "interval. The errors taken after capture (" + ", ".join(CENSORED) + ") include "
+        "the runs that never captured, with their error over the whole run instead (marked "
+        "`c` with their count): dropping them would make heavy noise look harmless. Where "
+        f"the other swept keys have at most {SPLIT_LIMIT} combinations, each combination is a "
+        "row of its own (and a line in the plot); beyond that the cells pool over them too. "
+        "n counts the runs with a value.",
         "",
     ]
+    whole: dict[int, dict | None] = {}
+    for r in ok:
+        if r.get("capture_time") is None:
+            whole[r["index"]] = whole_run_errors(out / r["folder"])
     for key in spec.grid:
         groups = _groups(rows, key, spec)
         lines += [f"## `{key}`", "", f"![{key}](plots/{slug(key)}.png)", ""]
-        lines.append("| runs | " + key + " | " + " | ".join(metrics) + " |")
-        lines.append("|---" * (2 + len(metrics)) + "|")
-        stats_by_metric: dict[str, dict] = {m: {} for m in metrics}
+        lines.append("| runs | " + key + " | capture_rate | " + " | ".join(metrics) + " |")
+        lines.append("|---" * (3 + len(metrics)) + "|")
+        stats_by_metric: dict[str, dict] = {m: {} for m in ("capture_rate", *metrics)}
         for (scen, value), members in groups.items():
-            cells = []
+            captured = sum(r.get("capture_time") is not None for r in members)
+            rate, lo, hi = wilson_interval(captured, len(members))
+            stats_by_metric["capture_rate"][(scen, value)] = (rate, lo, hi)
+            cells = [f"{_fmt(rate)} [{_fmt(lo)}, {_fmt(hi)}] ({captured}/{len(members)})"]
             for m in metrics:
-                vals = [r[m] for r in members if r[m] is not None]
+                vals, censored = [], 0
+                for r in members:
+                    v = r[m]
+                    if v is None and m in CENSORED and whole.get(r["index"]) is not None:
+                        v, censored = whole[r["index"]][m], censored + 1
+                    if v is not None:
+                        vals.append(v)
                 if not vals:
                     cells.append("– (n=0)")
                     continue
-                mean, lo, hi = t_interval(vals)
+                mean, lo, hi = bootstrap_interval(vals)
                 stats_by_metric[m][(scen, value)] = (mean, lo, hi)
-                cells.append(f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}] (n={len(vals)})")
+                mark = f", c={censored}" if censored else ""
+                cells.append(f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}] (n={len(vals)}{mark})")
             lines.append(f"| {scen} | {value} | " + " | ".join(cells) + " |")
         lines.append("")
         _plot_key(plot_dir / f"{slug(key)}.png", key, groups, stats_by_metric)
@@ -140,6 +203,16 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
     write_text_atomic(out / "report.md", "\n".join(lines))
 
 
+UNITS = {
+    "capture_rate": "fraction of runs", "rms_distance_error": "m", "std_distance_error": "m",
+    "max_distance_error": "m", "rms_bearing_error_deg": "deg", "valid_fraction": "fraction",
+    "lost_events": "count", "perception.range_rmse": "m", "identity.wrong_follow_time": "s",
+    "identity.identity_switches": "count", "identity.reacquire_time_max": "s",
+    "identity.not_reacquired": "count", "identity.people_collisions": "count",
+}  # fmt: skip
+"""The y-axis unit of each plotted metric."""
+
+
 def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None:
     import matplotlib.pyplot as plt  # slow to import: only when plotting
 
@@ -169,12 +242,13 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
             ax.fill_between(x, lo, hi, alpha=0.2)
         ax.set_title(m, fontsize=9)
         ax.set_xlabel(key, fontsize=8)
+        ax.set_ylabel(UNITS.get(m, "–"), fontsize=8)
         if not numeric:
             ax.set_xticks(list(xs.values()), [str(v)[-16:] for v in values], fontsize=7)
         ax.grid(True, alpha=0.3)
     if len(scenarios) > 1:
         axes[0].legend(fontsize=6)
-    fig.suptitle(f"{key}: mean and 95 % t interval", fontsize=10)
+    fig.suptitle(f"{key}: mean and 95 % interval (bootstrap; capture rate: Wilson)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -193,7 +193,7 @@ def test_report_names_every_key_and_has_real_plots(local_sweep):
     report = (out / "report.md").read_text()
     for key in spec.grid:
         assert f"`{key}`" in report
-    assert "95 %" in report and "Student t" in report
+    assert "95 %" in report and "bootstrap" in report and "Wilson" in report
     assert report.count("](0") >= 4  # links to the worst runs' folders
     for name in ("noise_sigma_d.png", "range_error.png"):
         png = out / "plots" / name
@@ -310,7 +310,7 @@ def test_report_splits_by_the_other_keys(tmp_path):
                 if f"noise.drop_p={drop} | {sigma} |" in ln
             )  # fmt: skip
             cells = line.split(" | ")
-            valid_cell = cells[2 + 4]  # runs, key, then REPORT_METRICS; valid_fraction is 5th
+            valid_cell = cells[3 + 4]  # runs, key, capture_rate, REPORT_METRICS (the 5th)
             assert valid_cell.startswith(f"{mean:.4g}") and "(n=2)" in valid_cell
 
 
@@ -484,3 +484,46 @@ def test_any_number_of_ctrl_c_stops_the_sweep_and_keeps_what_finished(presses, t
     assert finished == {p.parent.name for p in out.glob("*/summary.json")
                         if '"interrupted": false' in p.read_text()}  # fmt: skip
     assert 1 <= len(finished) < 8 and (out / "report.md").is_file()
+
+
+def test_interval_helpers_against_closed_forms():
+    from stereotrack.sim.sweep.report import bootstrap_interval, wilson_interval
+
+    # Wilson for 0 of n: [0, z²/(n + z²)]; for n of n: [n/(n + z²), 1]
+    z2 = 1.959963984540054**2
+    assert wilson_interval(0, 3) == pytest.approx((0.0, 0.0, z2 / (3 + z2)))
+    assert wilson_interval(5, 5) == pytest.approx((1.0, 5 / (5 + z2), 1.0))
+    rate, lo, hi = wilson_interval(3, 10)
+    assert lo < rate == 0.3 < hi and 0 <= lo and hi <= 1
+    # a bootstrap interval never leaves the values' range: counts stay >= 0
+    mean, lo, hi = bootstrap_interval([0, 0, 0, 0, 4])
+    assert mean == 0.8 and 0.0 <= lo <= mean <= hi <= 4.0
+    assert bootstrap_interval([2.0, 2.0]) == (2.0, 2.0, 2.0)
+
+
+def test_runs_that_never_capture_are_counted_not_dropped(tmp_path):
+    """A sweep where the robot cannot move at one grid value: that value's capture rate is 0
+    with its Wilson interval, its tracking errors are the whole-run errors of its runs (not
+    missing), and no interval goes below zero."""
+    import re
+
+    spec = write_spec(
+        tmp_path,
+        'scenario = "paper_circle"\nduration = 20.0\nseeds = [0, 1, 2]\n'
+        '[grid]\n"controller.torque_limit" = [1e-6, 10.0]\n',
+    )
+    out = tmp_path / "out"
+    run_sweep(load_spec(spec), out, workers=1)
+    report = (out / "report.md").read_text()
+    rows = [line for line in report.splitlines() if line.startswith("| paper_circle |")]
+    stuck = next(r for r in rows if "| 1e-06 |" in r)
+    moving = next(r for r in rows if "| 10.0 |" in r)
+    z2 = 1.959963984540054**2
+    assert f"0 [0, {z2 / (3 + z2):.4g}] (0/3)" in stuck
+    assert "1 [" in moving and "(3/3)" in moving
+    # the stuck runs' RMS error is there, over the whole run, and large
+    cells = stuck.split(" | ")
+    rms = float(cells[3].split()[0])
+    assert "(n=3, c=3)" in cells[3] and rms > 1.0
+    bounds = [float(x) for r in rows for x in re.findall(r"\[(-?[\d.e+-]+),", r)]
+    assert bounds and min(bounds) >= 0.0
