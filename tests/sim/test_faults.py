@@ -59,3 +59,23 @@ def test_a_texture_that_cannot_be_written_is_one_line(tmp_path):
     last = proc.stderr.strip().splitlines()[-1]
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert last.startswith("stereotrack: error: ") and ".png: cannot write the image" in last
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".pfm"])
+def test_a_disparity_map_that_does_not_fit_is_one_line_and_no_file(suffix, tmp_path):
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "l.png"), left)
+    cv2.imwrite(str(tmp_path / "r.png"), np.roll(left, -5, axis=1))
+    out = tmp_path / f"d{suffix}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "stereotrack.sim.cli", "disparity", str(tmp_path / "l.png"),
+         str(tmp_path / "r.png"), "--out", str(out)], capture_output=True, text=True,
+        preexec_fn=lambda: _limited(20_000), timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"stereotrack: error: {out}: File too large"
+    assert not out.exists() and not list(tmp_path.glob("*.tmp"))
