@@ -247,8 +247,8 @@ def child_batch(n_lanes: int, duration: float, baseline: bool) -> dict[str, Any]
 
 
 def bench_batch(lane_counts: tuple[int, ...], duration: float) -> list[Figure]:
-    """The batched model world on one core against the numpy engine it replaced (measured here,
-    at the first lane count: it keeps every lane's trajectory in memory)."""
+    """The batched model world on one core against the numpy engine it replaced, run in this
+    bench at the first lane count only (that engine keeps every lane's trajectory in memory)."""
     base = _call_child("child_batch", lane_counts[0], duration, True, one_core=True)
     base_rate = base["robot_s"] / base["wall"]
     figures = []

@@ -60,22 +60,25 @@ averaged in (read from its trajectory.csv), so the runs that fail are not left o
 
 def whole_run_errors(folder: Path) -> dict[str, float] | None:
     """The :data:`CENSORED` errors over the whole run (from ``folder/trajectory.csv``)."""
-    path = folder / "trajectory.csv"
     try:
-        with open(path, newline="") as f:
-            header = f.readline().strip().split(",")
-            data = np.loadtxt(f, delimiter=",", ndmin=2)
+        e_d, e_phi = _columns(folder / "trajectory.csv", ("e_d_true", "e_phi_true")).T
     except (OSError, ValueError):
         return None
-    if data.size == 0:
+    if e_d.size == 0:
         return None
-    col = {name: data[:, i] for i, name in enumerate(header)}
-    e_d, e_phi = col["e_d_true"], col["e_phi_true"]
     return {
         "rms_distance_error": float(np.sqrt(np.mean(e_d**2))),
         "std_distance_error": float(np.std(e_d)),
         "rms_bearing_error_deg": float(np.degrees(np.sqrt(np.mean(e_phi**2)))),
     }
+
+
+def _columns(path: Path, names: tuple[str, ...]) -> np.ndarray:
+    """The named columns of a trajectory.csv, one row per step (OSError, ValueError)."""
+    with open(path, encoding="ascii") as f:
+        header = f.readline().strip().split(",")
+    cols = [header.index(c) for c in names]
+    return np.loadtxt(path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
 
 
 def _fmt(x: Any) -> str:
@@ -256,12 +259,8 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
 
 def _range_errors(p: RunPlan) -> tuple[np.ndarray, np.ndarray]:
     """True range and range error of the valid estimates at the perception rows of a run."""
-    path = p.folder / "trajectory.csv"
-    with open(path, encoding="ascii") as f:
-        header = f.readline().strip().split(",")
-    cols = [header.index(c) for c in ("est_x", "est_y", "true_x", "true_y", "est_valid")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
-    data = data[:: p.config.rates.perception_every]
+    names = ("est_x", "est_y", "true_x", "true_y", "est_valid")
+    data = _columns(p.folder / "trajectory.csv", names)[:: p.config.rates.perception_every]
     data = data[data[:, 4] > 0.5]
     true_range = np.hypot(data[:, 2], data[:, 3])
     return true_range, np.hypot(data[:, 0], data[:, 1]) - true_range
