@@ -6,6 +6,7 @@ those objects, never the schema."""
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,43 @@ def crowd_generator(seed: int) -> np.random.Generator:
     """The crowd's routes' generator: the fourth child of ``default_rng(seed)`` (after
     :func:`generators`' three, whose streams it leaves unchanged)."""
     return np.random.default_rng(seed).spawn(4)[3]
+
+
+def controller_generator(seed: int) -> np.random.Generator:
+    """A user's controller's generator: the fifth child of ``default_rng(seed)`` (after
+    :func:`generators`' three and :func:`crowd_generator`'s, whose streams it leaves alone)."""
+    return np.random.default_rng(seed).spawn(5)[4]
+
+
+class ControllerError(RuntimeError):
+    """A user's controller failed while the run was going: one line naming its class."""
+
+
+def make_user_controller(cfg: ScenarioConfig):
+    """The class named by ``controller.kind = "module:Class"`` built as ``Class(config, rng)``
+    (None for ``"paper"``); an import or construction problem is a :class:`ConfigError`."""
+    kind = cfg.controller.kind
+    if kind == "paper":
+        return None
+    module_name, _, class_name = kind.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:
+        raise ConfigError(
+            f"controller.kind: cannot import {module_name!r}: {type(exc).__name__}: {exc}"
+        ) from None
+    cls = getattr(module, class_name, None)
+    if not callable(cls):
+        raise ConfigError(f"controller.kind: module {module_name!r} has no class {class_name!r}")
+    try:
+        controller = cls(cfg, controller_generator(cfg.seed))
+    except Exception as exc:
+        raise ConfigError(
+            f"controller.kind: {kind}(config, rng) failed: {type(exc).__name__}: {exc}"
+        ) from None
+    if not callable(controller):
+        raise ConfigError(f"controller.kind: a {kind} is not callable as controller(obs)")
+    return controller
 
 
 def scene_people(cfg: ScenarioConfig) -> list[Person]:
@@ -246,6 +284,7 @@ class Parts:
     settings: RunSettings
     faults: Chain | None = None  # timing faults on the estimates (latency, drops, jitter)
     filter: ConstantVelocityKF | None = None
+    controller: object | None = None  # a user's controller (controller.kind), else the follower
 
 
 def build(cfg: ScenarioConfig) -> Parts:
@@ -267,6 +306,7 @@ def build(cfg: ScenarioConfig) -> Parts:
     else:
         follower = TargetFollower(distance, angle, c)
     odometry = Odometry(cfg.robot)
+    user = make_user_controller(cfg)
     world = make_world(cfg, scene_rng)
     try:
         perception = make_perception(cfg, perception_rng, world, image_noise, odometry)
@@ -299,4 +339,5 @@ def build(cfg: ScenarioConfig) -> Parts:
         settings=settings,
         faults=Chain(fault_stages) if fault_stages else None,
         filter=ConstantVelocityKF(cfg.filter) if cfg.filter.enabled else None,
+        controller=user,
     )

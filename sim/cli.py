@@ -26,6 +26,7 @@ from stereotrack.perception.calib.chessboard import DistortionModel
 from stereotrack.perception.dataset import DatasetError
 from stereotrack.perception.stereo.detect import DetectorName
 from stereotrack.perception.stereo.matcher import MatcherKind
+from stereotrack.sim.build import ControllerError
 from stereotrack.sim.commands.bench import main_bench
 from stereotrack.sim.commands.calibrate import main_calibrate
 from stereotrack.sim.commands.export import main_export
@@ -299,6 +300,9 @@ def main(argv: list[str] | None = None) -> int:
         key, reason = describe(exc)
         print(f"stereotrack: error: {key}: {reason}", file=sys.stderr)
         return EXIT_USAGE
+    except ControllerError as exc:  # a user's controller raised or returned nonsense mid-run
+        print(f"stereotrack: error: {exc}", file=sys.stderr)
+        return EXIT_SYSTEM
     except KeyboardInterrupt as exc:  # Ctrl-C outside a run's own handler (start-up, process)
         said = f": {exc}" if str(exc) else ""
         print(f"stereotrack: interrupted{said}", file=sys.stderr)

@@ -15,14 +15,17 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Generator
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from stereotrack.control.errors import to_robot_frame
+from stereotrack.control.follower import SEARCH, TRACK
+from stereotrack.control.observation import Observation
 from stereotrack.sim import metrics
-from stereotrack.sim.build import Parts, with_people
+from stereotrack.sim.build import ControllerError, Parts, with_people
 from stereotrack.sim.engine import lanes as engine
 from stereotrack.sim.engine.csv import write_rows
 from stereotrack.sim.engine.laws import tracking_errors  # the kernel's (its hypot)
@@ -31,7 +34,7 @@ from stereotrack.sim.people_log import PeopleLog
 from stereotrack.sim.results import COLUMNS, MODE_CODES, RunResult
 from stereotrack.sim.stop import sigint_flag
 
-__all__ = ["RunResult", "run"]
+__all__ = ["ControllerError", "Observation", "RunResult", "loop", "run"]
 
 assert len(COLUMNS) == 24  # the row tuple in run() below is written in this order
 
@@ -92,15 +95,98 @@ def _run_kernel(parts: Parts, out_dir: Path | None, progress: bool, keep: bool) 
 def _run_loop(
     parts: Parts, out_dir: Path | None, progress: bool, observers: tuple, keep: bool
 ) -> RunResult:
-    cfg, loop = parts.config, parts.settings
-    world, perceive, follower, pd = parts.world, parts.perception, parts.follower, parts.speed
+    """The Python loop driven by the run's own controller: the paper's follower, or the user's
+    class of ``controller.kind``."""
+    steps = loop(parts, out_dir, progress=progress, observers=observers, keep_trajectory=keep)
+    c = parts.config.controller
+    if parts.controller is None:
+        decide = _paper_decision(parts.follower)
+    else:
+        decide = _user_decision(parts.controller, c.kind, c.d_d, c.phi_d)
+    try:
+        obs = next(steps)
+        while True:
+            obs = steps.send(decide(obs))
+    except StopIteration as done:
+        return done.value
+    finally:
+        steps.close()  # after a failure: the rows so far on disk, the world closed
+
+
+def _paper_decision(follower):
+    """The paper's follower as the loop's controller: (v_ref, ω_ref, e_d, e_φ, mode code)."""
+
+    def decide(obs: Observation) -> tuple:
+        follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom, obs.clearance,
+                        obs.target_velocity)  # fmt: skip
+        return (follower.v_ref, follower.omega_ref, follower.e_d, follower.e_phi,
+                MODE_CODES[follower.mode])  # fmt: skip
+
+    if not hasattr(follower, "safety"):  # the compiled one: no tracker, so no clearance
+
+        def decide(obs: Observation) -> tuple:
+            follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom)
+            return (follower.v_ref, follower.omega_ref, follower.e_d, follower.e_phi,
+                    MODE_CODES[follower.mode])  # fmt: skip
+
+    return decide
+
+
+def _user_decision(controller, kind: str, d_d: float, phi_d: float):
+    """A user's controller as the loop's controller; e_d and e_φ are those of the estimate
+    against the set points d_d, φ_d (NaN when there is none) and the mode is track or search
+    by its validity. Whatever it
+    raises or returns that is not two finite numbers stops the run with one line naming it."""
+
+    def decide(obs: Observation) -> tuple:
+        try:
+            out = controller(obs)
+        except Exception as exc:
+            raise ControllerError(
+                f"controller {kind} failed at t={obs.t:.4g} s: {type(exc).__name__}: {exc}"
+            ) from exc
+        try:
+            v_ref, omega_ref = (float(x) for x in out)
+        except (TypeError, ValueError):
+            raise ControllerError(
+                f"controller {kind} returned {out!r} at t={obs.t:.4g} s, not (v_ref, omega_ref)"
+            ) from None
+        if not (math.isfinite(v_ref) and math.isfinite(omega_ref)):
+            raise ControllerError(
+                f"controller {kind} returned a non-finite reference ({v_ref}, {omega_ref}) at "
+                f"t={obs.t:.4g} s; refusing to produce a torque"
+            )
+        if obs.valid:
+            e_d, e_phi = tracking_errors(obs.x, obs.y, d_d, phi_d)
+            return v_ref, omega_ref, e_d, e_phi, MODE_CODES[TRACK]
+        return v_ref, omega_ref, math.nan, math.nan, MODE_CODES[SEARCH]
+
+    return decide
+
+
+def loop(
+    parts: Parts,
+    out_dir: Path | None = None,
+    *,
+    progress: bool = False,
+    observers: tuple = (),
+    keep_trajectory: bool = False,
+) -> Generator[Observation, tuple, RunResult]:
+    """The run's loop as a generator, for whoever decides: it yields an :class:`Observation`
+    at every perception update and takes back ``(v_ref, ω_ref, e_d, e_φ, mode code)`` (the
+    last three only go to trajectory.csv); when the run is over it returns the
+    :class:`RunResult` (``StopIteration.value``). Closing it early closes the world and the
+    files. :func:`run` drives it with the scenario's controller, the Gymnasium environment
+    (:mod:`stereotrack.sim.gym_env`) with an agent's actions."""
+    cfg, loop_ = parts.config, parts.settings
+    world, perceive, pd = parts.world, parts.perception, parts.speed
     faults, kf, odometry = parts.faults, parts.filter, parts.odometry
-    dt = 1.0 / loop.control_rate
-    n_steps = loop.n_steps
-    every, substeps = loop.perception_every, loop.substeps
-    d_d, phi_d = loop.d_d, loop.phi_d
-    r = loop.robot.wheel_radius
-    k_omega = loop.robot.wheel_radius / (2.0 * loop.robot.half_axle)
+    dt = 1.0 / loop_.control_rate
+    n_steps = loop_.n_steps
+    every, substeps = loop_.perception_every, loop_.substeps
+    d_d, phi_d = loop_.d_d, loop_.phi_d
+    r = loop_.robot.wheel_radius
+    k_omega = loop_.robot.wheel_radius / (2.0 * loop_.robot.half_axle)
 
     stream = None
     if out_dir is not None:
@@ -108,7 +194,7 @@ def _run_loop(
         (out_dir / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
         stream = open(out_dir / "trajectory.csv", "wb", buffering=0)
     bar = _progress_bar(n_steps, progress)
-    bar_every = max(1, round(loop.control_rate))
+    bar_every = max(1, round(loop_.control_rate))
 
     rows: list[tuple] = []
     blocks: list[np.ndarray] = []
@@ -116,97 +202,112 @@ def _run_loop(
     tracked = hasattr(perceive, "last_people")  # a stage that tracks people
     people = None
     if with_people(cfg):
-        people = PeopleLog(out_dir, world, loop.radii, loop.hfov, loop.range_max, tracks=tracked)
+        people = PeopleLog(out_dir, world, loop_.radii, loop_.hfov, loop_.range_max, tracks=tracked)
     est_x = est_y = e_d = e_phi = math.nan
     v_ref = omega_ref = 0.0
     valid = False
     track_id = -1
-    mode = MODE_CODES[follower.mode]
+    mode = MODE_CODES[SEARCH]
     # bound methods hoisted out of the loop: it runs ~10⁴ times per simulated minute
     robot_pose, wheel_rates, target_position, lateral_slip = (
         world.robot_pose, world.wheel_rates, world.target_position, world.lateral_slip,
     )  # fmt: skip
     apply_torques, step, append = world.apply_torques, world.step, rows.append
     fold_step, fold_frame = running.step, running.frame
-    control_rate = loop.control_rate
+    control_rate = loop_.control_rate
     header = True
+    finished = False
     wall0 = time.perf_counter()
-    with sigint_flag() as stop:
-        for k in range(n_steps):
-            if stop:
-                break
-            t = k / control_rate
-            x, y, th = robot_pose()
-            phi_r, phi_l = wheel_rates()
-            v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
-            if k:  # dead reckoning over the last period, from the rates at its end
-                odometry.update(phi_r, phi_l, dt)
-            odom = (odometry.x, odometry.y, odometry.theta)
-            tx, ty = target_position()
-            xr, yr = to_robot_frame(tx, ty, x, y, th)
-            if k % every == 0:
-                est_x, est_y, valid = perceive(xr, yr)
-                if faults is not None:
-                    est_x, est_y, valid = faults(t, (est_x, est_y, valid))
-                if kf is not None:
-                    est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
-                for observe in observers:
-                    observe(t, (xr, yr), (est_x, est_y, valid))
-                if tracked:  # and the safety stop's free distance ahead
-                    track_id = perceive.last_people.target.track_id if valid else -1
-                    people.record_tracks(t, perceive.last_people.tracks)
-                    v_ref, omega_ref = follower.update(
-                        t, est_x, est_y, valid, odom, perceive.clearance
-                    )
-                else:
-                    v_ref, omega_ref = follower.update(t, est_x, est_y, valid, odom)
-                if people is not None:
-                    people.record(t, (x, y, th), (est_x, est_y, valid))
-                e_d, e_phi, mode = follower.e_d, follower.e_phi, MODE_CODES[follower.mode]
-                fold_frame(valid, est_x, est_y, xr, yr)
-            tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
-            e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
-            slip = lateral_slip()
-            fold_step(k, e_d_true, e_phi_true, tau_r, tau_l, slip)
-            append(
-                (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x, est_y,
-                 int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, slip, mode, track_id)
-            )  # fmt: skip
-            apply_torques(tau_r, tau_l)
-            step(substeps)
-            if bar is not None and (k + 1) % bar_every == 0:
-                bar.update(bar_every)  # every simulated second, with the ETA
-            if len(rows) == _FLUSH_ROWS:
-                _flush(rows, stream, blocks if keep else None, header)
-                header = False
-                if people is not None:
-                    people.flush()
-                rows.clear()
-        if rows or (header and stream is not None):
-            _flush(rows, stream, blocks if keep else None, header)
-        if stream is not None:
-            stream.close()
-        if bar is not None:
-            bar.close()
-        for observer in observers:
-            observer.close()
-        collisions = world.collisions()
-        identity = None
-        if people is not None:
-            people.close()
-            if tracked:
-                contacts = world.people_collisions()
-                others = sum(n for pid, n in contacts.items() if pid != 0)
-                identity = people.summary(others, world.furniture_collisions())
-        world.close()
-        interrupted = bool(stop)
+    try:
+        with sigint_flag() as stop:
+            for k in range(n_steps):
+                if stop:
+                    break
+                t = k / control_rate
+                x, y, th = robot_pose()
+                phi_r, phi_l = wheel_rates()
+                v, omega = r * (phi_r + phi_l) * 0.5, k_omega * (phi_r - phi_l)
+                if k:  # dead reckoning over the last period, from the rates at its end
+                    odometry.update(phi_r, phi_l, dt)
+                odom = (odometry.x, odometry.y, odometry.theta)
+                tx, ty = target_position()
+                xr, yr = to_robot_frame(tx, ty, x, y, th)
+                if k % every == 0:
+                    est_x, est_y, valid = perceive(xr, yr)
+                    if faults is not None:
+                        est_x, est_y, valid = faults(t, (est_x, est_y, valid))
+                    if kf is not None:
+                        est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
+                    for observe in observers:
+                        observe(t, (xr, yr), (est_x, est_y, valid))
+                    if tracked:  # and the safety stop's free distance ahead
+                        frame = perceive.last_people
+                        track_id = frame.target.track_id if valid else -1
+                        people.record_tracks(t, frame.tracks)
+                        obs = Observation(
+                            t, bool(valid), est_x, est_y, v, omega, odom, frame.tracks,
+                            perceive.clearance, _target_velocity(frame.tracks),
+                        )  # fmt: skip
+                    else:
+                        obs = Observation(t, bool(valid), est_x, est_y, v, omega, odom)
+                    v_ref, omega_ref, e_d, e_phi, mode = yield obs
+                    if people is not None:
+                        people.record(t, (x, y, th), (est_x, est_y, valid))
+                    fold_frame(valid, est_x, est_y, xr, yr)
+                tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
+                e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
+                slip = lateral_slip()
+                fold_step(k, e_d_true, e_phi_true, tau_r, tau_l, slip)
+                append(
+                    (t, x, y, th, v, omega, v_ref, omega_ref, tau_r, tau_l, tx, ty, est_x,
+                     est_y, int(valid), e_d, e_phi, xr, yr, e_d_true, e_phi_true, slip, mode,
+                     track_id)
+                )  # fmt: skip
+                apply_torques(tau_r, tau_l)
+                step(substeps)
+                if bar is not None and (k + 1) % bar_every == 0:
+                    bar.update(bar_every)  # every simulated second, with the ETA
+                if len(rows) == _FLUSH_ROWS:
+                    _flush(rows, stream, blocks if keep_trajectory else None, header)
+                    header = False
+                    if people is not None:
+                        people.flush()
+                    rows.clear()
+            if rows or (header and stream is not None):
+                _flush(rows, stream, blocks if keep_trajectory else None, header)
+            if stream is not None:
+                stream.close()
+            if bar is not None:
+                bar.close()
+            for observer in observers:
+                observer.close()
+            collisions = world.collisions()
+            identity = None
+            if people is not None:
+                people.close()
+                if tracked:
+                    contacts = world.people_collisions()
+                    others = sum(n for pid, n in contacts.items() if pid != 0)
+                    identity = people.summary(others, world.furniture_collisions())
+            world.close()
+            interrupted = bool(stop)
+            finished = True
+    finally:
+        if not finished:  # closed early or failed: what ran is on disk, nothing is left open
+            if rows and stream is not None:
+                _flush(rows, stream, None, header)
+            if stream is not None:
+                stream.close()
+            if bar is not None:
+                bar.close()
+            world.close()
     wall_time = time.perf_counter() - wall0
     summary = metrics.running_summary(
         running.acc,
         control_rate=control_rate,
-        seed=loop.seed,
-        world=loop.world,
-        perception_mode=loop.perception,
+        seed=loop_.seed,
+        world=loop_.world,
+        perception_mode=loop_.perception,
         d_d=d_d,
         wall_time=wall_time,
         interrupted=interrupted,
@@ -217,10 +318,18 @@ def _run_loop(
     if out_dir is not None:
         summary.write(out_dir)
     data = None
-    if keep:
+    if keep_trajectory:
         data = np.concatenate(blocks) if blocks else np.empty((0, len(COLUMNS)))
     trajectory = None if out_dir is None else out_dir / "trajectory.csv"
     return RunResult(cfg, data, summary, trajectory)
+
+
+def _target_velocity(tracks) -> tuple[float, float] | None:
+    """The followed person's ground velocity from the tracker's filter (robot frame's axes)."""
+    for track in tracks:
+        if track.is_target:
+            return track.vx, track.vy
+    return None
 
 
 def _flush(rows: list[tuple], stream, blocks: list | None, header: bool) -> None:

@@ -93,12 +93,27 @@ class RatesConfig:
 @dataclass(frozen=True, config=PARAMS)
 class ControllerConfig(SafetyParams, SpeedLoopParams, FollowerParams):
     """The high-level fuzzy controllers (eq. 15–18), the safety stop and the PD speed loop
-    (eq. 19–20).
+    (eq. 19–20); ``kind`` replaces the high-level controllers by a class of your own
+    (:mod:`stereotrack.control.observation`), which then drives the same PD loop.
     ``distance_fis``/``angle_fis`` name a shipped system (``distance``, ``angle``) or a path to
     a ``.fis`` file (relative paths are taken from the scenario file's folder)."""
 
     distance_fis: StrictStr = "distance"
     angle_fis: StrictStr = "angle"
+    kind: StrictStr = Field(
+        "paper",
+        description='"paper" (the fuzzy controllers above) or "module:Class", a class of your own',
+    )
+
+    @field_validator("kind")
+    @classmethod
+    def _kind(cls, kind: str) -> str:
+        if kind == "paper":
+            return kind
+        module, sep, name = kind.partition(":")
+        if not (sep and name.isidentifier() and all(p.isidentifier() for p in module.split("."))):
+            raise ValueError(f'{kind!r} is neither "paper" nor "module:Class"')
+        return kind
 
 
 @dataclass(frozen=True, config=PARAMS)

@@ -58,6 +58,8 @@ def unsupported_reason(cfg: ScenarioConfig) -> str | None:
         return "people (the tracker, the safety stop and people's paths run in Python)"
     if cfg.filter.enabled:
         return "the Kalman filter (filter.enabled)"
+    if cfg.controller.kind != "paper":
+        return "a controller of your own (controller.kind)"
     if cfg.noise.image_enabled:
         return "image noise (needs rendered images; the single run reports the error)"
     if cfg.noise.jitter_frames > 0:

@@ -52,7 +52,9 @@ period and half the occluded interval (width/(2·speed))."""
 P_DROP_P, P_DROP_STAY, P_DROP_ENTER, P_LATENCY = range(39, 43)
 """Timing faults: drop probability, burst persistence, P(good → bad), latency [frames]."""
 P_START_X, P_START_Y, P_START_TH = range(43, 46)
-N_P = 46
+P_FF, P_FF_GAIN, P_FF_Q, P_FF_R2, P_FF_MIN_RANGE = range(46, 51)
+"""Feed-forward: on/off, its gain, the velocity filter's σ_a² and σ_z², the smallest range."""
+N_P = 51
 
 # ---------------------------------------------------------------- lane state (s)
 S_X, S_Y, S_TH, S_V, S_W, S_FORCE, S_MOMENT = range(7)
@@ -71,7 +73,11 @@ S_EST_R, S_EST_A = 34, 35
 the first frame), normals and uniforms consumed in the current block, and whether the lane went
 non-finite (the kernel stops it there); the range and bearing (hypot, atan2) of the last
 estimate the follower tracked, which the running metrics reuse."""
-N_S = 36
+S_KF_ON, S_KF_T, S_KF_X, S_KF_Y, S_KF_VX, S_KF_VY, S_KF_P00, S_KF_P01, S_KF_P11 = range(36, 45)
+S_HELD_VX, S_HELD_VY = 45, 46
+"""Feed-forward: the velocity filter (:class:`stereotrack.control.follower.VelocityFilter`) and
+the target's velocity when last seen (odometry frame)."""
+N_S = 47
 
 # running metrics (a): see :func:`metrics_step`
 (A_STEPS, A_LAST_OUT, A_FIRST_IN, A_MAX_IN, A_N_AFTER, A_SUM_ED, A_MEAN_ED, A_M2_ED, A_SUM_ED2,
@@ -368,13 +374,21 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
     (ox, oy) is the odometry position and (oc, os_) the cos/sin of its heading; ``hist`` (3 × cap)
     the ring of sightings (t, x, y) of the last second; (dx, dy, ds, dg) and (ax, ay, as_, ag)
     the distance and angle controllers' tables (:func:`table`)."""
+    ff = p[P_FF] != 0.0
     if valid and math.isfinite(x) and math.isfinite(y):
         s[S_MODE] = MODE_TRACK
-        s[S_LAST_SEEN] = t
         hx = ox + oc * x - os_ * y
         hy = oy + os_ * x + oc * y
         s[S_HELD_X], s[S_HELD_Y] = hx, hy
+        if ff:
+            if t - s[S_LAST_SEEN] > p[P_HOLD]:  # a new sighting after a search
+                s[S_KF_ON] = 0.0
+            velocity_filter(p, s, t, hx, hy)
+            s[S_HELD_VX], s[S_HELD_VY] = s[S_KF_VX], s[S_KF_VY]
+        s[S_LAST_SEEN] = t
         status = _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag)
+        if ff:
+            feed_forward(p, s, oc, os_, dy, ay)
         # _remember: the sightings of the last second decide which way a search would turn
         cap = hist.shape[1]
         tail = int(s[S_TAIL])
@@ -395,13 +409,67 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
         return status
     if t - s[S_LAST_SEEN] <= p[P_HOLD]:
         s[S_MODE] = MODE_HOLD
-        hx, hy = to_robot_frame(s[S_HELD_X], s[S_HELD_Y], ox, oy, oc, os_)
-        return _steer(p, s, hx, hy, dx, dy, ds, dg, ax, ay, as_, ag)
+        hx, hy = s[S_HELD_X], s[S_HELD_Y]
+        if ff:  # the held point walks on at the target's last velocity
+            age = t - s[S_LAST_SEEN]
+            hx, hy = hx + s[S_HELD_VX] * age, hy + s[S_HELD_VY] * age
+        hx, hy = to_robot_frame(hx, hy, ox, oy, oc, os_)
+        status = _steer(p, s, hx, hy, dx, dy, ds, dg, ax, ay, as_, ag)
+        if ff:
+            feed_forward(p, s, oc, os_, dy, ay)
+        return status
     s[S_MODE] = MODE_SEARCH
     s[S_E_D] = s[S_E_PHI] = math.nan
     s[S_V_REF] = 0.0
     s[S_W_REF] = s[S_TURN] * p[P_SEARCH]
     return OK
+
+
+@law
+def velocity_filter(p, s, t, zx, zy):
+    """The follower's constant-velocity filter of the target (odometry frame;
+    :class:`stereotrack.control.follower.VelocityFilter`): predict to t, correct with (zx, zy)."""
+    if s[S_KF_ON] == 0.0:
+        s[S_KF_ON] = 1.0
+        s[S_KF_X], s[S_KF_Y], s[S_KF_VX], s[S_KF_VY] = zx, zy, 0.0, 0.0
+        s[S_KF_P00], s[S_KF_P01], s[S_KF_P11] = p[P_FF_R2], 0.0, 4.0
+        s[S_KF_T] = t
+        return
+    dt = t - s[S_KF_T]
+    if dt > 0.0:
+        q = p[P_FF_Q]
+        s[S_KF_X] += s[S_KF_VX] * dt
+        s[S_KF_Y] += s[S_KF_VY] * dt
+        dt2 = dt * dt
+        s[S_KF_P00] += 2.0 * dt * s[S_KF_P01] + dt2 * s[S_KF_P11] + 0.25 * q * dt2 * dt2
+        s[S_KF_P01] += dt * s[S_KF_P11] + 0.5 * q * dt2 * dt
+        s[S_KF_P11] += q * dt2
+        s[S_KF_T] = t
+    inv = 1.0 / (s[S_KF_P00] + p[P_FF_R2])
+    k0, k1 = s[S_KF_P00] * inv, s[S_KF_P01] * inv
+    ix, iy = zx - s[S_KF_X], zy - s[S_KF_Y]
+    s[S_KF_X] += k0 * ix
+    s[S_KF_Y] += k0 * iy
+    s[S_KF_VX] += k1 * ix
+    s[S_KF_VY] += k1 * iy
+    s[S_KF_P11] -= k1 * s[S_KF_P01]
+    s[S_KF_P01] *= 1.0 - k0
+    s[S_KF_P00] *= 1.0 - k0
+
+
+@law
+def feed_forward(p, s, oc, os_, dy, ay):
+    """Add the target's velocity to the fuzzy outputs (the reference's ``_feed_forward``): along
+    the heading to v, across it over the range (which :func:`_steer` left in S_EST_R) to ω;
+    each sum within its controller's output span (the ends of its table ``dy``, ``ay``)."""
+    vx, vy = s[S_HELD_VX], s[S_HELD_VY]
+    vxr, vyr = oc * vx + os_ * vy, -os_ * vx + oc * vy
+    rng = max(s[S_EST_R], p[P_FF_MIN_RANGE])
+    g = p[P_FF_GAIN]
+    n, m = dy.shape[0] - 1, ay.shape[0] - 1
+    v = min(max(s[S_V_REF] + g * vxr, min(dy[0], dy[n])), max(dy[0], dy[n]))
+    w = min(max(s[S_W_REF] + g * vyr / rng, min(ay[0], ay[m])), max(ay[0], ay[m]))
+    s[S_V_REF], s[S_W_REF] = v, w
 
 
 @law

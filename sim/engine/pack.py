@@ -37,9 +37,14 @@ def pack_speed_loop(p: np.ndarray, robot: RobotParams, params: SpeedLoopParams, 
 
 
 def pack_follower(p: np.ndarray, params: FollowerParams):
-    """Set points, hold time and search rate."""
+    """Set points, hold time, search rate and the feed-forward."""
     p[laws.P_D_D], p[laws.P_PHI_D] = params.d_d, params.phi_d
     p[laws.P_HOLD], p[laws.P_SEARCH] = params.hold_time, params.search_rate
+    p[laws.P_FF] = 1.0 if params.feedforward else 0.0
+    p[laws.P_FF_GAIN] = params.feedforward_gain
+    p[laws.P_FF_MIN_RANGE] = params.feedforward_min_range
+    p[laws.P_FF_Q] = params.feedforward_accel_sigma * params.feedforward_accel_sigma
+    p[laws.P_FF_R2] = params.feedforward_meas_sigma * params.feedforward_meas_sigma
 
 
 def pack_perception(p: np.ndarray, cfg, noisy, stages) -> None:

@@ -123,7 +123,7 @@ def test_the_schema_repeats_no_parameter_of_the_classes_it_composes():
     assert own == {
         StartConfig: {"x", "y", "theta"},
         RatesConfig: {"physics", "control", "perception"},
-        ControllerConfig: {"distance_fis", "angle_fis"},
+        ControllerConfig: {"distance_fis", "angle_fis", "kind"},
         NoiseConfig: {"model_fov", "people"},
         FilterConfig: {"enabled"},
         TrackerConfig: {"enabled", "identity", "appearance"},

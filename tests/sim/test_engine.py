@@ -58,6 +58,10 @@ MIXED = [
     # fov, crossing, sidestep (the single target: no tracker, no room)
     ("follow_faults", ['world="model"', 'perception="noisy"', "seed=2", *SINGLE]),
     ("follow_occluded", ['world="model"', 'perception="ideal"', "noise.model_fov=true", *SINGLE]),
+    # the feed-forward of the target's velocity, through drops (hold) and searches
+    ("paper_circle", ['perception="noisy"', "controller.feedforward=true", "controller.d_d=1.0",
+                      "noise.drop_p=0.3", "noise.drop_burst_p_stay=0.8", "seed=13"]),
+    ("paper_rectangle", ["controller.feedforward=true", "controller.feedforward_gain=0.5"]),
 ]  # fmt: skip
 
 
@@ -272,7 +276,12 @@ def test_one_lane_laws_follow_the_reference_classes():
     ref_o, got_o = Odometry(robot), single.Odometry(robot)
     for phi_r, phi_l in rng.uniform(-20, 20, (500, 2)).tolist() + [(3.0, 3.0)] * 5:
         assert ref_o.update(phi_r, phi_l, 1 / 120) == got_o.update(phi_r, phi_l, 1 / 120)
-    params = FollowerParams(d_d=0.8, hold_time=0.3, search_rate=1.2)
+    for ff in (False, True):
+        params = FollowerParams(d_d=0.8, hold_time=0.3, search_rate=1.2, feedforward=ff)
+        compare_followers(rng, params)
+
+
+def compare_followers(rng, params):
     ref_f, got_f = TargetFollower(DIST, ANGLE, params), single.TargetFollower(DIST, ANGLE, params)
     t = 0.0
     for _ in range(3000):
