@@ -58,7 +58,7 @@ def test_while_held_the_target_walks_on_and_the_sum_stays_in_the_controllers_spa
     f = TargetFollower(DIST, ANGLE, FollowerParams(d_d=1.0, feedforward=True, hold_time=1.0))
     for k in range(300):
         f.update(k / 30, 1.5 + 3.0 * k / 30, 0.0, True)  # running away at 3 m/s
-    lo, hi = (DIST(x) for x in DIST.input_range)
+    hi = max(DIST(x) for x in DIST.input_range)
     assert f.v_ref == pytest.approx(hi)  # fuzzy + 3 m/s, capped at the map's own end
     t_seen = 299 / 30
     f.update(t_seen + 0.5, math.nan, math.nan, False)
