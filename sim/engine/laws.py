@@ -570,3 +570,34 @@ def run_block(
                 si[S_FAILED] = 1.0
                 break
             rk4(pi, si, substeps, c, sn)
+
+
+# ---------------------------------------------------------------- the PD step response over lanes
+# (appended for `stereotrack tune pd`: each lane a robot and its gains, packed by
+# pack_robot + pack_speed_loop; the same laws, in the order of stereotrack.sim.step.step_response)
+STEP_V, STEP_W, STEP_TAU_R, STEP_TAU_L = range(4)
+"""The columns :func:`step_lanes` writes per control step."""
+
+
+@njit(cache=True)
+def step_lanes(p, s, v_ref, w_ref, n_steps, substeps, out):
+    """The PD speed loop's step response (the paper's Fig. 6) of every lane: from the state
+    ``s`` (rest: :func:`new_state`), ``n_steps`` control periods of measure (eq. 1–2) → PD law
+    (eq. 19–20) with the references (v_ref, ω_ref) held → torques held over ``substeps`` RK4
+    physics steps. ``out`` (lanes, n_steps, 4) receives, per period, the measured (v, ω) at
+    its start and the torques applied over it (:data:`STEP_V` …), as the rows of
+    :func:`stereotrack.sim.step.step_response`. A lane whose law meets a non-finite number
+    gets NaN rows from there on and no torque (the reference raises)."""
+    for i in range(p.shape[0]):
+        pi, si = p[i], s[i]
+        for k in range(n_steps):
+            _, _, vm, wm = measured_velocity(pi, si)
+            status, tau_r, tau_l = pd_torques(pi, si, v_ref, w_ref, vm, wm)
+            if status != OK or not apply_torques(pi, si, tau_r, tau_l):
+                for j in range(k, n_steps):
+                    for c in range(4):
+                        out[i, j, c] = math.nan
+                break
+            row = out[i, k]
+            row[STEP_V], row[STEP_W], row[STEP_TAU_R], row[STEP_TAU_L] = vm, wm, tau_r, tau_l
+            rk4_steps(pi, si, substeps)
