@@ -26,6 +26,7 @@ from stereotrack.perception.calib.chessboard import DistortionModel
 from stereotrack.perception.dataset import DatasetError
 from stereotrack.perception.stereo.detect import DetectorName
 from stereotrack.perception.stereo.matcher import MatcherKind
+from stereotrack.sim import tune
 from stereotrack.sim.commands.bench import main_bench
 from stereotrack.sim.commands.calibrate import main_calibrate
 from stereotrack.sim.commands.export import main_export
@@ -34,6 +35,7 @@ from stereotrack.sim.commands.run import DEFAULT_SCENARIO, main_run, main_scenar
 from stereotrack.sim.commands.step import main_step
 from stereotrack.sim.commands.stereo import main_disparity, main_process
 from stereotrack.sim.commands.sweep import main_sweep
+from stereotrack.sim.commands.tune import ROBOT_FLAGS, main_tune_follow, main_tune_pd
 from stereotrack.sim.config import describe
 from stereotrack.sim.config.schema import PerceptionName, WorldName
 from stereotrack.sim.errors import EXIT_INTERRUPTED, EXIT_USAGE, ConfigError, UsageError
@@ -237,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output folder (default: runs/sweep-SPEC); resumes")
     p.set_defaults(func=main_sweep)
 
+    _tune_parsers(sub)
+
     p = sub.add_parser("bench", help="performance figures, each against a same-run baseline")
     p.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
@@ -270,6 +274,76 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
     p.set_defaults(func=main_fis)
     return parser
+
+
+def _whole(text: str) -> int:
+    value = _seed(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _tune_parsers(sub) -> None:
+    """``tune pd`` and ``tune follow`` (the costs: README, Tuning)."""
+    p = sub.add_parser(
+        "tune",
+        help="particle-swarm tuning of the PD gains or of any scenario keys",
+        description="PSO (nevergrad) over parameters, a generation evaluated as one batch; "
+        "writes history.csv, best.toml, summary.json, convergence.png into --out and resumes "
+        "there (re-run the same command). The same --seed gives the same files.",
+    )
+    tsub = p.add_subparsers(dest="tune_command", required=True, parser_class=_Parser)
+    common = _Parser(add_help=False)
+    common.add_argument("--out", type=Path, required=True, help="output folder; resumes")
+    common.add_argument("--seed", type=_seed, default=0, help="the swarm's seed (default: 0)")
+    common.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a dotted config key (repeatable)",
+    )  # fmt: skip
+
+    p = tsub.add_parser(
+        "pd",
+        parents=[common],
+        help="the PD gains K_pv, K_dv, K_pω, K_dω on the step response (paper Fig. 6)",
+        description="PSO over K_pv, K_dv, K_pω, K_dω (log-uniform, paper's gains /10 to x10) "
+        "on the step response of eq. 19-20 with the robot model, v_ref and ω_ref stepped from "
+        "rest. Cost J = ITAE of (v_ref-v)/v_ref + ITAE of (ω_ref-ω)/ω_ref "
+        f"+ {tune.W_TORQUE:g} s/(N·m)² x ∫(τ_R²+τ_L²)dt + {tune.W_SAT:g} x (time at "
+        "controller.torque_limit) [s²]. Prints where the paper's gains rank on it. --set takes "
+        "robot.*, rates.* and controller.torque_limit.",
+    )
+    for name in ROBOT_FLAGS:
+        p.add_argument(f"--robot.{name}", type=_positive, metavar="X",
+                       help=f"= --set robot.{name}=X")  # fmt: skip
+    p.add_argument("--torque-limit", type=_positive, metavar="NM",
+                   help="= --set controller.torque_limit=NM (|τ| per wheel)")  # fmt: skip
+    p.add_argument("--v-ref", type=_finite, default=1.0, help="linear velocity step [m/s]")
+    p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
+    p.add_argument("--duration", type=_positive, default=2.0, help="simulated seconds")
+    p.add_argument("--generations", type=_whole, default=100, help="default: 100")
+    p.add_argument("--population", type=_whole, default=40, help="particles (default: 40)")
+    p.set_defaults(func=main_tune_pd)
+
+    p = tsub.add_parser(
+        "follow",
+        parents=[common],
+        help="any numeric scenario keys on the tracking cost, averaged over seeds",
+        description="PSO over numeric scenario keys on a tracking cost averaged over seeds "
+        "0..N-1, in the model world with noisy (analytic stereo) perception unless --set "
+        "world=/perception= says otherwise. Per run: after capture, rms e_d/0.1 m + rms "
+        "e_φ/10° + capture time/T; never captured: 25; plus 2 x (time without a valid "
+        "estimate)/T + 2 x (wrong-follow time)/T (T the duration; a failed run costs 100).",
+    )
+    p.add_argument("scenario", help="shipped scenario name or TOML path")
+    p.add_argument(
+        "--params", action="append", required=True, metavar="KEY[=LO:HI],...",
+        help="dotted keys to tune, comma-separated (repeatable); default bounds "
+        "[value/4, value*4] for a positive value, else give LO:HI",
+    )  # fmt: skip
+    p.add_argument("--seeds", type=_whole, default=3, help="runs per candidate (default: 3)")
+    p.add_argument("--generations", type=_whole, default=15, help="default: 15")
+    p.add_argument("--population", type=_whole, default=12, help="particles (default: 12)")
+    p.set_defaults(func=main_tune_follow)
 
 
 EXIT_SYSTEM = 1

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"control": "control", "perception": "perception", "sim": "sim", "data": "data"}
 LAZY_OK = {
     "pybullet", "pybullet_data", "matplotlib", "dask", "distributed", "skfuzzy",
-    "scipy", "pybullet_utils", "cv2", "rosbags", "mcap", "rerun",
+    "scipy", "pybullet_utils", "cv2", "rosbags", "mcap", "rerun", "nevergrad",
     "stereotrack.sim.output.rerun", "stereotrack.sim.output.calib_plots",
     "stereotrack.sim.worlds.pybullet", "stereotrack.sim.worlds.bullet",
     "stereotrack.sim.stereo_stage",
