@@ -34,7 +34,7 @@ from stereotrack.sim.commands.common import refuse_existing_run
 from stereotrack.sim.config.load import apply_overrides, load_scenario, validate
 from stereotrack.sim.engine import laws
 from stereotrack.sim.engine.pack import pack_robot, pack_speed_loop
-from stereotrack.sim.errors import UsageError
+from stereotrack.sim.errors import ConfigError, UsageError
 from stereotrack.sim.output.files import write_text_atomic
 
 PD_KEYS = ("controller.kpv", "controller.kdv", "controller.kpw", "controller.kdw")
@@ -258,6 +258,17 @@ def _bounds(spec: str, key: str, text_: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _load_for(spec: str, scenario: str, overrides: list[str], item: str) -> None:
+    """Load the scenario with ``item`` set: the config loader's one-line error, said of
+    ``--params`` (the user gave the key there, not in --set)."""
+    try:
+        load_scenario(scenario, [*overrides, item])
+    except ConfigError as exc:
+        said = str(exc)
+        prefix = f"--set {item!r}: "
+        raise ConfigError(f"--params {spec!r}: {said.removeprefix(prefix)}") from None
+
+
 def parse_params(scenario: str, specs: Sequence[str], overrides: list[str]) -> tuple[Param, ...]:
     """``KEY`` or ``KEY=LO:HI`` items → the searched keys, each checked against the scenario:
     an unknown key is the config loader's error; a key whose value is not a number, is 0 or
@@ -274,7 +285,7 @@ def parse_params(scenario: str, specs: Sequence[str], overrides: list[str]) -> t
             raise UsageError(f"--params: {key} is given twice")
         value = _lookup(tree, key)
         if value is _MISSING:
-            load_scenario(scenario, [*overrides, f"{key}=1.0"])  # the loader names the key
+            _load_for(spec, scenario, overrides, f"{key}=1.0")  # the loader names the key
             raise UsageError(f"--params {key}: not a key of {scenario}")
         if isinstance(value, dict):
             raise UsageError(f"--params {key}: is a section, not a number")
@@ -299,7 +310,7 @@ def parse_params(scenario: str, specs: Sequence[str], overrides: list[str]) -> t
                 raise UsageError(f"--params {spec!r}: {key} is a whole number: no two in bounds")
         p = Param(key, float(lo), float(hi), integer)
         for corner in (p.value(0.0), p.value(1.0)):  # the loader's one-line error if it fails
-            load_scenario(scenario, [*overrides, f"{key}={text(corner)}"])
+            _load_for(spec, scenario, overrides, f"{key}={text(corner)}")
         params.append(p)
     if not params:
         raise UsageError("--params: give at least one key")
