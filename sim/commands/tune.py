@@ -39,7 +39,7 @@ def _report(problem: tune.Problem, outcome: tune.Outcome, out, wall: float) -> N
         print(f"  {k} = {tune.text(v)}" + ("" if was is None else f"   (was {tune.text(was)})"))
     ratio = base["cost"] / s["best_cost"] if s["best_cost"] > 0 else float("inf")
     print(
-        f"{base['what']}: cost {base['cost']:.6g}, {ratio:.3g}x the best; rank "
+        f"{base['what']}: cost {base['cost']:.6g}, {ratio:.4g}x the best; rank "
         f"{base['rank']} of {s['evaluations'] + 1} (the {s['evaluations']} candidates and it)"
     )
     sets = " ".join(f"--set {k}={tune.text(v)}" for k, v in best.items())
