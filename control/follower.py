@@ -83,10 +83,12 @@ class SafetyParams:
     """Never drive into anyone (in section ``[controller]``). The clearance is the distance
     from the axle midpoint to the nearest obstacle point ahead within ``corridor`` of the
     robot's axis: anyone or anything the sensors see, except the person followed unless they
-    are nearer than ``slow_distance`` (keeping the distance to them is the distance
-    controller's job). Below ``slow_distance`` the forward speed command is scaled down
-    linearly, to 0 at ``stop_distance``, and never above the speed from which braking at
-    ``brake_decel`` stops it by ``stop_distance``; it resumes as the path clears. Turning on
+    are nearer than ``stop_distance`` (keeping the distance to them is the distance
+    controller's job; slowing for them from ``slow_distance`` on would hold the robot back
+    behind anyone it follows at 1 m, whose front is 0.75 m away). Below ``slow_distance`` the
+    forward speed command is scaled down linearly, to 0 at ``stop_distance``, and never above
+    the speed from which braking at ``brake_decel`` stops it by ``stop_distance``; it resumes
+    as the path clears. Turning on
     the spot stays allowed. A forward-looking camera does not see behind the robot, so it
     never reverses faster than ``reverse_speed`` (people step out of its way). With the
     defaults a robot whose front is 0.18 m ahead of its axle stops with a person crossing its

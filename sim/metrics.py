@@ -66,6 +66,26 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
     }
 
 
+def torque_smoothness(
+    tau_r: np.ndarray, tau_l: np.ndarray, k: int | None, control_rate: float
+) -> dict:
+    """How hard the torques are on a gearbox after capture (from control step ``k``; None
+    without a capture): ``torque_sign_changes_per_s`` — the busier wheel's sign changes (a
+    product of consecutive torques below 0; a zero is no change) per second after capture —
+    and ``torque_rate_rms`` [N·m/s], the RMS over both wheels of the step-to-step change times
+    the control rate."""
+    if k is None or len(tau_r) - k < 2:
+        return {"torque_sign_changes_per_s": None, "torque_rate_rms": None}
+    right, left = np.asarray(tau_r[k:], float), np.asarray(tau_l[k:], float)
+    seconds = len(right) / control_rate
+    flips = max(int(np.sum(w[1:] * w[:-1] < 0)) for w in (right, left))
+    d2 = np.concatenate([np.diff(right), np.diff(left)]) ** 2
+    return {
+        "torque_sign_changes_per_s": flips / seconds,
+        "torque_rate_rms": math.sqrt(float(np.mean(d2))) * control_rate,
+    }
+
+
 def perception_metrics(
     est_x: np.ndarray, est_y: np.ndarray, true_x: np.ndarray, true_y: np.ndarray
 ) -> dict[str, float | None]:
@@ -135,6 +155,9 @@ def summarize(
         valid_fraction=float(np.mean(valid)) if valid.size else None,
         lost_events=lost_events(valid),
         torque_rms=torque_rms(col["tau_r"], col["tau_l"]),
+        **torque_smoothness(
+            col["tau_r"], col["tau_l"], capture_index(col["e_d_true"]), control_rate
+        ),
         lateral_slip_max=float(np.max(np.abs(col["slip"]))) if len(data) else None,
         collisions=collisions,
         duration=float(col["t"][-1] + 1.0 / control_rate) if len(data) else 0.0,
@@ -197,6 +220,16 @@ def running_summary(
         valid_fraction=float(acc[L.A_VALID] / frames) if frames else None,
         lost_events=int(acc[L.A_LOST]),
         torque_rms=math.sqrt(acc[L.A_SUM_TAU2] / (2 * steps)) if steps else None,
+        torque_sign_changes_per_s=(
+            max(acc[L.A_FLIPS_R], acc[L.A_FLIPS_L]) * control_rate / n_after
+            if captured and n_after >= 2
+            else None
+        ),
+        torque_rate_rms=(
+            math.sqrt(acc[L.A_SUM_DTAU2] / (2 * (n_after - 1))) * control_rate
+            if captured and n_after >= 2
+            else None
+        ),
         lateral_slip_max=float(acc[L.A_SLIP_MAX]) if steps else None,
         collisions=collisions,
         duration=float((steps - 1) / control_rate + 1.0 / control_rate) if steps else 0.0,

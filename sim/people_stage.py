@@ -46,13 +46,13 @@ def clearance_ahead(
     """The free distance [m] ahead of the axle midpoint to the nearest body (circles of
     ``radii`` at robot-frame centres ``people``) that reaches into the corridor |y| ≤
     ``safety.corridor``; inf if none. Body ``followed`` counts only within
-    ``safety.slow_distance`` (see :class:`~stereotrack.control.follower.SafetyParams`)."""
+    ``safety.stop_distance`` (see :class:`~stereotrack.control.follower.SafetyParams`)."""
     best = math.inf
     for i, ((x, y), r) in enumerate(zip(people, radii, strict=True)):
         if x > 0.0 and abs(y) <= safety.corridor + r:
             dy = max(0.0, abs(y) - safety.corridor)  # the body's nearest point to the corridor
             d = x - math.sqrt(max(0.0, r * r - dy * dy))
-            if i != followed or d <= safety.slow_distance:
+            if i != followed or d <= safety.stop_distance:
                 best = min(best, d)
     return best
 

@@ -157,6 +157,8 @@ class RunSummary:
     seed: int
     wall_time: float  # [s]
     d_d: float  # [m]
+    torque_sign_changes_per_s: float | None = None  # [1/s] after capture, the busier wheel's
+    torque_rate_rms: float | None = None  # [N·m/s] RMS of dτ/dt over both wheels after capture
 
     def to_json(self) -> dict[str, Any]:
         """The summary as summary.json's object (keys sorted when written)."""
@@ -165,8 +167,11 @@ class RunSummary:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> RunSummary:
         """Parse summary.json's object; KeyError/TypeError if it is not one."""
-        fields = {f.name for f in dataclasses.fields(cls)}
-        values = {k: data[k] for k in fields}
+        values = {
+            f.name: data[f.name]
+            for f in dataclasses.fields(cls)
+            if f.default is dataclasses.MISSING or f.name in data  # later keys: defaulted
+        }
         if values["perception"] is not None:
             values["perception"] = PerceptionSummary(**values["perception"])
         if values["identity"] is not None:

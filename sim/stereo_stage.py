@@ -104,7 +104,7 @@ class StereoPeopleStage:
     each one's clothing from the left image (upper and lower body histograms) and hands the
     detections to the tracker. The safety stop's clearance comes from the depth: the coarse
     pass's points above the floor (people, furniture, walls alike) inside the corridor ahead,
-    the person followed left out beyond ``safety.slow_distance``; a body needs
+    the person followed left out beyond ``safety.stop_distance``; a body needs
     ``CLEARANCE_POINTS`` points to count, so stray matches do not stop the robot.
 
     Args:
@@ -191,7 +191,7 @@ class StereoPeopleStage:
         tx, ty, tv = people.target.est()
         if tv:  # the person followed keeps their distance by the distance controller
             body = np.hypot(cloud.x - tx, cloud.y - ty) <= BODY_RADIUS
-            ahead &= ~body | (cloud.x <= s.slow_distance)
+            ahead &= ~body | (cloud.x <= s.stop_distance)
         xs = np.sort(cloud.x[ahead])
         k = self.CLEARANCE_POINTS
         return float(xs[k - 1]) if xs.size >= k else math.inf

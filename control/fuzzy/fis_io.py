@@ -141,7 +141,7 @@ class _Parser:
         current: _Section | None = None
         for lineno, raw in enumerate(self.text.splitlines(), start=1):
             line = raw.strip()
-            if not line:
+            if not line or line.startswith(("%", "#")):  # blank, or a comment line
                 continue
             m = _SECTION_RE.match(line)
             if m:

@@ -26,7 +26,8 @@ with stereo perception in the PyBullet world."""
 
 REPORTED = (
     "capture_time", "rms_distance_error", "max_distance_error", "rms_bearing_error_deg",
-    "valid_fraction", "lost_events", "collisions", "lateral_slip_max", "torque_rms", "wall_time",
+    "valid_fraction", "lost_events", "collisions", "lateral_slip_max", "torque_rms",
+    "torque_sign_changes_per_s", "torque_rate_rms", "wall_time",
 )  # fmt: skip
 """The summary figures printed after a run (all are in summary.json)."""
 
@@ -36,6 +37,8 @@ NOT_MEASURED = {
     "rms_distance_error": "- (not captured)",
     "max_distance_error": "- (not captured)",
     "rms_bearing_error_deg": "- (not captured)",
+    "torque_sign_changes_per_s": "- (not captured)",
+    "torque_rate_rms": "- (not captured)",
     "collisions": "- (the model world has no bodies)",
 }
 """What the summary prints for a figure the run has none of."""

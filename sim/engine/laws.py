@@ -83,7 +83,10 @@ N_S = 47
 (A_STEPS, A_LAST_OUT, A_FIRST_IN, A_MAX_IN, A_N_AFTER, A_SUM_ED, A_MEAN_ED, A_M2_ED, A_SUM_ED2,
  A_SUM_EPHI2, A_SUM_TAU2, A_SLIP_MAX, A_FRAMES, A_VALID, A_LOST, A_PREV_VALID, A_N_SEEN,
  A_SUM_RANGE, A_SUM_RANGE2, A_SUM_BEARING2) = range(20)  # fmt: skip
-N_A = 20
+A_PREV_TAU_R, A_PREV_TAU_L, A_FLIPS_R, A_FLIPS_L, A_SUM_DTAU2 = range(20, 25)
+"""Torque smoothness after capture: the previous step's torques, each wheel's sign changes and
+the sum of squared step-to-step torque changes."""
+N_A = 25
 
 MODE_TRACK, MODE_HOLD, MODE_SEARCH = 0.0, 1.0, 2.0
 
@@ -491,7 +494,8 @@ def _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag):
 def metrics_step(a, k, tol, e_d_true, e_phi_true, tau_r, tau_l, slip):
     """Fold control step k into the running metrics (:mod:`stereotrack.sim.metrics` from the
     whole trajectory): the capture index is one past the last step outside the band, so the
-    sums after capture restart at every step outside it (the std by Welford's recurrence)."""
+    sums after capture restart at every step outside it (the std by Welford's recurrence; the
+    torque's sign changes and step-to-step changes over the pairs of steps after capture)."""
     a[A_STEPS] = k + 1
     if abs(e_d_true) <= tol:
         if a[A_FIRST_IN] < 0.0:
@@ -504,10 +508,19 @@ def metrics_step(a, k, tol, e_d_true, e_phi_true, tau_r, tau_l, slip):
         a[A_M2_ED] += delta * (e_d_true - a[A_MEAN_ED])
         a[A_SUM_ED2] += e_d_true * e_d_true
         a[A_SUM_EPHI2] += e_phi_true * e_phi_true
+        if n > 1.0:  # the pair (k − 1, k) lies after capture
+            if tau_r * a[A_PREV_TAU_R] < 0.0:
+                a[A_FLIPS_R] += 1.0
+            if tau_l * a[A_PREV_TAU_L] < 0.0:
+                a[A_FLIPS_L] += 1.0
+            dr, dl = tau_r - a[A_PREV_TAU_R], tau_l - a[A_PREV_TAU_L]
+            a[A_SUM_DTAU2] += dr * dr + dl * dl
     else:  # outside (or NaN): capture can only come later
         a[A_LAST_OUT] = k
         a[A_N_AFTER] = a[A_SUM_ED] = a[A_MEAN_ED] = a[A_M2_ED] = 0.0
         a[A_SUM_ED2] = a[A_SUM_EPHI2] = 0.0
+        a[A_FLIPS_R] = a[A_FLIPS_L] = a[A_SUM_DTAU2] = 0.0
+    a[A_PREV_TAU_R], a[A_PREV_TAU_L] = tau_r, tau_l
     if a[A_FIRST_IN] >= 0.0:
         m = abs(e_d_true)
         if not (m <= a[A_MAX_IN]):  # NaN propagates, as np.max does

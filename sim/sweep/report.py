@@ -15,7 +15,8 @@ from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, slug, toml_value
 
 REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_error",
                   "rms_bearing_error_deg", "valid_fraction", "lost_events",
-                  "perception.range_rmse")  # fmt: skip
+                  "perception.range_rmse", "torque_sign_changes_per_s",
+                  "torque_rate_rms")  # fmt: skip
 IDENTITY_METRICS = ("identity.wrong_follow_time", "identity.identity_switches",
                     "identity.reacquire_time_max", "identity.not_reacquired",
                     "identity.people_collisions")  # fmt: skip
@@ -212,6 +213,7 @@ UNITS = {
     "lost_events": "count", "perception.range_rmse": "m", "identity.wrong_follow_time": "s",
     "identity.identity_switches": "count", "identity.reacquire_time_max": "s",
     "identity.not_reacquired": "count", "identity.people_collisions": "count",
+    "torque_sign_changes_per_s": "1/s", "torque_rate_rms": "N·m/s",
 }  # fmt: skip
 """The y-axis unit of each plotted metric."""
 

@@ -389,10 +389,20 @@ CONSOLE_SCRIPT = [sys.executable, "-c", "import sys; from stereotrack.sim.launch
 """What the ``stereotrack`` console script runs."""
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.4, 1.0, 3.0])
+def _importing_numpy(pid: int) -> bool:
+    """Whether process ``pid`` has loaded numpy's core extension: the console script's own
+    imports have begun (Python's start-up before them is the interpreter's, not ours)."""
+    try:
+        return "_multiarray_umath" in open(f"/proc/{pid}/maps").read()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.4, 1.0, 3.0])
 def test_ctrl_c_at_any_moment_is_one_line(delay, tmp_path):
     """Ctrl-C during start-up (the imports), before the run or in it: exit 130, one line of
-    its own on stderr, never a traceback."""
+    its own on stderr, never a traceback. The delays count from the start of the console
+    script's imports, so a loaded machine's slow interpreter start-up does not move them."""
     import signal
     import subprocess
     import time
@@ -403,6 +413,10 @@ def test_ctrl_c_at_any_moment_is_one_line(delay, tmp_path):
          "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
+    deadline = time.monotonic() + 120.0
+    while not _importing_numpy(proc.pid) and proc.poll() is None:
+        assert time.monotonic() < deadline, "the console script never started its imports"
+        time.sleep(0.002)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
