@@ -35,6 +35,7 @@ from stereotrack.sim.commands.step import main_step
 from stereotrack.sim.commands.stereo import main_disparity, main_process
 from stereotrack.sim.commands.sweep import main_sweep
 from stereotrack.sim.config import describe
+from stereotrack.sim.config.load import read_toml, scenario_path
 from stereotrack.sim.config.schema import PerceptionName, WorldName
 from stereotrack.sim.errors import EXIT_INTERRUPTED, EXIT_USAGE, ConfigError, UsageError
 from stereotrack.sim.output.mcap import RunFolderError
@@ -54,6 +55,15 @@ def _positive(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
     return value
+
+
+def _default_torque_limit() -> str:
+    """The default scenario's torque limit as the step command's help states it."""
+    try:
+        limit = read_toml(scenario_path(DEFAULT_SCENARIO)).get("controller", {})["torque_limit"]
+    except (ConfigError, KeyError, TypeError, AttributeError, ValueError):
+        return "none"
+    return f"{limit:g} N·m"
 
 
 def _seed(text: str) -> int:
@@ -162,6 +172,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-ref", type=_finite, default=1.0, help="linear velocity step [m/s]")
     p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
     p.add_argument("--duration", type=_positive, default=2.0, help="simulated seconds")
+    p.add_argument(
+        "--scenario",
+        default=DEFAULT_SCENARIO,
+        help="take the robot, gains, rates and torque limit from this scenario (name or TOML; "
+        f"default: {DEFAULT_SCENARIO}, torque limit {_default_torque_limit()})",
+    )
+    p.add_argument(
+        "--torque-limit",
+        type=_positive,
+        metavar="N·m",
+        help="per-wheel torque limit of the limited case (default: the scenario's "
+        "controller.torque_limit); the paper's unlimited case is always shown too",
+    )
     p.set_defaults(func=main_step)
 
     p = sub.add_parser("disparity", help="one stereo pair → a disparity map (.pfm, .npy, .png)")

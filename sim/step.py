@@ -25,6 +25,34 @@ class StepMetrics:
     settling_time: float | None
 
 
+@dataclass(frozen=True)
+class StepCase:
+    """One step response to show: a label, the torque limit it ran with (None: the paper's
+    unlimited loop), its rows of STEP_COLUMNS and the metrics of v and ω (a channel not
+    stepped has none)."""
+
+    label: str
+    torque_limit: float | None
+    rows: np.ndarray
+    metrics: dict[str, StepMetrics]
+
+
+VIEW_FACTOR = 2.0
+"""The step plot's time axis ends at this multiple of the slowest settling time shown."""
+VIEW_MIN = 0.05
+"""[s] the shortest time axis (a few control periods, for a loop that settles at once)."""
+
+
+def view_end(settling_times: list[float | None], duration: float) -> float:
+    """Where the step plot's time axis ends: VIEW_FACTOR × the slowest settling time (so the
+    response fills the plot instead of a corner of it), at most the simulated duration, and
+    the whole duration if a response never settles."""
+    if not settling_times or any(s is None for s in settling_times):
+        return duration
+    slowest = max(float(s) for s in settling_times if s is not None)
+    return min(duration, max(VIEW_FACTOR * slowest, VIEW_MIN))
+
+
 def step_response(
     v_ref: float = 1.0,
     omega_ref: float = 1.0,

@@ -112,8 +112,6 @@ def _groups(rows: list[dict], key: str, spec: SweepSpec) -> dict[tuple[str, Any]
 
 def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[dict]) -> None:
     """report.md and plots/ (one PNG per swept key, the range-error plot) in ``out``."""
-    from stereotrack.sim.output import plots  # noqa: F401  (selects matplotlib's Agg backend)
-
     plot_dir = out / "plots"
     plot_dir.mkdir(exist_ok=True)
     ok = [r for r in rows if r["status"] == "ok"]
@@ -217,7 +215,9 @@ UNITS = {
 
 
 def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None:
-    import matplotlib.pyplot as plt  # slow to import: only when plotting
+    from stereotrack.sim.output.plots import pyplot  # matplotlib is slow to import
+
+    plt = pyplot()
 
     values = list(dict.fromkeys(v for _, v in groups))
     try:
@@ -268,7 +268,9 @@ def _range_errors(p: RunPlan) -> tuple[np.ndarray, np.ndarray]:
 
 def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: float = 0.25) -> bool:
     """Binned RMS range error per (σ_d, B, f) against the stereo curve; False if no data."""
-    import matplotlib.pyplot as plt  # slow to import: only when plotting
+    from stereotrack.sim.output.plots import pyplot  # matplotlib is slow to import
+
+    plt = pyplot()
 
     groups: dict[tuple[float, float, float], list[tuple[np.ndarray, np.ndarray]]] = {}
     for p in plans:
