@@ -85,6 +85,22 @@ def known_keys(section: list[str]) -> list[str]:
     return sorted({name for kind in kinds for name in _fields(kind)})
 
 
+def key_unit(key: str) -> str | None:
+    """The unit of a dotted scenario key, from its field's ``[unit] …`` description
+    (``noise.sigma_d`` → ``px``); None if the key has no stated unit or is unknown."""
+    *section, last = key.split(".")
+    kinds: list[Any] = [ScenarioConfig]
+    for part in section:
+        kinds = [k for kind in kinds if part in _fields(kind)
+                 for k in _kinds(_fields(kind)[part].annotation)]  # fmt: skip
+    for kind in kinds:
+        info = _fields(kind).get(last)
+        text = (getattr(info, "description", None) or "").strip()
+        if text.startswith("[") and "]" in text:
+            return text[1 : text.index("]")]
+    return None
+
+
 def suggest(loc: str) -> str:
     """`` (did you mean KEY?)`` for an unknown dotted key close to a real one, else ``""``."""
     *section, last = loc.split(".")

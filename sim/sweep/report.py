@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from stereotrack.perception.model import StereoErrorModel
+from stereotrack.sim.config.load import key_unit
 from stereotrack.sim.output.files import write_text_atomic
 from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, slug, toml_value
 
@@ -205,20 +206,27 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
 
 
 UNITS = {
-    "capture_rate": "fraction of runs", "rms_distance_error": "m", "std_distance_error": "m",
-    "max_distance_error": "m", "rms_bearing_error_deg": "deg", "valid_fraction": "fraction",
+    "capture_rate": "fraction of runs, 0–1", "rms_distance_error": "m", "std_distance_error": "m",
+    "max_distance_error": "m", "rms_bearing_error_deg": "deg", "valid_fraction": "0–1",
     "lost_events": "count", "perception.range_rmse": "m", "identity.wrong_follow_time": "s",
     "identity.identity_switches": "count", "identity.reacquire_time_max": "s",
     "identity.not_reacquired": "count", "identity.people_collisions": "count",
 }  # fmt: skip
 """The y-axis unit of each plotted metric."""
 
+PLOT_COLUMNS = 3
+"""Panels per row of a swept key's plot (a grid, not a strip of every metric)."""
+
+
+def axis_label(name: str, unit: str | None) -> str:
+    """``name [unit]``, or the bare name when there is no unit (``-`` counts as none)."""
+    return f"{name} [{unit}]" if unit and unit != "-" else name
+
 
 def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None:
     from stereotrack.sim.output.plots import pyplot  # matplotlib is slow to import
 
     plt = pyplot()
-
     values = list(dict.fromkeys(v for _, v in groups))
     try:
         xs = {v: float(v) for v in values}
@@ -228,12 +236,13 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
         numeric = False
     scenarios = list(dict.fromkeys(s for s, _ in groups))
     metrics = list(stats_by_metric)
-    cols = min(len(metrics), len(REPORT_METRICS))
+    cols = min(len(metrics), PLOT_COLUMNS)
     rows = math.ceil(len(metrics) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows + 0.9), squeeze=False)
     axes = axes.ravel()
     for ax in axes[len(metrics) :]:
         ax.set_visible(False)
+    x_label = axis_label(key, key_unit(key))
     for ax, m in zip(axes, metrics, strict=False):
         for scen in scenarios:
             pts = [(xs[v], *stats_by_metric[m][(s, v)]) for s, v in groups
@@ -241,18 +250,23 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
             if not pts:
                 continue
             x, mean, lo, hi = (np.array(c, dtype=float) for c in zip(*sorted(pts), strict=True))
-            ax.plot(x, mean, "o-", lw=1.2, label=scen)
-            ax.fill_between(x, lo, hi, alpha=0.2)
-        ax.set_title(m, fontsize=9)
-        ax.set_xlabel(key, fontsize=8)
-        ax.set_ylabel(UNITS.get(m, "–"), fontsize=8)
+            line = ax.plot(x, mean, "o-", lw=1.2, label=scen)[0]
+            ax.fill_between(x, lo, hi, alpha=0.2, color=line.get_color())
+        ax.set_ylabel(axis_label(m, UNITS.get(m)), fontsize=8)
+        ax.set_xlabel(x_label, fontsize=8)
+        ax.tick_params(labelsize=7)
         if not numeric:
             ax.set_xticks(list(xs.values()), [str(v)[-16:] for v in values], fontsize=7)
         ax.grid(True, alpha=0.3)
-    if len(scenarios) > 1:
-        axes[0].legend(fontsize=6)
+    handles, labels = axes[0].get_legend_handles_labels()
+    legend_rows = 0
+    if len(scenarios) > 1 and handles:
+        ncol = min(len(labels), 2)
+        legend_rows = math.ceil(len(labels) / ncol)
+        fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     fig.suptitle(f"{key}: mean and 95 % interval (bootstrap; capture rate: Wilson)", fontsize=10)
-    fig.tight_layout()
+    bottom = min(0.4, 0.25 * legend_rows / fig.get_figheight())
+    fig.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

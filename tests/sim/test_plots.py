@@ -4,6 +4,7 @@ torque limit, and that every plot is written (PNG files, not pixel tests)."""
 from __future__ import annotations
 
 import dataclasses
+import struct
 
 import numpy as np
 import pytest
@@ -11,9 +12,17 @@ import pytest
 from stereotrack.control.fuzzy import load_fis, shipped_fis_path
 from stereotrack.sim.cli import main
 from stereotrack.sim.config import load_scenario
+from stereotrack.sim.config.load import key_unit
 from stereotrack.sim.output.plots import intervals, noise_label, plot_fis, plot_run, running_mean
 from stereotrack.sim.results import COLUMNS, RunResult, RunSummary
 from stereotrack.sim.step import view_end
+from stereotrack.sim.sweep.report import (
+    IDENTITY_METRICS,
+    REPORT_METRICS,
+    UNITS,
+    _plot_key,
+    axis_label,
+)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -118,3 +127,23 @@ def test_step_uses_the_scenarios_limit_or_none(tmp_path):
     assert main(["step", "--out", str(b), "--scenario", "paper_circle", "--duration", "0.5"]) == 0
     assert (b / "step.csv").exists() and not (b / "step_limited.csv").exists()
     assert_png(b / "step.png")
+
+
+def test_sweep_axis_labels_carry_units():
+    assert key_unit("noise.sigma_d") == "px" and key_unit("controller.torque_limit") == "N·m"
+    assert key_unit("seed") is None and key_unit("no.such_key") is None
+    assert axis_label("noise.sigma_d", "px") == "noise.sigma_d [px]"
+    assert axis_label("noise.drop_p", "-") == "noise.drop_p"
+    assert all(UNITS.get(m) for m in ("capture_rate", *REPORT_METRICS, *IDENTITY_METRICS))
+
+
+def test_sweep_key_plot_is_a_grid(tmp_path):
+    """Every metric gets a panel, PLOT_COLUMNS to a row: the image is not a long strip."""
+    metrics = ("capture_rate", *REPORT_METRICS, *IDENTITY_METRICS)
+    groups = {(s, v): [] for s in ("a", "b") for v in (0.25, 1.0)}
+    stats = {m: {g: (1.0 + g[1], 0.5, 2.5) for g in groups} for m in metrics}
+    png = tmp_path / "k.png"
+    _plot_key(png, "noise.sigma_d", groups, stats)
+    assert_png(png)
+    width, height = struct.unpack(">II", png.read_bytes()[16:24])  # the PNG's IHDR
+    assert width < 1.5 * height
