@@ -7,6 +7,9 @@ from pathlib import Path
 
 from stereotrack.control.fuzzy import load_fis, shipped_fis_path
 
+FIS_UNITS = {"e_d": "m", "v": "m/s", "e_phi": "rad", "omega": "rad/s"}
+"""Units of the shipped systems' variables (eq. 15–18), for the plot's axes."""
+
 
 def main_fis(args: argparse.Namespace) -> int:
     """Print the sets and rules of a .fis file (or a shipped system); optionally plot them."""
@@ -16,6 +19,6 @@ def main_fis(args: argparse.Namespace) -> int:
     if args.plot:
         from stereotrack.sim.output.plots import plot_fis  # matplotlib is slow to import
 
-        plot_fis(ctrl, args.plot)
+        plot_fis(ctrl, args.plot, FIS_UNITS)
         print(f"wrote {args.plot}")
     return 0
