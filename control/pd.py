@@ -53,13 +53,22 @@ class SpeedLoopParams:
     ``torque_limit`` bounds |τ| per wheel; turning has priority: the wheels' common (forward)
     torque is cut first and the differential (turning) part only if it alone exceeds the bound.
     Scaling both together instead lets a hard brake starve the turn, and a follower then swings
-    wide at every corner. Unset (the paper's case): no limit."""
+    wide at every corner. Unset (the paper's case): no limit.
+
+    ``reference_tau`` smooths the references at the control rate before the law sees them: two
+    first-order lags of τ/2 each (critically damped, no overshoot, a delay of τ). The
+    high-level controllers update (v_ref, ω_ref) once per camera frame; fed as steps, every
+    step is a torque kick through the law's derivative part, and with a steady torque near 0
+    the wheels' torques change sign at the frame rate. Smoothed, they follow the trend."""
 
     kpv: StrictFloat = Field(218.0, gt=0, description="[N·s/m] K_pv, force per speed error")
     kdv: StrictFloat = Field(45.0, ge=0, description="[N·s²/m] K_dv")
     kpw: StrictFloat = Field(181.0, gt=0, description="[N·m·s/rad] K_pω")
     kdw: StrictFloat = Field(28.0, ge=0, description="[N·m·s²/rad] K_dω")
     torque_limit: StrictFloat | None = Field(None, gt=0, description="[N·m] |τ| per wheel")
+    reference_tau: StrictFloat = Field(
+        0.0, ge=0, le=5, description="[s] smoothing of the references (0: none, the paper's)"
+    )
 
 
 def closed_loop_time_constants(robot: RobotParams, gains: SpeedLoopParams) -> tuple[float, float]:
@@ -83,6 +92,7 @@ class Discretisation(NamedTuple):
     md: float  # [kg·m] m·d
     half_r: float  # [m] r/2
     inv_rc: float  # [1/m] 1/r_c
+    ref_alpha: float  # [-] 1 − e^(−h/(τ/2)) of the references' smoothing (0: none)
 
 
 def discretise(robot: RobotParams, gains: SpeedLoopParams, period: float) -> Discretisation:
@@ -104,6 +114,7 @@ def discretise(robot: RobotParams, gains: SpeedLoopParams, period: float) -> Dis
         md=md,
         half_r=robot.wheel_radius / 2.0,
         inv_rc=1.0 / robot.half_axle,
+        ref_alpha=-math.expm1(-2.0 * period / gains.reference_tau) if gains.reference_tau else 0.0,
     )
 
 
@@ -127,11 +138,13 @@ class SpeedController:
         self._inv_h, self._decay_v, self._decay_w = k.inv_h, k.decay_v, k.decay_w
         self._kappa_v, self._kappa_w, self._cv, self._cw = k.kappa_v, k.kappa_w, k.cv, k.cw
         self._half_r, self._inv_rc = k.half_r, k.inv_rc
+        self._alpha = k.ref_alpha
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous references (back to a robot at rest: (0, 0))."""
         self._prev_v_ref = self._prev_omega_ref = 0.0
+        self._v1 = self._v2 = self._w1 = self._w2 = 0.0  # the smoothing's two stages
 
     def __call__(self, v_ref: float, omega_ref: float, v: float, omega: float) -> tuple:
         if not (
@@ -144,6 +157,13 @@ class SpeedController:
                 f"speed controller got a non-finite input (v_ref={v_ref}, omega_ref={omega_ref}, "
                 f"v={v}, omega={omega}); refusing to produce a torque"
             )
+        if self._alpha:
+            a = self._alpha
+            self._v1 += a * (v_ref - self._v1)
+            self._v2 += a * (self._v1 - self._v2)
+            self._w1 += a * (omega_ref - self._w1)
+            self._w2 += a * (self._w1 - self._w2)
+            v_ref, omega_ref = self._v2, self._w2
         v_plus = v + self._kappa_v * (v_ref - self._prev_v_ref)
         w_plus = omega + self._kappa_w * (omega_ref - self._prev_omega_ref)
         self._prev_v_ref, self._prev_omega_ref = v_ref, omega_ref

@@ -28,7 +28,10 @@ from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, Ste
 from stereotrack.sim.people_stage import Seen
 from stereotrack.sim.worlds.pybullet import PyBulletWorld
 
-BODY_RADIUS = 0.35  # [m] depth points this near the followed person's centre are theirs
+BODY_RADIUS = 0.6
+"""[m] depth points this near the followed person's estimated centre are theirs: arm's reach
+(a hand swinging back passes ~0.4 m behind the torso's centre) plus the estimate's error; with
+0.35 m a swinging hand 0.6 m ahead of the robot read as an obstacle and braked it."""
 
 
 class StereoPerception:

@@ -54,7 +54,9 @@ P_DROP_P, P_DROP_STAY, P_DROP_ENTER, P_LATENCY = range(39, 43)
 P_START_X, P_START_Y, P_START_TH = range(43, 46)
 P_FF, P_FF_GAIN, P_FF_Q, P_FF_R2, P_FF_MIN_RANGE = range(46, 51)
 """Feed-forward: on/off, its gain, the velocity filter's σ_a² and σ_z², the smallest range."""
-N_P = 51
+P_REF_ALPHA = 51
+"""The PD law's smoothing of its references (0: none)."""
+N_P = 52
 
 # ---------------------------------------------------------------- lane state (s)
 S_X, S_Y, S_TH, S_V, S_W, S_FORCE, S_MOMENT = range(7)
@@ -77,7 +79,9 @@ S_KF_ON, S_KF_T, S_KF_X, S_KF_Y, S_KF_VX, S_KF_VY, S_KF_P00, S_KF_P01, S_KF_P11 
 S_HELD_VX, S_HELD_VY = 45, 46
 """Feed-forward: the velocity filter (:class:`stereotrack.control.follower.VelocityFilter`) and
 the target's velocity when last seen (odometry frame)."""
-N_S = 47
+S_REF_V1, S_REF_V2, S_REF_W1, S_REF_W2 = range(47, 51)
+"""The PD law's smoothed references, two stages each."""
+N_S = 51
 
 # running metrics (a): see :func:`metrics_step`
 (A_STEPS, A_LAST_OUT, A_FIRST_IN, A_MAX_IN, A_N_AFTER, A_SUM_ED, A_MEAN_ED, A_M2_ED, A_SUM_ED2,
@@ -186,6 +190,13 @@ def pd_torques(p, s, v_ref, omega_ref, v, omega):
         and math.isfinite(omega)
     ):  # fmt: skip
         return BAD_INPUT, 0.0, 0.0
+    a = p[P_REF_ALPHA]
+    if a != 0.0:
+        s[S_REF_V1] += a * (v_ref - s[S_REF_V1])
+        s[S_REF_V2] += a * (s[S_REF_V1] - s[S_REF_V2])
+        s[S_REF_W1] += a * (omega_ref - s[S_REF_W1])
+        s[S_REF_W2] += a * (s[S_REF_W1] - s[S_REF_W2])
+        v_ref, omega_ref = s[S_REF_V2], s[S_REF_W2]
     v_plus = v + p[P_KAPPA_V] * (v_ref - s[S_PREV_VREF])
     w_plus = omega + p[P_KAPPA_W] * (omega_ref - s[S_PREV_WREF])
     s[S_PREV_VREF] = v_ref

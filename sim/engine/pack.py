@@ -34,6 +34,7 @@ def pack_speed_loop(p: np.ndarray, robot: RobotParams, params: SpeedLoopParams, 
     p[laws.P_PD_M], p[laws.P_PD_I], p[laws.P_PD_MD] = k.m, k.inertia, k.md
     p[laws.P_HALF_R], p[laws.P_INV_RC] = k.half_r, k.inv_rc
     p[laws.P_LIMIT] = math.inf if params.torque_limit is None else params.torque_limit
+    p[laws.P_REF_ALPHA] = k.ref_alpha
 
 
 def pack_follower(p: np.ndarray, params: FollowerParams):

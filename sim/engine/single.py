@@ -39,6 +39,7 @@ class SpeedController:
     def reset(self) -> None:
         """Forget the previous references (back to a robot at rest: (0, 0))."""
         self._s[L.S_PREV_VREF] = self._s[L.S_PREV_WREF] = 0.0
+        self._s[[L.S_REF_V1, L.S_REF_V2, L.S_REF_W1, L.S_REF_W2]] = 0.0
 
     def __call__(self, v_ref: float, omega_ref: float, v: float, omega: float) -> tuple:
         status, tau_r, tau_l = laws.pd_torques(self._p, self._s, v_ref, omega_ref, v, omega)

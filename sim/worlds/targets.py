@@ -67,7 +67,10 @@ class PolylinePath:
     """Walk through waypoints at a constant speed, pausing at waypoints, optionally looping.
 
     ``pauses`` holds the dwell time [s] at each waypoint (one per waypoint; the first entry is
-    a wait before setting off), or None for no pauses. With ``loop`` the walker goes back to
+    a wait before setting off), or None for no pauses. ``speeds`` gives each segment its own
+    speed; with ``accel`` the walker changes speed at that rate (people manage about
+    1 m/s²), starting from rest, slowing down ahead of a pause or a slower segment and
+    speeding up after it, instead of jumping between speeds. With ``loop`` the walker goes back to
     the first waypoint after the last and starts over; otherwise it stops (and stands) at the
     last one. The path is tabulated as time knots with repeated positions for pauses, so a
     position is a linear interpolation in time.
@@ -80,12 +83,24 @@ class PolylinePath:
         None, description="[s] dwell time per waypoint"
     )
     loop: StrictBool = False
+    speeds: list[Annotated[StrictFloat, Field(gt=0, le=5)]] | None = Field(
+        None, description="[m/s] walking speed per segment (unset: speed on every one)"
+    )
+    accel: StrictFloat | None = Field(
+        None, gt=0, le=10, description="[m/s²] the walker's acceleration (unset: instant)"
+    )
 
     @model_validator(mode="after")
     def _pause_count(self) -> PolylinePath:
         if self.pauses is not None and len(self.pauses) != len(self.waypoints):
             raise ValueError(
                 f"pauses: {len(self.pauses)} entries for {len(self.waypoints)} waypoints"
+            )
+        segments = len(self.waypoints) - (0 if self.loop else 1)
+        if self.speeds is not None and len(self.speeds) != segments:
+            raise ValueError(
+                f"speeds: {len(self.speeds)} entries for {segments} segments "
+                f"({len(self.waypoints)} waypoints{', looping' if self.loop else ''})"
             )
         pts = np.asarray(self.waypoints, dtype=float)
         length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
@@ -113,6 +128,9 @@ class PolylinePath:
             xs.append(route[i + 1, 0])
             ys.append(route[i + 1, 1])
             headings.append(heading)
+        if self.speeds is not None or self.accel is not None:
+            times, xs, ys, headings = _paced(route, self.speeds or [speed] * len(seg), dwell,
+                                             self.accel)  # fmt: skip
         tables = {
             "_t": times, "_x": xs, "_y": ys, "_h": headings, "_ta": np.asarray(times),
             "_xa": np.asarray(xs), "_ya": np.asarray(ys), "period": times[-1],
@@ -155,6 +173,54 @@ class PolylinePath:
         t = self._local(t)
         i = min(bisect_right(self._t, t), len(self._t) - 1)
         return self._h[i - 1]
+
+
+PACE_STEP = 0.01
+"""[m] arc-length step of a paced walk's table (its knots, linear in time between them)."""
+
+
+def _paced(route: np.ndarray, speeds: list[float], dwell: list[float], accel: float | None):
+    """Time knots (t, x, y, heading) of a walk along ``route`` at per-segment ``speeds`` with
+    pauses ``dwell`` (before each segment's start): the fastest speed profile within each
+    segment's speed and ±``accel`` (none: instant changes), at rest at the start, at every
+    pause and at the end — the forward pass caps accelerating, the backward pass braking."""
+    seg = np.diff(route, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    cells = [max(1, math.ceil(length / PACE_STEP)) for length in lengths]
+    n = sum(cells)
+    vmax = np.concatenate([np.full(c, v) for c, v in zip(cells, speeds, strict=True)])
+    ds = np.concatenate([np.full(c, length / c) for c, length in zip(cells, lengths, strict=True)])
+    # speeds at the n + 1 cell edges: 0 where the walker stands (start, pauses, the end)
+    cap = np.minimum(np.r_[vmax, vmax[-1]], np.r_[vmax[0], vmax])
+    edge = np.cumsum([0, *cells])
+    stops = [edge[i] for i in range(len(cells)) if dwell[i] > 0 or i == 0] + [n]
+    if accel is not None:
+        cap[stops] = 0.0
+        for i in range(1, n + 1):  # speeding up
+            cap[i] = min(cap[i], math.sqrt(cap[i - 1] ** 2 + 2.0 * accel * ds[i - 1]))
+        for i in range(n - 1, -1, -1):  # slowing down
+            cap[i] = min(cap[i], math.sqrt(cap[i + 1] ** 2 + 2.0 * accel * ds[i]))
+        dt = 2.0 * ds / (cap[:-1] + cap[1:])  # constant acceleration within a cell
+    else:
+        dt = ds / vmax
+    times, xs, ys, headings = [0.0], [float(route[0, 0])], [float(route[0, 1])], []
+    first_heading = math.atan2(seg[0, 1], seg[0, 0])
+    k = 0
+    for i, c in enumerate(cells):
+        heading = math.atan2(seg[i, 1], seg[i, 0])
+        if dwell[i] > 0:
+            times.append(times[-1] + dwell[i])
+            xs.append(xs[-1])
+            ys.append(ys[-1])
+            headings.append(headings[-1] if headings else first_heading)
+        for j in range(1, c + 1):
+            f = j / c
+            times.append(times[-1] + float(dt[k]))
+            xs.append(float(route[i, 0] + f * seg[i, 0]))
+            ys.append(float(route[i, 1] + f * seg[i, 1]))
+            headings.append(heading)
+            k += 1
+    return times, xs, ys, headings
 
 
 @dataclass(frozen=True, config=PARAMS)

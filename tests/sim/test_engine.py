@@ -62,6 +62,9 @@ MIXED = [
     ("paper_circle", ['perception="noisy"', "controller.feedforward=true", "controller.d_d=1.0",
                       "noise.drop_p=0.3", "noise.drop_burst_p_stay=0.8", "seed=13"]),
     ("paper_rectangle", ["controller.feedforward=true", "controller.feedforward_gain=0.5"]),
+    # the smooth maps, the references smoothed, a walker who changes pace and stops
+    ("follow_pace", ['world="model"', 'perception="noisy"', "controller.reference_tau=0.15",
+                     *SINGLE]),
 ]  # fmt: skip
 
 
@@ -139,7 +142,9 @@ def reference_run(cfg) -> np.ndarray:
     perceive = build.make_perception(cfg, perception_rng, world)
     c = cfg.controller
     pd = SpeedController(cfg.robot, c, 1.0 / cfg.rates.control)
-    follower = TargetFollower(DIST, ANGLE, c)
+    distance = load_fis(shipped_fis_path(c.distance_fis))
+    angle = load_fis(shipped_fis_path(c.angle_fis))
+    follower = TargetFollower(distance, angle, c)
     odometry = Odometry(cfg.robot)
     rate, every, substeps = cfg.rates.control, cfg.rates.perception_every, cfg.rates.substeps
     r, rc = cfg.robot.wheel_radius, cfg.robot.half_axle
@@ -263,8 +268,8 @@ def test_one_lane_laws_follow_the_reference_classes():
     """The wrappers the Python loop uses against control/'s classes on random input streams."""
     rng = np.random.default_rng(8)
     robot = RobotParams()
-    for limit in (None, 0.3):
-        gains = SpeedLoopParams(torque_limit=limit)
+    for limit, tau in ((None, 0.0), (0.3, 0.0), (0.3, 0.2)):
+        gains = SpeedLoopParams(torque_limit=limit, reference_tau=tau)
         ref, got = (
             SpeedController(robot, gains, 1 / 120),
             single.SpeedController(robot, gains, 1 / 120),
