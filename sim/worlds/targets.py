@@ -96,19 +96,23 @@ class PolylinePath:
             raise ValueError(
                 f"pauses: {len(self.pauses)} entries for {len(self.waypoints)} waypoints"
             )
-        segments = len(self.waypoints) - (0 if self.loop else 1)
-        if self.speeds is not None and len(self.speeds) != segments:
-            raise ValueError(
-                f"speeds: {len(self.speeds)} entries for {segments} segments "
-                f"({len(self.waypoints)} waypoints{', looping' if self.loop else ''})"
-            )
+        self._check_speeds()
         pts = np.asarray(self.waypoints, dtype=float)
         length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
         if self.loop and length == 0.0 and not any(self.pauses or ()):
             raise ValueError("waypoints: a looping path needs two different points or a pause")
         return self
 
+    def _check_speeds(self) -> None:
+        segments = len(self.waypoints) - (0 if self.loop else 1)
+        if self.speeds is not None and len(self.speeds) != segments:
+            raise ValueError(
+                f"speeds: {len(self.speeds)} entries for {segments} segments "
+                f"({len(self.waypoints)} waypoints{', looping' if self.loop else ''})"
+            )
+
     def __post_init__(self) -> None:
+        self._check_speeds()  # before the tables are built from them
         waypoints, speed, pauses, loop = self.waypoints, self.speed, self.pauses, self.loop
         pts = np.asarray(waypoints, dtype=float)
         pauses = [0.0] * len(pts) if pauses is None else [float(p) for p in pauses]
