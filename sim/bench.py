@@ -91,7 +91,7 @@ from stereotrack.perception.dataset import Dataset, pipeline_for, process_datase
 from stereotrack.perception.stereo.baseline import NaivePipeline
 from stereotrack.perception.stereo.matcher import matcher_for
 from stereotrack.perception.stereo.pipeline import PipelineConfig
-from stereotrack.sim.batch import batch_throughput, make_lanes
+from stereotrack.sim.batch import batch_throughput, make_lanes, run_batch
 from stereotrack.sim.bench_baseline import baseline_throughput
 from stereotrack.sim.build import build
 from stereotrack.sim.config import load_scenario
@@ -106,13 +106,13 @@ FULL = {
     "model_duration": 60.0, "loop_duration": 60.0, "batch_lanes": (512, 4096),
     "batch_duration": 30.0,
     "perception_pairs": 60, "offline_pairs": 30, "sweep_runs": 8, "sweep_duration": 25.0,
-    "long_duration": 600.0, "people_duration": 20.0,
+    "long_duration": 600.0, "people_duration": 20.0, "smooth_duration": 40.0,
 }  # fmt: skip
 QUICK = {
     "fuzzy_calls": 5_000, "skfuzzy_calls": 15, "fuzzy_grid": 201,
     "model_duration": 15.0, "loop_duration": 4.0, "batch_lanes": (256,), "batch_duration": 10.0,
     "perception_pairs": 20, "offline_pairs": 12, "sweep_runs": 4, "sweep_duration": 15.0,
-    "long_duration": 120.0, "people_duration": 3.0,
+    "long_duration": 120.0, "people_duration": 3.0, "smooth_duration": 15.0,
 }  # fmt: skip
 """Sizes of the measurements: the full bench takes ≤ 2 minutes here, ``--quick`` ≤ 30 s (with
 ``--quick`` the long run is 2 minutes and its growth is taken between minute 1 and 2)."""
@@ -623,6 +623,44 @@ def bench_sweep_scaling(n_runs: int, duration: float) -> Figure:
 
 
 # ------------------------------------------------------------------------------ driver
+def bench_smoothness(duration: float) -> list[Figure]:
+    """The torques' smoothness after capture, follow_pace's controller (the smooth maps, the
+    feed-forward, smoothed references) against the paper's in the same run: follow_circle in
+    the model world with the analytic stereo noise, the single target, three seeds."""
+    sets = ['world="model"', 'perception="noisy"', f"duration={duration}",
+            "tracker.enabled=false", 'scene.room.layout="none"']  # fmt: skip
+    pace = load_scenario("follow_pace").controller
+    ours = [f'controller.distance_fis="{pace.distance_fis}"',
+            f'controller.angle_fis="{pace.angle_fis}"', "controller.feedforward=true",
+            f"controller.reference_tau={pace.reference_tau}"]  # fmt: skip
+    cfgs = [load_scenario("follow_circle", [*sets, f"seed={k}", *extra])
+            for extra in ([], ours) for k in range(3)]  # fmt: skip
+    got = [r.summary for r in run_batch(cfgs)]
+
+    def mean(key: str, part: list) -> float:
+        values = [getattr(x, key) for x in part if getattr(x, key) is not None]
+        return sum(values) / len(values) if values else math.nan
+
+    paper, follow = got[:3], got[3:]
+    flips, flips0 = (
+        mean("torque_sign_changes_per_s", follow),
+        mean("torque_sign_changes_per_s", paper),
+    )
+    rate, rate0 = mean("torque_rate_rms", follow), mean("torque_rate_rms", paper)
+    extra = {"rms_distance_error": mean("rms_distance_error", follow),
+             "rms_distance_error_paper": mean("rms_distance_error", paper),
+             "rms_bearing_error_deg": mean("rms_bearing_error_deg", follow),
+             "rms_bearing_error_deg_paper": mean("rms_bearing_error_deg", paper)}  # fmt: skip
+    what = ("follow_circle, model world, noisy perception, seeds 0-2, after capture: "
+            "follow_pace's controller (value) against the paper's (baseline)")  # fmt: skip
+    return [
+        Figure("torque_sign_changes", flips, flips0, flips / flips0, 0.25, "1/s", "lower",
+               "the busier wheel's torque sign changes per second; " + what, extra),
+        Figure("torque_rate_rms", rate, rate0, rate / rate0, 0.25, "N·m/s", "lower",
+               "RMS of dτ/dt over both wheels; " + what),
+    ]  # fmt: skip
+
+
 def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> list[Figure]:
     """Measure every figure (or those named in ``only``); ``log`` gets one line per figure."""
     sizes = QUICK if quick else FULL
@@ -642,6 +680,7 @@ def run_bench(quick: bool = False, only: list[str] | None = None, log=print) -> 
         "sweep_scaling": lambda: [
             bench_sweep_scaling(sizes["sweep_runs"], sizes["sweep_duration"])
         ],
+        "smoothness": lambda: bench_smoothness(sizes["smooth_duration"]),
     }
     figures: list[Figure] = []
     for name, step in steps.items():

@@ -112,3 +112,27 @@ def test_the_robot_stops_without_closing_in_and_moves_off_without_a_jerk():
     after = (t > t_go) & (t < t_go + 3.0)
     accel = np.diff(v)[after[1:]] * 120.0
     assert np.max(np.abs(accel)) < 2.0
+
+
+def test_the_follow_pace_controller_keeps_the_distance_at_every_walking_pace():
+    """Model world, ideal perception, d_d = 1 m, 60 s on the circle at 0.5, 1.0, 1.5 and
+    1.8 m/s with follow_pace's controller: RMS distance error after capture ≤ 0.10 m at every
+    pace (the paper's maps, whose speed set sits at 1.1 m/s, lag 0.19 m at 1.5 m/s and never
+    capture at 1.8), and torques that hardly change sign."""
+    pace = load_scenario("follow_pace").controller
+    ours = [f'controller.distance_fis="{pace.distance_fis}"',
+            f'controller.angle_fis="{pace.angle_fis}"', "controller.feedforward=true",
+            f"controller.reference_tau={pace.reference_tau}"]  # fmt: skip
+    speeds = (0.5, 1.0, 1.5, 1.8)
+    cfgs = [
+        load_scenario("follow_circle", ['world="model"', 'perception="ideal"', "duration=60.0",
+                                        "tracker.enabled=false", 'scene.room.layout="none"',
+                                        f"target.phase_rate={v / 3}", *extra])
+        for extra in (ours, []) for v in speeds
+    ]  # fmt: skip
+    got = [r.summary for r in batch.run_batch(cfgs)]
+    for v, s in zip(speeds, got[:4], strict=True):
+        assert s.capture_time is not None and s.rms_distance_error <= 0.10, v
+        assert s.torque_sign_changes_per_s <= 2.0, v
+    paper = got[4:]
+    assert paper[2].rms_distance_error > 0.15 and paper[3].capture_time is None
