@@ -181,13 +181,18 @@ class PolylinePath:
 
 PACE_STEP = 0.01
 """[m] arc-length step of a paced walk's table (its knots, linear in time between them)."""
+CORNER_RADIUS = 0.5
+"""[m] the radius a person rounds a corner on: with an acceleration limit a, a corner that
+turns by θ is passed at no more than √(a·ρ/sin(θ/2)) (0.84 m/s for 90° at 1 m/s²; people slow
+down for a sharp turn rather than swing round it at full pace)."""
 
 
 def _paced(route: np.ndarray, speeds: list[float], dwell: list[float], accel: float | None):
     """Time knots (t, x, y, heading) of a walk along ``route`` at per-segment ``speeds`` with
     pauses ``dwell`` (before each segment's start): the fastest speed profile within each
     segment's speed and ±``accel`` (none: instant changes), at rest at the start, at every
-    pause and at the end — the forward pass caps accelerating, the backward pass braking."""
+    pause and at the end, slowed for corners (:data:`CORNER_RADIUS`) — the forward pass caps
+    accelerating, the backward pass braking."""
     seg = np.diff(route, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
     cells = [max(1, math.ceil(length / PACE_STEP)) for length in lengths]
@@ -199,6 +204,11 @@ def _paced(route: np.ndarray, speeds: list[float], dwell: list[float], accel: fl
     edge = np.cumsum([0, *cells])
     stops = [edge[i] for i in range(len(cells)) if dwell[i] > 0 or i == 0] + [n]
     if accel is not None:
+        for i in range(1, len(cells)):  # corners: taken on CORNER_RADIUS within ±accel
+            a0, a1 = math.atan2(seg[i - 1, 1], seg[i - 1, 0]), math.atan2(seg[i, 1], seg[i, 0])
+            half = abs(math.remainder(a1 - a0, 2.0 * math.pi)) / 2.0
+            if half > 1e-9:
+                cap[edge[i]] = min(cap[edge[i]], math.sqrt(accel * CORNER_RADIUS / math.sin(half)))
         cap[stops] = 0.0
         for i in range(1, n + 1):  # speeding up
             cap[i] = min(cap[i], math.sqrt(cap[i - 1] ** 2 + 2.0 * accel * ds[i - 1]))

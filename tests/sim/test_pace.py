@@ -46,8 +46,13 @@ def test_segment_speeds_pauses_and_the_acceleration_limit():
         ramps = (vc * vc - v0 * v0) / 2 + (vc * vc - v1 * v1) / 2  # a = 1
         return (vc - v0) + (vc - v1) + (length - ramps) / vc
 
-    want = trapezoid(6, 0, 0.5, 0) + 3.0 + trapezoid(4, 0, 1.0, 1.0) + trapezoid(6, 1.0, 1.5, 0)
+    # the 90° corner at (6, 4) is taken at √(a·ρ/sin 45°), ρ = 0.5 m: 0.84 m/s
+    corner = math.sqrt(1.0 * 0.5 / math.sin(math.pi / 4))
+    want = (trapezoid(6, 0, 0.5, 0) + 3.0 + trapezoid(4, 0, 1.0, corner)
+            + trapezoid(6, corner, 1.5, 0))  # fmt: skip
     assert p.period == pytest.approx(want, rel=2e-3)  # the 1 cm cells' rounding
+    at = int(np.flatnonzero((np.asarray(p._x) == 6.0) & (np.asarray(p._y) == 4.0))[0])
+    assert v[at - 1] == pytest.approx(corner, rel=0.02) and v[at] == pytest.approx(corner, rel=0.02)
 
 
 def test_without_accel_the_walk_is_unchanged():
