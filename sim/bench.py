@@ -638,7 +638,7 @@ def bench_smoothness(duration: float) -> list[Figure]:
     got = [r.summary for r in run_batch(cfgs)]
 
     def mean(key: str, part: list) -> float:
-        values = [getattr(x, key) for x in part if getattr(x, key) is not None]
+        values = [float(getattr(x, key)) for x in part if getattr(x, key) is not None]
         return sum(values) / len(values) if values else math.nan
 
     paper, follow = got[:3], got[3:]

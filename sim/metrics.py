@@ -221,12 +221,12 @@ def running_summary(
         lost_events=int(acc[L.A_LOST]),
         torque_rms=math.sqrt(acc[L.A_SUM_TAU2] / (2 * steps)) if steps else None,
         torque_sign_changes_per_s=(
-            max(acc[L.A_FLIPS_R], acc[L.A_FLIPS_L]) * control_rate / n_after
+            float(max(acc[L.A_FLIPS_R], acc[L.A_FLIPS_L]) * control_rate / n_after)
             if captured and n_after >= 2
             else None
         ),
         torque_rate_rms=(
-            math.sqrt(acc[L.A_SUM_DTAU2] / (2 * (n_after - 1))) * control_rate
+            math.sqrt(float(acc[L.A_SUM_DTAU2]) / (2 * (n_after - 1))) * control_rate
             if captured and n_after >= 2
             else None
         ),
