@@ -19,6 +19,7 @@ import csv
 import io
 import json
 import math
+import shlex
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -363,7 +364,9 @@ def follow_problem(
     settings = {"scenario": scenario, "overrides": list(overrides), "seeds": seeds}
     return Problem(
         "follow", params, evaluate, baseline, "the scenario's values",
-        lambda: float(np.mean(costs_of(configs(None)))), settings, f"stereotrack run {scenario}",
+        lambda: float(np.mean(costs_of(configs(None)))), settings,
+        " ".join(["stereotrack run", shlex.quote(scenario),
+                  *(f"--set {shlex.quote(o)}" for o in overrides)]),  # what was tuned with
     )  # fmt: skip
 
 
