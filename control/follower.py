@@ -88,9 +88,9 @@ class SafetyParams:
     behind anyone it follows at 1 m, whose front is 0.75 m away). Below ``slow_distance`` the
     forward speed command is scaled down linearly, to 0 at ``stop_distance``, and never above
     the speed from which braking at ``brake_decel`` stops it by ``stop_distance``; it resumes
-    as the path clears. Turning on
-    the spot stays allowed. A forward-looking camera does not see behind the robot, so it
-    never reverses faster than ``reverse_speed`` (people step out of its way). With the
+    as the path clears. Turning on the spot stays allowed. A forward-looking camera does not
+    see behind the robot, so it never reverses faster than ``reverse_speed`` (people step out
+    of its way). With the
     defaults a robot whose front is 0.18 m ahead of its axle stops with a person crossing its
     path at least a body radius (0.3 m) clear of it."""
 

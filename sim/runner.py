@@ -114,20 +114,19 @@ def _run_loop(
 
 
 def _paper_decision(follower):
-    """The paper's follower as the loop's controller: (v_ref, ω_ref, e_d, e_φ, mode code)."""
+    """The paper's follower as the loop's controller: (v_ref, ω_ref, e_d, e_φ, mode code).
+    The reference follower (with the tracker) takes the safety stop's clearance and the
+    tracker's velocity; the compiled one (no tracker) has neither."""
+    with_safety = hasattr(follower, "safety")
 
     def decide(obs: Observation) -> tuple:
-        follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom, obs.clearance,
-                        obs.target_velocity)  # fmt: skip
+        if with_safety:
+            follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom, obs.clearance,
+                            obs.target_velocity)  # fmt: skip
+        else:
+            follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom)
         return (follower.v_ref, follower.omega_ref, follower.e_d, follower.e_phi,
                 MODE_CODES[follower.mode])  # fmt: skip
-
-    if not hasattr(follower, "safety"):  # the compiled one: no tracker, so no clearance
-
-        def decide(obs: Observation) -> tuple:
-            follower.update(obs.t, obs.x, obs.y, obs.valid, obs.odom)
-            return (follower.v_ref, follower.omega_ref, follower.e_d, follower.e_phi,
-                    MODE_CODES[follower.mode])  # fmt: skip
 
     return decide
 
@@ -135,8 +134,8 @@ def _paper_decision(follower):
 def _user_decision(controller, kind: str, d_d: float, phi_d: float):
     """A user's controller as the loop's controller; e_d and e_φ are those of the estimate
     against the set points d_d, φ_d (NaN when there is none) and the mode is track or search
-    by its validity. Whatever it
-    raises or returns that is not two finite numbers stops the run with one line naming it."""
+    by its validity. Whatever it raises or returns that is not two finite numbers stops the
+    run with one line naming it."""
 
     def decide(obs: Observation) -> tuple:
         try:
@@ -298,6 +297,8 @@ def loop(
                 _flush(rows, stream, None, header)
             if stream is not None:
                 stream.close()
+            if people is not None:
+                people.close()
             if bar is not None:
                 bar.close()
             world.close()
