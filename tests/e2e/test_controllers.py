@@ -110,3 +110,22 @@ def test_a_bad_kind_is_refused_before_anything_runs(cli, tmp_path, capsys, kind,
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and said in err[0] and "controller.kind" in err[0]
     assert not out.exists()
+
+
+def test_the_readmes_example_controller_runs_as_printed(cli, tmp_path, monkeypatch):
+    """The README's controller, cut out of it as it is printed, drives a run."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    code = re.search(r"```python\n(# mine\.py.*?)```", readme, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 20
+    (tmp_path / "mine.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        assert cli("run", "follow_circle", "--world", "model", "--perception", "noisy",
+                   "--duration", "3", "--no-plots", "--out", tmp_path / "run",
+                   "--set", 'controller.kind="mine:Pursuit"') == 0  # fmt: skip
+    finally:
+        sys.modules.pop("mine", None)
+    assert (tmp_path / "run" / "summary.json").is_file()

@@ -87,3 +87,11 @@ def test_the_papers_controller_as_the_policy_reproduces_run(cli, tmp_path, scena
     for name in PHYSICS:
         i, j = COLUMNS.index(name), header.index(name)
         np.testing.assert_allclose(got[:, i], want[:, j], rtol=1e-9, atol=1e-9, err_msg=name)
+
+
+def test_the_readme_shows_the_id_as_a_literal_make_line():
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    assert re.search(r'gymnasium\.make\("([^"]+)"', readme).group(1) == ID
