@@ -19,9 +19,11 @@ controller's references are held in ``stereotrack run``.
 * The episode is truncated at the scenario's duration and terminated when the robot touches a
   person (the PyBullet world's contacts, the people model world's body radii).
 
-``reset(seed=s)`` runs the scenario with seed ``s`` (else its own), so the same seed gives the
-same episode; ``env.unwrapped.result`` is the finished run's
-:class:`~stereotrack.sim.results.RunResult` (with its trajectory).
+``reset(seed=s)`` runs the scenario with seed ``s``, so the same seed gives the same episode;
+without a seed the first episode runs with the scenario's own seed and each later one with a
+seed drawn from the environment's generator (seeded by the last seed given).
+``env.unwrapped.result`` is the finished run's :class:`~stereotrack.sim.results.RunResult`
+(with its trajectory).
 """
 
 from __future__ import annotations
@@ -89,12 +91,18 @@ class FollowEnv(gymnasium.Env):
         self._parts = None
         self._obs: Observation | None = None
         self._contacts = 0
+        self._episodes = 0
         self.result: RunResult | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is None and not self._episodes:
+            seed = self.config.seed  # the first episode: the scenario's own seed
         super().reset(seed=seed)
         self._close_run()
-        cfg = self.config if seed is None else self.config.model_copy(update={"seed": int(seed)})
+        if seed is None:  # later episodes: seeds drawn from the environment's generator
+            seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._episodes += 1
+        cfg = self.config.model_copy(update={"seed": int(seed)})
         self._parts = build.build(cfg)
         self._steps = runner.loop(self._parts, keep_trajectory=True)
         self._contacts = 0

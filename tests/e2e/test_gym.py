@@ -55,7 +55,15 @@ def test_the_same_seed_gives_the_same_episode():
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     assert a[2] and len(a[1]) == 90  # 3 s at 30 Hz: truncated at the duration
     assert not np.array_equal(a[0], c[0])
+    # without a seed: the scenario's own first (seed 0 here), then new episodes
+    env2 = make(scenario="follow_circle", world="model", perception="noisy",
+                overrides=["duration=3.0"])  # fmt: skip
+    first = episode(env2, None, actions)
+    second = episode(env2, None, actions)
+    assert np.array_equal(first[0], episode(env, 0, actions)[0])
+    assert not np.array_equal(first[0], second[0])
     env.close()
+    env2.close()
 
 
 def read(path):
