@@ -134,7 +134,7 @@ class PolylinePath:
             headings.append(heading)
         if self.speeds is not None or self.accel is not None:
             times, xs, ys, headings = _paced(route, self.speeds or [speed] * len(seg), dwell,
-                                             self.accel)  # fmt: skip
+                                             self.accel, loop)  # fmt: skip
         tables = {
             "_t": times, "_x": xs, "_y": ys, "_h": headings, "_ta": np.asarray(times),
             "_xa": np.asarray(xs), "_ya": np.asarray(ys), "period": times[-1],
@@ -187,33 +187,47 @@ turns by θ is passed at no more than √(a·ρ/sin(θ/2)) (0.84 m/s for 90° at
 down for a sharp turn rather than swing round it at full pace)."""
 
 
-def _paced(route: np.ndarray, speeds: list[float], dwell: list[float], accel: float | None):
+def _paced(
+    route: np.ndarray, speeds: list[float], dwell: list[float], accel: float | None, loop: bool
+):
     """Time knots (t, x, y, heading) of a walk along ``route`` at per-segment ``speeds`` with
     pauses ``dwell`` (before each segment's start): the fastest speed profile within each
-    segment's speed and ±``accel`` (none: instant changes), at rest at the start, at every
-    pause and at the end, slowed for corners (:data:`CORNER_RADIUS`) — the forward pass caps
-    accelerating, the backward pass braking."""
+    segment's speed and ±``accel`` (none: instant changes), at rest at every pause, slowed for
+    corners (:data:`CORNER_RADIUS`) — the forward pass caps accelerating, the backward pass
+    braking. An open walk starts and ends at rest; a loop without a pause at its first
+    waypoint is periodic (the lap's end speed is its start's, the corner there included), so
+    the walker does not stop at the loop's seam."""
     seg = np.diff(route, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
     cells = [max(1, math.ceil(length / PACE_STEP)) for length in lengths]
     n = sum(cells)
     vmax = np.concatenate([np.full(c, v) for c, v in zip(cells, speeds, strict=True)])
     ds = np.concatenate([np.full(c, length / c) for c, length in zip(cells, lengths, strict=True)])
-    # speeds at the n + 1 cell edges: 0 where the walker stands (start, pauses, the end)
+    # speeds at the n + 1 cell edges: 0 where the walker stands
     cap = np.minimum(np.r_[vmax, vmax[-1]], np.r_[vmax[0], vmax])
     edge = np.cumsum([0, *cells])
-    stops = [edge[i] for i in range(len(cells)) if dwell[i] > 0 or i == 0] + [n]
+    periodic = loop and dwell[0] == 0
+    stops = [edge[i] for i in range(1, len(cells)) if dwell[i] > 0]
+    if not periodic:
+        stops += [0, n]
     if accel is not None:
-        for i in range(1, len(cells)):  # corners: taken on CORNER_RADIUS within ±accel
-            a0, a1 = math.atan2(seg[i - 1, 1], seg[i - 1, 0]), math.atan2(seg[i, 1], seg[i, 0])
+        corners = list(range(1, len(cells))) + ([0] if periodic else [])
+        for i in corners:  # taken on CORNER_RADIUS within ±accel
+            a0 = math.atan2(seg[i - 1, 1], seg[i - 1, 0])  # i = 0: the lap's last segment
+            a1 = math.atan2(seg[i, 1], seg[i, 0])
             half = abs(math.remainder(a1 - a0, 2.0 * math.pi)) / 2.0
             if half > 1e-9:
                 cap[edge[i]] = min(cap[edge[i]], math.sqrt(accel * CORNER_RADIUS / math.sin(half)))
+        if periodic:
+            cap[0] = cap[n] = min(cap[0], cap[n], vmax[0], vmax[-1])
         cap[stops] = 0.0
-        for i in range(1, n + 1):  # speeding up
-            cap[i] = min(cap[i], math.sqrt(cap[i - 1] ** 2 + 2.0 * accel * ds[i - 1]))
-        for i in range(n - 1, -1, -1):  # slowing down
-            cap[i] = min(cap[i], math.sqrt(cap[i + 1] ** 2 + 2.0 * accel * ds[i]))
+        for _ in range(2 if periodic else 1):  # twice round a loop: its seam's speed settles
+            for i in range(1, n + 1):  # speeding up
+                cap[i] = min(cap[i], math.sqrt(cap[i - 1] ** 2 + 2.0 * accel * ds[i - 1]))
+            for i in range(n - 1, -1, -1):  # slowing down
+                cap[i] = min(cap[i], math.sqrt(cap[i + 1] ** 2 + 2.0 * accel * ds[i]))
+            if periodic:
+                cap[0] = cap[n] = min(cap[0], cap[n])
         dt = 2.0 * ds / (cap[:-1] + cap[1:])  # constant acceleration within a cell
     else:
         dt = ds / vmax

@@ -55,6 +55,21 @@ def test_segment_speeds_pauses_and_the_acceleration_limit():
     assert v[at - 1] == pytest.approx(corner, rel=0.02) and v[at] == pytest.approx(corner, rel=0.02)
 
 
+def test_a_loop_does_not_stop_at_its_seam():
+    """A loop without a pause at its first waypoint is periodic: the speed just before the
+    lap ends is the speed just after it starts, and the only standstills are the pauses."""
+    p = PolylinePath(waypoints=[[0, 0], [5, 0], [5, 3], [0, 3]], speeds=[1.2, 0.8, 1.2, 0.8],
+                     pauses=[0.0, 2.0, 0.0, 0.0], accel=1.0, loop=True)  # fmt: skip
+    _, ds, v = knot_speeds(p)
+    corner = math.sqrt(1.0 * 0.5 / math.sin(math.pi / 4))  # the seam is a 90° corner too
+    assert v[0] == pytest.approx(v[-1], rel=0.05) and v[0] == pytest.approx(corner, rel=0.05)
+    assert int(np.sum(ds == 0)) == 1  # the 2 s pause at (5, 0), nothing else
+    t = np.linspace(0.0, 3 * p.period, 3001)
+    x, y = p.positions(t)
+    step = np.hypot(np.diff(x), np.diff(y)) / np.diff(t)
+    assert np.max(step) <= 1.2 + 1e-6  # across the seams as well
+
+
 def test_without_accel_the_walk_is_unchanged():
     a = PolylinePath(waypoints=[[0, 0], [3, 0], [3, 2]], speed=1.2, pauses=[0, 1.0, 0])
     b = PolylinePath(waypoints=[[0, 0], [3, 0], [3, 2]], speeds=[1.2, 1.2], pauses=[0, 1.0, 0])
