@@ -135,7 +135,7 @@ class SafetyParams:
         return math.sqrt(2.0 * self.brake_decel * max(0.0, clearance - self.stop_distance))
 
 
-def _span(controller: SisoController) -> tuple[float, float]:
+def output_span(controller: SisoController) -> tuple[float, float]:
     """(least, greatest) of a monotone controller's outputs: its values at its inputs' ends."""
     a, b = (controller(x) for x in controller.input_range)
     return min(a, b), max(a, b)
@@ -224,8 +224,8 @@ class TargetFollower:
         )
         self._held_v = (0.0, 0.0)  # the target's velocity when last seen, odometry frame [m/s]
         if self.feedforward:  # the sum stays within what each controller commands at its ends
-            self._v_span = _span(distance)
-            self._omega_span = _span(angle)
+            self._v_span = output_span(distance)
+            self._omega_span = output_span(angle)
 
     def update(
         self,

@@ -37,6 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from stereotrack.control.errors import to_robot_frame, tracking_errors
+from stereotrack.control.follower import output_span
 from stereotrack.control.observation import Observation
 from stereotrack.sim import build, runner
 from stereotrack.sim.config import load_scenario
@@ -77,7 +78,8 @@ class FollowEnv(gymnasium.Env):
         self.config = load_scenario(scenario, sets)
         self.bearing_weight, self.lost_penalty = float(bearing_weight), float(lost_penalty)
         c = self.config.controller
-        spans = [_span(c.distance_fis, "distance_fis"), _span(c.angle_fis, "angle_fis")]
+        spans = [output_span(build.load_controller(c.distance_fis, "distance_fis")),
+                 output_span(build.load_controller(c.angle_fis, "angle_fis"))]  # fmt: skip
         self.action_space = spaces.Box(
             low=np.array([spans[0][0], spans[1][0]]),
             high=np.array([spans[0][1], spans[1][1]]),
@@ -168,13 +170,6 @@ class FollowEnv(gymnasium.Env):
         if self._steps is not None:
             self._steps.close()  # closes the world
             self._steps = None
-
-
-def _span(fis: str, key: str) -> tuple[float, float]:
-    """(least, greatest) output of a monotone fuzzy map: its values at its inputs' ends."""
-    controller = build.load_controller(fis, key)
-    a, b = (controller(x) for x in controller.input_range)
-    return min(a, b), max(a, b)
 
 
 gymnasium.register(id=ENV_ID, entry_point="stereotrack.sim.gym_env:FollowEnv")

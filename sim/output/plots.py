@@ -115,6 +115,13 @@ def run_title(cfg) -> str:
     )
 
 
+def _limit_lines(ax, limit: float, ls: str, name: str) -> None:
+    """Black lines at ±``limit`` [N·m], one legend entry ``name ±limit N·m``."""
+    for sign in (1, -1):
+        ax.axhline(sign * limit, color="k", ls=ls, lw=0.9,
+                   label=f"{name} ±{limit:g} N·m" if sign > 0 else None)  # fmt: skip
+
+
 def _legend_outside(ax) -> None:
     """The legend to the right of the axes, off the data."""
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
@@ -239,14 +246,7 @@ def plot_run(result, out_dir: Path) -> None:
         )
     limit = cfg.controller.torque_limit
     if limit is not None:
-        for sign in (1, -1):
-            a3.axhline(
-                sign * limit,
-                color="k",
-                ls="--",
-                lw=0.9,
-                label=f"torque limit ±{limit:g} N·m" if sign > 0 else None,
-            )
+        _limit_lines(a3, limit, "--", "torque limit")
     else:
         a3.plot([], [], " ", label="no torque limit")
     a3.set_ylabel("wheel torque [N·m]")
@@ -306,14 +306,7 @@ def plot_step(
         ax.plot(t, tau[:, 1], "--", color=colour, lw=1.2, label=f"τ_L, {case.label}")
         shown = case.torque_limit if case.torque_limit is not None else max(limits, default=None)
         if shown is not None:
-            for sign in (1, -1):
-                ax.axhline(
-                    sign * shown,
-                    color="k",
-                    ls=":",
-                    lw=0.9,
-                    label=f"limit ±{shown:g} N·m" if sign > 0 else None,
-                )
+            _limit_lines(ax, shown, ":", "limit")
         if case.torque_limit is None and len(t) > 1:
             # the first period carries the reference jump (κ·Δ in one period): a spike that
             # would flatten the rest of the panel; it is named instead of drawn to scale
