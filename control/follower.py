@@ -18,10 +18,20 @@ Kalman filter of the follower's own on the estimates in the odometry frame (fixe
 ground, so the robot's own motion is not taken for the target's). Its projection on the robot's
 heading is added to v; its lateral component (across the heading) over the range (at least
 ``feedforward_min_range``, so that a target at the robot's axle does not make ω explode) to ω;
-both times ``feedforward_gain``; the sums stay within the fuzzy controllers' own output spans
-(so catching up is as fast as without it, not faster). Behind a person on a curve of radius R
-at range d, the lateral component is v·sin(d/R), so ω gets ≈ v/R: the turn rate it needs.
-While the target is held, the held point moves on with that velocity.
+times ``feedforward_gain`` and ``feedforward_turn_gain``; the sums stay within the fuzzy
+controllers' own output spans (so catching up is as fast as without it, not faster). Behind a
+person on a curve of radius R at range d, the lateral component is v·sin(d/R), so ω gets
+≈ v/R: the turn rate it needs. While the target is held, the held point moves on with that
+velocity.
+
+With d_d = 0 (the paper's cases) the robot drives onto its target, and two things change. The
+ω term degenerates (the range is clamped, and the filter's velocity lags a turning person's
+heading by more than the chord's angle, so it turns the wrong way): set its gain to 0. And
+the bearing of a target centimetres ahead swings with millimetres of lateral error, so a
+faster arrival costs bearing accuracy: ``feedforward_fade`` [m] fades both terms out linearly
+as |e_d| grows to it, so far from the set point the fuzzy map alone drives the approach (the
+paper's capture) and the feed-forward only removes the steady lag. With the gentle
+``follow_*`` maps keep it 0: a robot that falls behind a person needs the feed-forward most.
 """
 
 from __future__ import annotations
@@ -65,7 +75,13 @@ class FollowerParams:
         False, description="add the target's velocity to the fuzzy outputs (off: the paper's law)"
     )
     feedforward_gain: StrictFloat = Field(
-        1.0, ge=0, le=10, description="[-] share of the target's velocity fed forward"
+        1.0, ge=0, le=10, description="[-] share of the target's velocity fed forward to v"
+    )
+    feedforward_turn_gain: StrictFloat = Field(
+        1.0, ge=0, le=10, description="[-] share of its lateral velocity over range fed to ω"
+    )
+    feedforward_fade: StrictFloat = Field(
+        0.0, ge=0, description="[m] |e_d| at which the feed-forward has faded out (0: never)"
     )
     feedforward_accel_sigma: StrictFloat = Field(
         1.0, gt=0, description="[m/s²] how hard people accelerate (the velocity filter's q)"
@@ -219,6 +235,7 @@ class TargetFollower:
         self._turn = -1.0  # search direction: +1 CCW, −1 CW
         self.feedforward = params.feedforward
         self._ff_gain, self._ff_min_range = params.feedforward_gain, params.feedforward_min_range
+        self._ff_turn_gain, self._ff_fade = params.feedforward_turn_gain, params.feedforward_fade
         self._velocity = VelocityFilter(
             params.feedforward_accel_sigma, params.feedforward_meas_sigma
         )
@@ -308,10 +325,14 @@ class TargetFollower:
         vx, vy = self._held_v
         vxr, vyr = c * vx + s * vy, -s * vx + c * vy
         rng = max(math.hypot(x, y), self._ff_min_range)
+        g, gw = self._ff_gain, self._ff_turn_gain
+        if self._ff_fade > 0.0:
+            share = max(0.0, 1.0 - abs(self.e_d) / self._ff_fade)
+            g, gw = g * share, gw * share
         lo, hi = self._v_span
-        self.v_ref = min(max(self.v_ref + self._ff_gain * vxr, lo), hi)
+        self.v_ref = min(max(self.v_ref + g * vxr, lo), hi)
         lo, hi = self._omega_span
-        self.omega_ref = min(max(self.omega_ref + self._ff_gain * vyr / rng, lo), hi)
+        self.omega_ref = min(max(self.omega_ref + gw * vyr / rng, lo), hi)
 
     def _steer(self, x: float, y: float) -> None:
         self.e_d, self.e_phi = tracking_errors(x, y, self.d_d, self.phi_d)

@@ -56,7 +56,9 @@ P_FF, P_FF_GAIN, P_FF_Q, P_FF_R2, P_FF_MIN_RANGE = range(46, 51)
 """Feed-forward: on/off, its gain, the velocity filter's σ_a² and σ_z², the smallest range."""
 P_REF_ALPHA = 51
 """The PD law's smoothing of its references (0: none)."""
-N_P = 52
+P_FF_TURN_GAIN, P_FF_FADE = 52, 53
+"""Feed-forward: the gain of its ω term; the |e_d| over which it fades out (0: never)."""
+N_P = 54
 
 # ---------------------------------------------------------------- lane state (s)
 S_X, S_Y, S_TH, S_V, S_W, S_FORCE, S_MOMENT = range(7)
@@ -475,14 +477,18 @@ def velocity_filter(p, s, t, zx, zy):
 def feed_forward(p, s, oc, os_, dy, ay):
     """Add the target's velocity to the fuzzy outputs (the reference's ``_feed_forward``): along
     the heading to v, across it over the range (which :func:`_steer` left in S_EST_R) to ω;
-    each sum within its controller's output span (the ends of its table ``dy``, ``ay``)."""
+    each sum within its controller's output span (the ends of its table ``dy``, ``ay``); both
+    faded out linearly over |e_d| ≤ P_FF_FADE, if set."""
     vx, vy = s[S_HELD_VX], s[S_HELD_VY]
     vxr, vyr = oc * vx + os_ * vy, -os_ * vx + oc * vy
     rng = max(s[S_EST_R], p[P_FF_MIN_RANGE])
-    g = p[P_FF_GAIN]
+    g, gw = p[P_FF_GAIN], p[P_FF_TURN_GAIN]
+    if p[P_FF_FADE] > 0.0:
+        share = max(0.0, 1.0 - abs(s[S_E_D]) / p[P_FF_FADE])
+        g, gw = g * share, gw * share
     n, m = dy.shape[0] - 1, ay.shape[0] - 1
     v = min(max(s[S_V_REF] + g * vxr, min(dy[0], dy[n])), max(dy[0], dy[n]))
-    w = min(max(s[S_W_REF] + g * vyr / rng, min(ay[0], ay[m])), max(ay[0], ay[m]))
+    w = min(max(s[S_W_REF] + gw * vyr / rng, min(ay[0], ay[m])), max(ay[0], ay[m]))
     s[S_V_REF], s[S_W_REF] = v, w
 
 

@@ -43,6 +43,8 @@ def pack_follower(p: np.ndarray, params: FollowerParams):
     p[laws.P_HOLD], p[laws.P_SEARCH] = params.hold_time, params.search_rate
     p[laws.P_FF] = 1.0 if params.feedforward else 0.0
     p[laws.P_FF_GAIN] = params.feedforward_gain
+    p[laws.P_FF_TURN_GAIN] = params.feedforward_turn_gain
+    p[laws.P_FF_FADE] = params.feedforward_fade
     p[laws.P_FF_MIN_RANGE] = params.feedforward_min_range
     p[laws.P_FF_Q] = params.feedforward_accel_sigma * params.feedforward_accel_sigma
     p[laws.P_FF_R2] = params.feedforward_meas_sigma * params.feedforward_meas_sigma

@@ -52,6 +52,17 @@ def test_the_feed_forward_adds_the_heading_and_lateral_components():
     assert omega_ref == pytest.approx(ANGLE(e_phi) + vy / math.hypot(x, y), abs=1e-6)
     off = TargetFollower(DIST, ANGLE, FollowerParams(d_d=1.0))
     assert off.update(t, x, y, True) == (DIST(e_d), ANGLE(e_phi))
+    # faded: at e_d = 0.1 of a 0.4 m fade three quarters are left; the ω term's own gain
+    faded = FollowerParams(
+        d_d=1.0, feedforward=True, feedforward_fade=0.4, feedforward_turn_gain=0.5
+    )
+    f = TargetFollower(DIST, ANGLE, faded)
+    for k in range(3000):
+        t = k / 30
+        x, y = 1.1 + vx * (t - 2999 / 30), vy * (t - 2999 / 30)
+        v_ref, omega_ref = f.update(t, x, y, True)
+    assert v_ref == pytest.approx(DIST(e_d) + 0.75 * vx, abs=1e-6)
+    assert omega_ref == pytest.approx(ANGLE(e_phi) + 0.75 * 0.5 * vy / 1.1, abs=1e-6)
 
 
 def test_while_held_the_target_walks_on_and_the_sum_stays_in_the_controllers_span():
@@ -80,3 +91,30 @@ def test_feed_forward_removes_the_lag_behind_a_walking_person():
     assert a.capture_time is not None and b.capture_time is not None
     assert b.rms_distance_error <= 0.5 * a.rms_distance_error
     assert b.rms_bearing_error_deg <= 1.1 * a.rms_bearing_error_deg
+
+
+def test_feed_forward_halves_the_lag_in_the_papers_circle():
+    """paper_circle (d_d = 0), noisy perception, four seeds: with the d_d = 0 settings (gain
+    0.5, no ω term, faded over 0.2 m) the RMS distance error after capture falls to at most
+    half the paper controller's, and neither the bearing error nor the torque RMS rises by more
+    than 10 %."""
+    ff = ["controller.feedforward=true", "controller.feedforward_gain=0.5",
+          "controller.feedforward_turn_gain=0.0", "controller.feedforward_fade=0.2"]  # fmt: skip
+    runs = {
+        name: batch.run_batch([
+            load_scenario("paper_circle", ['perception="noisy"', f"seed={seed}", *sets])
+            for seed in range(4)
+        ])  # fmt: skip
+        for name, sets in (("paper", []), ("ff", ff))
+    }
+    mean = {
+        name: {
+            key: np.mean([getattr(r.summary, key) for r in results])
+            for key in ("rms_distance_error", "rms_bearing_error_deg", "torque_rms")
+        }
+        for name, results in runs.items()
+    }
+    a, b = mean["paper"], mean["ff"]
+    assert b["rms_distance_error"] <= 0.5 * a["rms_distance_error"]
+    assert b["rms_bearing_error_deg"] <= 1.1 * a["rms_bearing_error_deg"]
+    assert b["torque_rms"] <= 1.1 * a["torque_rms"]

@@ -61,7 +61,8 @@ MIXED = [
     # the feed-forward of the target's velocity, through drops (hold) and searches
     ("paper_circle", ['perception="noisy"', "controller.feedforward=true", "controller.d_d=1.0",
                       "noise.drop_p=0.3", "noise.drop_burst_p_stay=0.8", "seed=13"]),
-    ("paper_rectangle", ["controller.feedforward=true", "controller.feedforward_gain=0.5"]),
+    ("paper_rectangle", ["controller.feedforward=true", "controller.feedforward_gain=0.5",
+                         "controller.feedforward_turn_gain=0.0", "controller.feedforward_fade=0.2"]),
     # the smooth maps, the references smoothed, a walker who changes pace and stops
     ("follow_pace", ['world="model"', 'perception="noisy"', "controller.reference_tau=0.15",
                      *SINGLE]),
@@ -281,8 +282,11 @@ def test_one_lane_laws_follow_the_reference_classes():
     ref_o, got_o = Odometry(robot), single.Odometry(robot)
     for phi_r, phi_l in rng.uniform(-20, 20, (500, 2)).tolist() + [(3.0, 3.0)] * 5:
         assert ref_o.update(phi_r, phi_l, 1 / 120) == got_o.update(phi_r, phi_l, 1 / 120)
-    for ff in (False, True):
-        params = FollowerParams(d_d=0.8, hold_time=0.3, search_rate=1.2, feedforward=ff)
+    for ff, turn, fade in ((False, 1.0, 0.0), (True, 1.0, 0.0), (True, 0.3, 0.4)):
+        params = FollowerParams(
+            d_d=0.8, hold_time=0.3, search_rate=1.2, feedforward=ff,
+            feedforward_turn_gain=turn, feedforward_fade=fade,
+        )  # fmt: skip
         compare_followers(rng, params)
 
 
