@@ -166,9 +166,12 @@ class StereoPeopleStage:
         self.clearance = self._clearance(people)
         return people.target.est()
 
-    def _predictions(self, pose: tuple[float, float, float]) -> list[tuple[float, float]]:
-        """Where the tracks should be now, in the robot frame: the last frame's tracks moved
-        on at their velocity and seen from the robot's new odometry pose."""
+    def _predictions(
+        self, pose: tuple[float, float, float]
+    ) -> list[tuple[float, float, float, float]]:
+        """Where the tracks should be now and how they walk, in the robot frame: the last
+        frame's tracks moved on at their velocity and seen from the robot's new odometry pose,
+        (x, y, vx, vy)."""
         last, pose0 = self.last_people, self._pose0
         if last is None or pose0 is None:
             return []
@@ -180,8 +183,9 @@ class StereoPeopleStage:
             gx = x0 + c0 * (tr.x + tr.vx * dt) - s0 * (tr.y + tr.vy * dt)
             gy = y0 + s0 * (tr.x + tr.vx * dt) + c0 * (tr.y + tr.vy * dt)
             px, py = to_robot_frame(gx, gy, *pose)
-            if px > 0.0:
-                out.append((px, py))
+            if px > 0.0:  # the velocity turned from the last frame's axes into these
+                c, s = math.cos(th0 - pose[2]), math.sin(th0 - pose[2])
+                out.append((px, py, c * tr.vx - s * tr.vy, s * tr.vx + c * tr.vy))
         return out
 
     def _clearance(self, people: PeopleFrame) -> float:

@@ -140,12 +140,14 @@ class PeopleDetectorParams:
     """The stereo-geometry person detector (section ``[stereo_people.detector]``).
 
     The body-offset model (``offset_*``, ``width_*``, see :func:`body_offset`) defaults to the
-    simulated walking humanoid's, measured with this pipeline against its true centre over
-    ranges of 1.2–5 m and every view (front and back: the torso band's median surface about
-    6 cm before the axis, 0.55 m wide with the arms; side-on 14 cm, 0.35 m wide). A real adult
-    is deeper in the chest (about 0.25 m, so ~8–10 cm front and back): set these for the
-    people a real camera sees. The tests measure the raw DeepMimic humanoid's from the
-    renderer's depth buffer."""
+    simulated walking humanoid's (PyBullet's ``humanoid.urdf`` in clothes), measured with this
+    pipeline against its true centre at 1–5 m walking away from, towards and across the view:
+    the torso band's median surface lies about 5 cm before the body's axis seen from behind,
+    7.5 cm from the front (the chest is deeper than the back) and 14 cm side-on (the near arm
+    stands out), and the band is about 0.50 m wide with the arms seen from front or back,
+    0.35 m side-on. A real adult is deeper in the chest (about 0.25 m, so ~8–10 cm front and
+    back): set these for the people a real camera sees. The tests also measure the raw
+    DeepMimic humanoid's from the renderer's depth buffer."""
 
     floor: FloorParams = Field(default_factory=FloorParams)
     gates: GateParams = Field(default_factory=GateParams)
@@ -206,13 +208,16 @@ class PeopleDetectorParams:
         (0.15, 0.48), description="[-] lower-body (trousers) band of the height"
     )
     offset_front: StrictFloat = Field(
-        0.06, ge=0, description="[m] torso surface to the body's centre, seen from the front"
+        0.075, ge=0, description="[m] torso surface to the body's centre, seen from the front"
+    )
+    offset_back: StrictFloat = Field(
+        0.05, ge=0, description="[m] torso surface to the body's centre, seen from behind"
     )
     offset_side: StrictFloat = Field(
         0.14, ge=0, description="[m] torso surface to the body's centre, seen from the side"
     )
     width_front: StrictFloat = Field(
-        0.55, gt=0, description="[m] the torso band's visible width seen from the front"
+        0.50, gt=0, description="[m] the torso band's visible width seen from front or back"
     )
     width_side: StrictFloat = Field(
         0.35, gt=0, description="[m] the torso band's visible width seen from the side"
@@ -925,23 +930,33 @@ def det_cut(stats: ClusterStats) -> bool:
     return stats.cut_left or stats.cut_right
 
 
-def body_offset(params: PeopleDetectorParams, width: float) -> float:
+def body_offset(
+    params: PeopleDetectorParams, width: float, walking_cos: float | None = None
+) -> float:
     """[m] from the median of the torso's visible surface to the body's vertical axis, along
     the line of sight, for a torso band ``width`` metres wide.
 
     An articulated body is wider across the shoulders (with the arms) than it is deep, so the
     surface a camera sees lies nearer the centre seen from the front or back than from the
-    side (where the near arm stands out). The visible width tells the two apart: the offset is
-    interpolated linearly between (``width_side``, ``offset_side``) and (``width_front``,
-    ``offset_front``), and held at the ends. Unknown width (NaN: the person is cut by the
-    image border, mostly someone near, and a person followed is seen from behind):
-    ``offset_front``."""
+    side (where the near arm stands out). People walk facing forward, so a person's walking
+    direction tells the view best: ``walking_cos`` is the cosine of the angle between it and
+    the line of sight (1: walking straight away, the back seen; −1: towards the camera), and
+    the offset is ``offset_back`` (or ``offset_front``)·cos² + ``offset_side``·sin². Without
+    it (None: standing, or not yet tracked) the visible width tells the views apart: the
+    offset is interpolated linearly between (``width_side``, ``offset_side``) and
+    (``width_front``, the mean of ``offset_front`` and ``offset_back``), held at the ends.
+    Unknown width too (NaN: the person is cut by the image border, mostly someone near, and a
+    person followed is seen from behind): ``offset_back``."""
     p = params
+    if walking_cos is not None:
+        c2 = min(1.0, walking_cos * walking_cos)
+        along = p.offset_back if walking_cos >= 0.0 else p.offset_front
+        return along * c2 + p.offset_side * (1.0 - c2)
     if not math.isfinite(width):
-        return p.offset_front
+        return p.offset_back
     t = (width - p.width_side) / (p.width_front - p.width_side)
     t = min(1.0, max(0.0, t))
-    return p.offset_side + t * (p.offset_front - p.offset_side)
+    return p.offset_side + t * (0.5 * (p.offset_front + p.offset_back) - p.offset_side)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,9 @@
    (far away, where the matcher's pixel-locking matters). Bearing: the middle of the torso's
    extent in bearing. The controller wants the body's centre on the floor: the torso's
    surface point is pushed a body offset further along the horizontal viewing ray
-   (:func:`.detect.body_offset`: larger seen from the side, told apart by the torso's width).
+   (:func:`.detect.body_offset`: larger seen from the side; the view told apart by the
+   walking direction of the tracker's prediction nearest the person when they walk at least
+   ``walking_speed``, else by the torso's width).
 4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
    ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` both ways
@@ -138,6 +140,9 @@ class PeoplePipelineParams:
     associate: StrictFloat = Field(
         0.6, gt=0, description="[m] a candidate this near a prediction is that person"
     )
+    walking_speed: StrictFloat = Field(
+        0.3, ge=0, description="[m/s] a predicted person this fast shows the view by walking"
+    )
     dedupe: StrictFloat = Field(
         0.3, gt=0, description="[m] two fine detections this near are one person"
     )
@@ -249,17 +254,21 @@ class PeoplePipeline:
         self,
         left_rgb: np.ndarray,
         right_rgb: np.ndarray,
-        predictions: list[tuple[float, float]] | None = None,
+        predictions: list[tuple[float, ...]] | None = None,
     ) -> list[PersonEstimate]:
         """One rectified pair (H×W×3 uint8 RGB, or grey) → the people in it, nearest first.
 
-        ``predictions``: footprint-frame (x, y) [m] where a tracker expects people; each is
-        looked for even if the coarse pass misses it, and with them the coarse pass runs only
-        every ``coarse_every`` frames."""
+        ``predictions``: footprint-frame (x, y) [m] where a tracker expects people, or
+        (x, y, vx, vy) with their ground velocity [m/s] in the same axes; each is looked for
+        even if the coarse pass misses it, with them the coarse pass runs only every
+        ``coarse_every`` frames, and a velocity tells from which side a walking person is
+        seen (:func:`.detect.body_offset`)."""
         p = self.params
         for pred in predictions or ():
-            if len(pred) != 2 or not all(math.isfinite(float(c)) for c in pred):
-                raise ValueError(f"predictions: expected finite (x, y) pairs [m], got {pred!r}")
+            if len(pred) not in (2, 4) or not all(math.isfinite(float(c)) for c in pred):
+                raise ValueError(
+                    f"predictions: expected finite (x, y) or (x, y, vx, vy), got {pred!r}"
+                )
         left, right = to_gray(left_rgb), to_gray(right_rgb)
         if left.shape != right.shape:
             raise ValueError(f"right_rgb: shape {right.shape} differs from left {left.shape}")
@@ -277,7 +286,7 @@ class PeoplePipeline:
                 for r in rois
             ):
                 continue
-            roi = self._roi_at(pred, shape)
+            roi = self._roi_at(pred[:2], shape)
             if roi is not None:
                 rois.append(roi)
         rois = _merge(rois)
@@ -286,7 +295,10 @@ class PeoplePipeline:
         for roi in rois:
             found.extend(self._fine(left, right, roi, shape))
         found = self._dedupe(found)
-        estimates = [self._estimate(left, right, det) for det in found]
+        walking = [pr for pr in predictions or () if len(pr) == 4]
+        estimates = [
+            self._estimate(left, right, det, self._walking(det, walking)) for det in found
+        ]
         estimates.sort(key=lambda e: e.range)
         return estimates
 
@@ -444,11 +456,29 @@ class PeoplePipeline:
         return keep
 
     # ------------------------------------------------------------------ range and bearing
+    def _walking(
+        self, det: PersonDetection, predictions: list[tuple[float, ...]]
+    ) -> tuple[float, float] | None:
+        """The ground velocity of the prediction nearest ``det`` within ``associate``, if it
+        walks at least ``walking_speed`` (else None: the view is told by the width)."""
+        best, velocity = self.params.associate, None
+        for x, y, vx, vy in predictions:
+            d = math.hypot(x - det.x, y - det.y)
+            if d <= best:
+                best = d
+                velocity = (vx, vy) if math.hypot(vx, vy) >= self.params.walking_speed else None
+        return velocity
+
     def _estimate(
-        self, left: np.ndarray, right: np.ndarray, det: PersonDetection
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        det: PersonDetection,
+        velocity: tuple[float, float] | None = None,
     ) -> PersonEstimate:
         """Range from the torso's refined disparities, bearing from the torso's points, the
-        centre pushed back along the ray (see the module doc)."""
+        centre pushed back along the ray (see the module doc); ``velocity`` the person's
+        walking velocity, if known."""
         p, g = self.params, self.geometry
         pts = det.points
         torso = det.torso_points
@@ -468,8 +498,14 @@ class PeoplePipeline:
         z = g.fb / (d_med + g.doffs)
         bearing = self._bearing(det, phi, z)
         sx, sy = o[0] + rng_s * math.cos(bearing), o[1] + rng_s * math.sin(bearing)
-        width = math.nan if det_cut(det.stats) else stats_width(pts, torso, o)
-        off = body_offset(p.detector, width)
+        if velocity is not None:  # cos of the angle between the walk and the line of sight
+            walking_cos = (velocity[0] * math.cos(bearing) + velocity[1] * math.sin(bearing)) / (
+                math.hypot(*velocity)
+            )
+            off = body_offset(p.detector, math.nan, walking_cos)
+        else:
+            width = math.nan if det_cut(det.stats) else stats_width(pts, torso, o)
+            off = body_offset(p.detector, width)
         ex, ey = sx + off * math.cos(bearing), sy + off * math.sin(bearing)
         sig_r = float(self.error_model.depth_sigma(rng_s))
         sig_b = p.sigma_u / g.f

@@ -410,14 +410,18 @@ def torso_truth(scene: Scene, frame: StereoFrame, mask: np.ndarray, person: Pers
 
 def humanoid_body(rng: np.random.Generator, distance: float = 3.0) -> dict[str, float]:
     """The DeepMimic humanoid's body-offset model (PeopleDetectorParams' offset_front,
-    offset_side, width_front, width_side), measured from the renderer's depth buffer on the
-    standing humanoid seen from the front and from the side: the truth the detector's
-    anthropometric defaults (a real adult's) are replaced with for this body."""
+    offset_back, offset_side, width_front, width_side), measured from the renderer's depth
+    buffer on the standing humanoid seen from the front, from behind and from the side: the
+    truth the detector's defaults (measured on the clothed walking humanoid) are replaced
+    with for this body."""
     out = {}
-    for name, facing in (("front", math.pi), ("side", math.pi / 2)):
+    for name, facing in (("front", math.pi), ("back", 0.0), ("side", math.pi / 2)):
         with Scene(rng) as sc:
             person = Person(distance + sc.rig.mount_forward, sc.rig.baseline / 2, facing=facing)
             sc.add_person(person)
             frame, (mask,) = sc.render()
-            out[f"offset_{name}"], out[f"width_{name}"] = torso_truth(sc, frame, mask, person)
+            offset, width = torso_truth(sc, frame, mask, person)
+            out[f"offset_{name}"] = offset
+            if name != "back":
+                out[f"width_{name}"] = width
     return out

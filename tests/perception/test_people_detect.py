@@ -224,12 +224,26 @@ def test_detections_carry_masks_that_cover_the_person():
 
 # ---------------------------------------------------------------------------- pieces
 def test_body_offset_interpolates_between_front_and_side():
-    p = PeopleDetectorParams(offset_front=0.08, offset_side=0.16, width_front=0.45, width_side=0.25)
-    assert body_offset(p, 0.60) == pytest.approx(0.08)
+    p = PeopleDetectorParams(
+        offset_front=0.10, offset_back=0.06, offset_side=0.16, width_front=0.45, width_side=0.25
+    )
+    assert body_offset(p, 0.60) == pytest.approx(0.08)  # front or back: their mean
     assert body_offset(p, 0.45) == pytest.approx(0.08)
     assert body_offset(p, 0.35) == pytest.approx(0.12)
     assert body_offset(p, 0.20) == pytest.approx(0.16)
-    assert body_offset(p, math.nan) == pytest.approx(0.08)  # cut: near, seen from behind
+    assert body_offset(p, math.nan) == pytest.approx(0.06)  # cut: near, seen from behind
+
+
+def test_body_offset_from_the_walking_direction():
+    """Walking away shows the back, towards the camera the front, across it the side; in
+    between cos² and sin² weigh them (an ellipse's radius is not needed: a few mm)."""
+    p = PeopleDetectorParams(offset_front=0.10, offset_back=0.06, offset_side=0.16)
+    assert body_offset(p, 0.60, 1.0) == pytest.approx(0.06)  # the width is not used
+    assert body_offset(p, math.nan, -1.0) == pytest.approx(0.10)
+    assert body_offset(p, 0.60, 0.0) == pytest.approx(0.16)
+    c = math.cos(math.radians(60))
+    assert body_offset(p, 0.3, c) == pytest.approx(0.06 * 0.25 + 0.16 * 0.75)
+    assert body_offset(p, 0.3, -c) == pytest.approx(0.10 * 0.25 + 0.16 * 0.75)
 
 
 def test_two_sided_correlation_rejects_fattened_pixels():

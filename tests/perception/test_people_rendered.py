@@ -69,8 +69,9 @@ SCENES = {
 
 @pytest.fixture(scope="module")
 def body() -> PeopleDetectorParams:
-    """The detector with the humanoid's body-offset model, measured from the renderer's
-    depth buffer (the defaults are a real adult's; the humanoid's torso is thinner)."""
+    """The detector with the standing DeepMimic humanoid's body-offset model, measured from
+    the renderer's depth buffer (the defaults are the detector's own measurements on the
+    simulated walking humanoid in clothes, whose arms swing out)."""
     return PeopleDetectorParams(**humanoid_body(np.random.default_rng(99)))
 
 

@@ -152,3 +152,45 @@ def test_the_same_seed_builds_the_same_scene(people_world):
 
     a, b, c = frame(3), frame(3), frame(4)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize(
+    ("path", "near"),
+    [([(1.2, 0.0), (3.2, 0.0)], 1.2),  # walking away: the back
+     ([(3.2, 0.2), (1.4, 0.2)], 1.4),  # towards the camera: the front
+     ([(2.2, -0.9), (2.2, 0.9)], 2.2),  # across: the side
+     ([(1.3, -0.5), (2.9, 0.7)], 1.3)],  # away and across
+)  # fmt: skip
+def test_the_walking_direction_gives_the_body_offset(people_world, path, near):
+    """The clothed walking humanoid in the PyBullet world, walking away from, towards and
+    across the camera at 1 m/s: told its walking direction (as a tracker's prediction does),
+    the people pipeline puts the body's centre within 3 cm of the path's point on average
+    and within 8 cm in every frame."""
+    from stereotrack.perception.people.pipeline import PeoplePipeline, PeoplePipelineParams
+
+    target = PolylinePath(waypoints=path, speed=1.0, loop=False)
+    w = people_world(target, humanoid=PersonParams(height=1.7), seed=3)
+    errors = []
+    try:
+        rig = w.rig
+        pipe = PeoplePipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0),
+                              PeoplePipelineParams())  # fmt: skip
+        (x0, y0), (x1, y1) = path
+        length = math.hypot(x1 - x0, y1 - y0)
+        ux, uy = (x1 - x0) / length, (y1 - y0) / length
+        for _ in range(50):
+            w.step(8)
+            frame = w.render_stereo()
+            tx, ty = w.target_position()
+            found = pipe.process(frame.left, frame.right, [(tx, ty, ux, uy)])
+            est = min(found, key=lambda e: math.hypot(e.x - tx, e.y - ty), default=None)
+            if w.time < 0.5 or est is None or math.hypot(est.x - tx, est.y - ty) > 0.5:
+                continue  # setting off from standing; out of view
+            o = pipe.geometry.origin
+            errors.append(math.hypot(est.x - o[0], est.y - o[1]) - math.hypot(tx - o[0], ty - o[1]))
+    finally:
+        w.close()
+    errors = np.array(errors)
+    assert errors.size >= 20
+    assert abs(errors.mean()) <= 0.03, (near, errors.mean())
+    assert np.abs(errors).max() <= 0.08, (near, np.abs(errors).max())
