@@ -105,10 +105,20 @@ def perception_metrics(
     }
 
 
-def lost_events(valid: np.ndarray) -> int:
-    """Number of times a valid estimate turned into no estimate."""
+def target_losses(t: np.ndarray, valid: np.ndarray, hold_time: float) -> tuple[int, int]:
+    """(lost events, dropped frames) of perception frames at times ``t`` [s]: a loss is the
+    target, once seen, unseen for longer than ``hold_time`` (the follower's: a shorter gap it
+    bridges by holding the last estimate), counted once per gap; a dropped frame is any frame
+    without the target after it was first seen."""
     v = np.asarray(valid, dtype=bool)
-    return int(np.count_nonzero(v[:-1] & ~v[1:]))
+    t = np.asarray(t, dtype=float)
+    if not v.size:
+        return 0, 0
+    last_seen = np.maximum.accumulate(np.where(v, t, -np.inf))
+    gap = ~v & np.isfinite(last_seen)
+    lost = gap & (t - last_seen > hold_time)
+    began = lost & ~np.concatenate(([False], lost[:-1]))
+    return int(np.count_nonzero(began)), int(np.count_nonzero(gap))
 
 
 def torque_rms(tau_r: np.ndarray, tau_l: np.ndarray) -> float | None:
@@ -143,17 +153,21 @@ def summarize(
     collisions: int | None,
     renderer: str | None,
     identity: IdentitySummary | None = None,
+    hold_time: float = 0.5,
 ) -> RunSummary:
     """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order);
-    ``identity`` the people block (None without the people tracker)."""
+    ``identity`` the people block (None without the people tracker); ``hold_time`` [s] the
+    follower's (a gap in the estimates longer than it is a lost event)."""
     col = {name: data[:, i] for name, i in COL.items()}
     tracking = tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"])
     seen = data[perception_rows]
     valid = seen[:, COL["est_valid"]] > 0.5
+    lost, dropped = target_losses(seen[:, COL["t"]], valid, hold_time)
     summary: dict[str, Any] = dict(
         tracking,
         valid_fraction=float(np.mean(valid)) if valid.size else None,
-        lost_events=lost_events(valid),
+        lost_events=lost,
+        dropped_frames=dropped,
         torque_rms=torque_rms(col["tau_r"], col["tau_l"]),
         **torque_smoothness(
             col["tau_r"], col["tau_l"], capture_index(col["e_d_true"]), control_rate
@@ -219,6 +233,7 @@ def running_summary(
         tracking,
         valid_fraction=float(acc[L.A_VALID] / frames) if frames else None,
         lost_events=int(acc[L.A_LOST]),
+        dropped_frames=int(acc[L.A_DROPPED]),
         torque_rms=math.sqrt(acc[L.A_SUM_TAU2] / (2 * steps)) if steps else None,
         torque_sign_changes_per_s=(
             float(max(acc[L.A_FLIPS_R], acc[L.A_FLIPS_L]) * control_rate / n_after)

@@ -143,7 +143,7 @@ class RunSummary:
     mean_distance_error: float | None  # [m] after capture, signed (> 0: lagging)
     std_distance_error: float | None  # [m] after capture: RMS² = mean² + std²
     valid_fraction: float | None  # [-] of perception updates with a valid estimate
-    lost_events: int  # times a valid estimate turned into none
+    lost_events: int  # times the target, once seen, was unseen for longer than the hold time
     torque_rms: float | None  # [N·m] over both wheels, whole run
     lateral_slip_max: float | None  # [m/s]
     collisions: int | None  # robot–human contacts (None: the model world has none)
@@ -159,6 +159,7 @@ class RunSummary:
     d_d: float  # [m]
     torque_sign_changes_per_s: float | None = None  # [1/s] after capture, the busier wheel's
     torque_rate_rms: float | None = None  # [N·m/s] RMS of dτ/dt over both wheels after capture
+    dropped_frames: int | None = None  # perception frames without the target once it was seen
 
     def to_json(self) -> dict[str, Any]:
         """The summary as summary.json's object (keys sorted when written)."""

@@ -197,7 +197,7 @@ def loop(
 
     rows: list[tuple] = []
     blocks: list[np.ndarray] = []
-    running = RunningMetrics(metrics.CAPTURE_TOLERANCE)
+    running = RunningMetrics(metrics.CAPTURE_TOLERANCE, cfg.controller.hold_time)
     tracked = hasattr(perceive, "last_people")  # a stage that tracks people
     people = None
     if with_people(cfg):
@@ -252,7 +252,7 @@ def loop(
                     v_ref, omega_ref, e_d, e_phi, mode = yield obs
                     if people is not None:
                         people.record(t, (x, y, th), (est_x, est_y, valid))
-                    fold_frame(valid, est_x, est_y, xr, yr)
+                    fold_frame(t, valid, est_x, est_y, xr, yr)
                 tau_r, tau_l = pd(v_ref, omega_ref, v, omega)
                 e_d_true, e_phi_true = tracking_errors(xr, yr, d_d, phi_d)
                 slip = lateral_slip()

@@ -87,12 +87,15 @@ N_S = 51
 
 # running metrics (a): see :func:`metrics_step`
 (A_STEPS, A_LAST_OUT, A_FIRST_IN, A_MAX_IN, A_N_AFTER, A_SUM_ED, A_MEAN_ED, A_M2_ED, A_SUM_ED2,
- A_SUM_EPHI2, A_SUM_TAU2, A_SLIP_MAX, A_FRAMES, A_VALID, A_LOST, A_PREV_VALID, A_N_SEEN,
+ A_SUM_EPHI2, A_SUM_TAU2, A_SLIP_MAX, A_FRAMES, A_VALID, A_LOST, A_GAP_LOST, A_N_SEEN,
  A_SUM_RANGE, A_SUM_RANGE2, A_SUM_BEARING2) = range(20)  # fmt: skip
 A_PREV_TAU_R, A_PREV_TAU_L, A_FLIPS_R, A_FLIPS_L, A_SUM_DTAU2 = range(20, 25)
 """Torque smoothness after capture: the previous step's torques, each wheel's sign changes and
 the sum of squared step-to-step torque changes."""
-N_A = 25
+A_LAST_VALID_T, A_DROPPED = 25, 26
+"""Losses: when the target was last seen, and the frames without it since it was first seen
+(A_GAP_LOST: the current gap has been counted as a loss)."""
+N_A = 27
 
 MODE_TRACK, MODE_HOLD, MODE_SEARCH = 0.0, 1.0, 2.0
 
@@ -549,10 +552,12 @@ def metrics_step(a, k, tol, e_d_true, e_phi_true, tau_r, tau_l, slip):
 
 
 @law
-def metrics_frame(a, valid, est_r, est_a, true_r, true_a):
-    """Fold a perception update into the running metrics: valid fraction, lost events, and
-    the range and bearing errors of a valid estimate (range ``est_r``, bearing ``est_a``, as
-    hypot and atan2 give them) against the truth's."""
+def metrics_frame(a, t, hold, valid, est_r, est_a, true_r, true_a):
+    """Fold a perception update at time t [s] into the running metrics: valid fraction, the
+    range and bearing errors of a valid estimate (range ``est_r``, bearing ``est_a``, as hypot
+    and atan2 give them) against the truth's, lost events (the target, once seen, unseen for
+    longer than ``hold`` [s], the follower's hold time; once per gap) and dropped frames (the
+    frames without it once it was first seen)."""
     a[A_FRAMES] += 1.0
     if valid:
         a[A_VALID] += 1.0
@@ -562,16 +567,20 @@ def metrics_frame(a, valid, est_r, est_a, true_r, true_a):
         a[A_SUM_RANGE2] += e * e
         b = wrap_pi(est_a - true_a)
         a[A_SUM_BEARING2] += b * b
-    elif a[A_PREV_VALID] > 0.0:
-        a[A_LOST] += 1.0
-    a[A_PREV_VALID] = 1.0 if valid else 0.0
+        a[A_LAST_VALID_T] = t
+        a[A_GAP_LOST] = 0.0
+    elif a[A_N_SEEN] > 0.0:
+        a[A_DROPPED] += 1.0
+        if a[A_GAP_LOST] == 0.0 and t - a[A_LAST_VALID_T] > hold:
+            a[A_LOST] += 1.0
+            a[A_GAP_LOST] = 1.0
 
 
 @law
-def metrics_frame_xy(a, valid, est_x, est_y, true_x, true_y):
+def metrics_frame_xy(a, t, hold, valid, est_x, est_y, true_x, true_y):
     """:func:`metrics_frame` from robot-frame points."""
     metrics_frame(
-        a, valid, math.hypot(est_x, est_y), math.atan2(est_y, est_x),
+        a, t, hold, valid, math.hypot(est_x, est_y), math.atan2(est_y, est_x),
         math.hypot(true_x, true_y), math.atan2(true_y, true_x),
     )  # fmt: skip
 
@@ -642,13 +651,16 @@ def run_block(
                 if status != 0:
                     si[S_FAILED] = 1.0
                     break
+                hold = pi[P_HOLD]
                 if valid and si[S_MODE] == MODE_TRACK:  # the follower has the estimate's polar
-                    metrics_frame(ai, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
+                    metrics_frame(ai, t, hold, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
                 elif valid:
                     ex, ey = si[S_EST_X], si[S_EST_Y]
-                    metrics_frame(ai, True, math.hypot(ex, ey), math.atan2(ey, ex), r_true, a_true)
+                    metrics_frame(
+                        ai, t, hold, True, math.hypot(ex, ey), math.atan2(ey, ex), r_true, a_true
+                    )
                 else:
-                    metrics_frame(ai, False, 0.0, 0.0, r_true, a_true)
+                    metrics_frame(ai, t, hold, False, 0.0, 0.0, r_true, a_true)
             status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
             if status != 0:
                 si[S_FAILED] = 1.0

@@ -152,12 +152,12 @@ class RunningMetrics:
     """The summary's figures folded in step by step (:func:`.laws.metrics_step`,
     :func:`.laws.metrics_frame`), so a long run keeps no trajectory to summarise."""
 
-    def __init__(self, capture_tolerance: float) -> None:
+    def __init__(self, capture_tolerance: float, hold_time: float) -> None:
         self.acc = L.new_metrics(1)[0]
-        self.tol = capture_tolerance
+        self.tol, self.hold = capture_tolerance, hold_time
 
     def step(self, k, e_d_true, e_phi_true, tau_r, tau_l, slip) -> None:
         laws.metrics_step(self.acc, k, self.tol, e_d_true, e_phi_true, tau_r, tau_l, slip)
 
-    def frame(self, valid, est_x, est_y, true_x, true_y) -> None:
-        laws.metrics_frame_xy(self.acc, bool(valid), est_x, est_y, true_x, true_y)
+    def frame(self, t, valid, est_x, est_y, true_x, true_y) -> None:
+        laws.metrics_frame_xy(self.acc, t, self.hold, bool(valid), est_x, est_y, true_x, true_y)

@@ -59,10 +59,11 @@ def test_crossing_occluder_is_a_dropout_not_a_loss_of_track(tmp_path, run, proxy
     start = ("--set", "target.waypoints=[[2.5,0.0],[14.0,0.0]]")  # the box passes between
     s, c = run("follow_crossing", tmp_path / "cross", *proxy, *start)
     frames = c["est_valid"][::4]
-    assert s.lost_events >= 1 and 0.9 < frames.mean() < 1.0
+    # the dropped frames are bridged by the hold: no lost event
+    assert s.lost_events == 0 and s.dropped_frames >= 1 and 0.9 < frames.mean() < 1.0
     assert s.capture_time is not None and s.rms_distance_error < 0.15
     assert s.collisions == 0
     clear, _ = run(
         "follow_crossing", tmp_path / "clear", *proxy, *start, "--set", "scene.obstacles=[]"
     )
-    assert clear.lost_events == 0 and clear.valid_fraction == 1.0
+    assert clear.lost_events == 0 and clear.dropped_frames == 0 and clear.valid_fraction == 1.0

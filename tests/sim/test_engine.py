@@ -213,7 +213,7 @@ def test_running_metrics_equal_the_summary_of_the_whole_trajectory(mixed):
             got.data, np.arange(0, len(got.data), cfg.rates.perception_every),
             control_rate=cfg.rates.control, seed=cfg.seed, world=cfg.world,
             perception_mode=cfg.perception, d_d=cfg.controller.d_d, wall_time=0.0,
-            interrupted=False, collisions=None, renderer=None,
+            interrupted=False, collisions=None, renderer=None, hold_time=cfg.controller.hold_time,
         ).flat()  # fmt: skip
         for key, value in got.summary.flat().items():
             if key == "wall_time":

@@ -6,6 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stereotrack.sim import metrics
 from stereotrack.sim.metrics import capture_index, tracking_metrics
 
 
@@ -36,3 +37,14 @@ def test_rms_splits_into_mean_and_std(values):
     m = tracking_metrics(np.arange(e.size, dtype=float), e, np.zeros(e.size))
     rms, mean, std = m["rms_distance_error"], m["mean_distance_error"], m["std_distance_error"]
     assert math.isclose(rms**2, mean**2 + std**2, rel_tol=1e-9, abs_tol=1e-15)
+
+
+def test_a_loss_is_a_gap_longer_than_the_hold_time():
+    """Frames at 10 Hz: unseen before the first sighting (not dropped), a 0.3 s gap (bridged
+    by a 0.5 s hold: three dropped frames), a 0.8 s gap (one loss, eight dropped), and a gap
+    still open at the end (one more loss)."""
+    valid = [0, 0, 1, 1, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0]
+    t = np.arange(len(valid)) / 10.0
+    assert metrics.target_losses(t, np.array(valid, bool), 0.5) == (2, 18)
+    assert metrics.target_losses(t, np.array(valid, bool), 0.25) == (3, 18)
+    assert metrics.target_losses(t[:5], np.zeros(5, bool), 0.5) == (0, 0)

@@ -187,7 +187,13 @@ def test_crossing_blanks_the_analytic_interval_in_the_model_world(tmp_path, run,
     hidden = np.any(np.abs(t[:, None] - tk[None, :]) <= half, axis=1)
     assert hidden.sum() == 3 * 12  # 0.4 s at 30 Hz, three crossings in 20 s
     assert np.array_equal(valid, ~hidden)
-    assert s.lost_events == 3
+    # each 0.4 s gap outlasts no hold of 0.5 s (the scenario's): no loss, 36 dropped frames
+    assert s.lost_events == 0 and s.dropped_frames == 36
+    short, _ = run("follow_circle", tmp_path / "short", *proxy, "--world", "model",
+                   "--perception", "noisy", "--duration", 20, "--set", "controller.hold_time=0.3",
+                   *sets(scene__crossing__period=period, scene__crossing__first=first,
+                         scene__crossing__width=width, scene__crossing__speed=speed))  # fmt: skip
+    assert short.lost_events == 3 and short.dropped_frames == 36  # a hold of 0.3 s: three
 
 
 def test_crossing_box_is_placed_across_the_line_of_sight():
@@ -344,7 +350,14 @@ def test_crossing_blanks_frames_around_the_predicted_times_and_tracking_survives
         assert (~valid[near]).sum() >= 4
     near_any = np.any(np.abs(t[:, None] - tk[None, :]) <= half + 0.1, axis=1)
     assert valid[~near_any].all()
-    assert s.lost_events == 2
+    # a loss is a gap longer than the hold time (0.5 s), once per gap
+    gaps, last_seen, counted = 0, None, False
+    for ti, vi in zip(t, valid, strict=True):
+        if vi:
+            last_seen, counted = ti, False
+        elif last_seen is not None and not counted and ti - last_seen > 0.5:
+            gaps, counted = gaps + 1, True
+    assert s.lost_events == gaps and s.dropped_frames == int((~valid).sum())
     assert s.capture_time is not None and s.rms_distance_error < 0.15
     assert s.collisions == 0
 
