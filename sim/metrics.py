@@ -13,22 +13,34 @@ from stereotrack.sim.results import COL, IdentitySummary, PerceptionSummary, Run
 
 CAPTURE_TOLERANCE = 0.2
 """|distance error| [m] within which the target counts as captured."""
+CAPTURE_DWELL = 1.0
+"""[s] how long a run must stay in the band after entering it for the last time to count as
+captured: a robot that never moves, passed in the band by its target in its last rows, has
+not captured anyone."""
+
+
+def dwell_rows(control_rate: float) -> int:
+    """:data:`CAPTURE_DWELL` in control steps (at least 1)."""
+    return max(1, round(CAPTURE_DWELL * control_rate))
 
 
 def _rms(a: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else None
 
 
-def capture_index(distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE) -> int | None:
-    """First row after which |distance error| stays ≤ tol for the rest of the run, or None."""
+def capture_index(
+    distance_error: np.ndarray, tol: float = CAPTURE_TOLERANCE, min_rows: int = 1
+) -> int | None:
+    """First row after which |distance error| stays ≤ tol for the rest of the run, if at
+    least ``min_rows`` rows follow it (the dwell, :func:`dwell_rows`), or None."""
     outside = np.flatnonzero(~(np.abs(distance_error) <= tol))
-    if outside.size == 0:
-        return 0 if distance_error.size else None
-    first_inside = int(outside[-1]) + 1
-    return first_inside if first_inside < distance_error.size else None
+    first_inside = int(outside[-1]) + 1 if outside.size else 0
+    return first_inside if distance_error.size - first_inside >= max(1, min_rows) else None
 
 
-def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray) -> dict:
+def tracking_metrics(
+    t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray, min_rows: int = 1
+) -> dict:
     """Capture time [s] and the errors after it: RMS distance error [m], RMS bearing [deg], and
     the largest |distance error| [m] once the target first came within the capture band.
     The RMS distance error splits as RMS² = mean² + std²: ``mean_distance_error`` (signed: > 0
@@ -39,14 +51,15 @@ def tracking_metrics(t: np.ndarray, e_d_true: np.ndarray, e_phi_true: np.ndarray
 
     ``e_d_true`` is the true distance from the axle midpoint to the human's centre minus d_d;
     ``e_phi_true`` the true bearing error [rad]. ``capture_time`` is the first time after which
-    |e_d| stays within :data:`CAPTURE_TOLERANCE`, so a maximum taken after it could
+    |e_d| stays within :data:`CAPTURE_TOLERANCE` for the rest of the run, provided that is at
+    least ``min_rows`` rows (the dwell: :func:`dwell_rows`), so a maximum taken after it could
     never exceed the band; the maximum is taken from the first entry into the band instead, and
     so shows later excursions (a corner, a lost target). Without a capture the RMS figures are
     None; without any entry into the band the maximum is None too.
     """
     inside = np.flatnonzero(np.abs(e_d_true) <= CAPTURE_TOLERANCE)
     max_err = float(np.max(np.abs(e_d_true[inside[0] :]))) if inside.size else None
-    k = capture_index(e_d_true)
+    k = capture_index(e_d_true, min_rows=min_rows)
     if k is None:
         return {
             "capture_time": None,
@@ -159,7 +172,8 @@ def summarize(
     ``identity`` the people block (None without the people tracker); ``hold_time`` [s] the
     follower's (a gap in the estimates longer than it is a lost event)."""
     col = {name: data[:, i] for name, i in COL.items()}
-    tracking = tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"])
+    dwell = dwell_rows(control_rate)
+    tracking = tracking_metrics(col["t"], col["e_d_true"], col["e_phi_true"], dwell)
     seen = data[perception_rows]
     valid = seen[:, COL["est_valid"]] > 0.5
     lost, dropped = target_losses(seen[:, COL["t"]], valid, hold_time)
@@ -170,7 +184,8 @@ def summarize(
         dropped_frames=dropped,
         torque_rms=torque_rms(col["tau_r"], col["tau_l"]),
         **torque_smoothness(
-            col["tau_r"], col["tau_l"], capture_index(col["e_d_true"]), control_rate
+            col["tau_r"], col["tau_l"], capture_index(col["e_d_true"], min_rows=dwell),
+            control_rate,
         ),
         lateral_slip_max=float(np.max(np.abs(col["slip"]))) if len(data) else None,
         collisions=collisions,
@@ -217,7 +232,7 @@ def running_summary(
     steps = int(acc[L.A_STEPS])
     n_after = acc[L.A_N_AFTER]
     k = int(acc[L.A_LAST_OUT]) + 1
-    captured = steps > 0 and k < steps
+    captured = steps > 0 and steps - k >= dwell_rows(control_rate)
     tracking: dict[str, Any] = {
         "capture_time": k / control_rate if captured else None,
         "rms_distance_error": math.sqrt(acc[L.A_SUM_ED2] / n_after) if captured else None,

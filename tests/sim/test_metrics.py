@@ -48,3 +48,15 @@ def test_a_loss_is_a_gap_longer_than_the_hold_time():
     assert metrics.target_losses(t, np.array(valid, bool), 0.5) == (2, 18)
     assert metrics.target_losses(t, np.array(valid, bool), 0.25) == (3, 18)
     assert metrics.target_losses(t[:5], np.zeros(5, bool), 0.5) == (0, 0)
+
+
+def test_a_capture_needs_a_dwell_in_the_band():
+    """A robot that never moves, its person passing through the band in the last rows: no
+    capture with the dwell (1 s at 120 Hz = 120 rows), one without it."""
+    e = np.concatenate([np.full(3600, 0.9), np.full(8, 0.1)])
+    t = np.arange(e.size) / 120.0
+    assert metrics.dwell_rows(120.0) == 120
+    assert metrics.tracking_metrics(t, e, np.zeros(e.size), 120)["capture_time"] is None
+    assert metrics.tracking_metrics(t, e, np.zeros(e.size))["capture_time"] == t[3600]
+    e[-120:] = 0.1  # the last 120 rows, exactly the dwell
+    assert metrics.capture_index(e, min_rows=120) == e.size - 120
