@@ -251,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="a parameter sweep: many runs, results.csv, report.md",
         description="Run every scenario x grid x seed combination of SPEC into --out, "
         "skipping runs that finished there before. Exit status: 0 all runs finished, 2 bad "
-        "input, 3 some runs failed (their error is in results.csv), 130 interrupted "
+        "input, 1 a file could not be written (a full disk: the sweep stops there, keeping what "
+        "finished), 3 some runs failed (their error is in results.csv), 130 interrupted "
         "(re-run the same command to finish).",
     )
     p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import functools
 import io
 import json
@@ -64,14 +65,27 @@ def read_finished(folder: Path) -> RunSummary | None:
     return None if summary.interrupted else summary
 
 
+DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+"""A write that fails with one of these is the machine's fault, not the run's: the sweep stops
+(the runs after it would fail the same way) and says which file could not be written."""
+
+
+def disk_full(exc: BaseException) -> bool:
+    """Whether ``exc`` is a write that failed for want of space (or a file-size limit)."""
+    return isinstance(exc, OSError) and exc.errno in DISK_FULL
+
+
 def run_one(p: RunPlan) -> dict:
-    """Run one plan into its (cleared) folder; never raises: a failure is a ``failed`` row with
-    the error's one-line message (the traceback goes to the folder's error.txt)."""
+    """Run one plan into its (cleared) folder; a failure is a ``failed`` row with the error's
+    one-line message (the traceback goes to the folder's error.txt), except a full disk,
+    which is raised (:data:`DISK_FULL`)."""
     if p.folder.exists():
         shutil.rmtree(p.folder)  # partial files of an unfinished run
     try:
         result = runner.run(build(p.config), p.folder)
     except Exception as exc:
+        if disk_full(exc):
+            raise
         return _failed(p, exc)
     return _finished(p, result.summary)
 
@@ -79,9 +93,9 @@ def run_one(p: RunPlan) -> dict:
 def run_chunk(plans: list[RunPlan], batched: bool = True) -> list[dict]:
     """Run plans together through :func:`~stereotrack.sim.batch.run_batch` (one vectorised
     pass for those it supports, one by one for the others; each run's folder gets exactly
-    what :func:`run_one` would write), or one by one with ``batched=False``. Never raises: a
-    run that fails is a ``failed`` row (error.txt in its folder), the others finish; if the
-    batch engine itself breaks, the plans run one by one."""
+    what :func:`run_one` would write), or one by one with ``batched=False``. A run that fails
+    is a ``failed`` row (error.txt in its folder), the others finish; if the batch engine
+    itself breaks, the plans run one by one. A full disk is raised."""
     if not batched:
         return [run_one(p) for p in plans]
     for p in plans:
@@ -94,8 +108,13 @@ def run_chunk(plans: list[RunPlan], batched: bool = True) -> list[dict]:
             return_exceptions=True,
             keep_data=False,
         )
-    except Exception:
+    except Exception as exc:
+        if disk_full(exc):
+            raise
         return [run_one(p) for p in plans]
+    for r in results:
+        if disk_full(r):
+            raise r
     return [
         _failed(p, r) if isinstance(r, BaseException) else _finished(p, r.summary)
         for p, r in zip(plans, results, strict=True)
@@ -218,13 +237,18 @@ def _run_tasks(todo, executor, n, scheduler, batched, record, rows) -> list[list
             except BrokenProcessPool:
                 broken.append(futures[fut])
                 continue
+            except OSError as exc:
+                if disk_full(exc):
+                    raise
+                message = " ".join(f"{type(exc).__name__}: {exc}".split())
+                done = [_row(p, "failed", message, None) for p in futures[fut]]
             except Exception as exc:  # a worker that failed otherwise (Dask: it died)
                 message = " ".join(f"{type(exc).__name__}: {exc}".split())
                 done = [_row(p, "failed", message, None) for p in futures[fut]]
             record(done)
     except KeyboardInterrupt:
         stopped = True
-    finally:
+    finally:  # also on a full disk: the pool stops, what finished is recorded
         previous = _hold_sigint()
         try:
             pool.close()  # waits for the runs in flight (they stop on the Ctrl-C too)
@@ -235,7 +259,7 @@ def _run_tasks(todo, executor, n, scheduler, batched, record, rows) -> list[list
                     continue
                 try:
                     done = fut.result()
-                except Exception:  # lost to the interrupt: the next sweep re-runs them
+                except Exception:  # lost to the interrupt (or the disk): re-run next time
                     continue
                 record([r for r in done if r["index"] not in rows])
         finally:
@@ -258,7 +282,9 @@ def run_sweep(
     batch: bool = True,
 ) -> SweepOutcome:
     """Plan (validating every run), skip finished runs, run the rest, keep results.csv current,
-    then write the report. Ctrl-C stops after the runs in flight, keeping what finished.
+    then write the report. Ctrl-C stops after the runs in flight, keeping what finished. A
+    full disk stops the sweep the same way (results.csv and the report for what finished, as
+    far as they fit) and is raised: the runs it stopped run when the sweep is run again.
 
     With ``batch`` (the default) model-world runs that the batch engine supports go to the
     workers in chunks that run as one vectorised batch (:func:`tasks`); results.csv and every
@@ -281,6 +307,7 @@ def run_sweep(
     if progress:
         bar = tqdm(total=len(plans), initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
     interrupted = False
+    full: OSError | None = None
     if todo:
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
 
@@ -307,6 +334,10 @@ def run_sweep(
                     record([_row(q, "failed", message, None) for q in t])
         except KeyboardInterrupt:
             interrupted = True
+        except OSError as exc:
+            if not disk_full(exc):
+                raise
+            full = exc
         finally:
             if bar is not None:
                 bar.close()
@@ -316,7 +347,12 @@ def run_sweep(
         write_results(results, spec, all_rows)
         if report:
             write_report(out, spec, plans, all_rows)
+    except OSError as exc:
+        if full is None or not disk_full(exc):
+            raise
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+    if full is not None:  # the runs not yet recorded run on the next sweep
+        raise full
     return SweepOutcome(all_rows, len(rows) - skipped, skipped, interrupted)

@@ -79,3 +79,32 @@ def test_a_disparity_map_that_does_not_fit_is_one_line_and_no_file(suffix, tmp_p
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == f"stereotrack: error: {out}: File too large"
     assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_full_disk_stops_a_sweep_with_one_line_and_it_resumes(tmp_path):
+    """A sweep whose runs cannot write their trajectories stops at the first (the others would
+    fail the same way) with one line naming the file, exit status 1, a results.csv of whole
+    rows and no temporary files; run again with room, it finishes every run."""
+    spec = tmp_path / "small.toml"
+    spec.write_text(
+        'scenario = "paper_circle"\nworld = "model"\nperception = "noisy"\nduration = 30.0\n'
+        'seeds = [0, 1]\n\n[grid]\n"noise.sigma_d" = [0.25, 1.0]\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "sweep"
+    command = [sys.executable, "-m", "stereotrack.sim.cli", "sweep", str(spec), "--out", str(out)]
+    proc = subprocess.run(command, capture_output=True, text=True, preexec_fn=_limited,
+                          timeout=600)  # fmt: skip
+    lines = [x for x in proc.stderr.splitlines() if not x.startswith("pybullet build time")]
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"stereotrack: error: {out}")
+    assert lines[0].endswith("trajectory.csv: File too large")
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows and all(len(r) == len(rows[0]) for r in rows)
+    assert not list(out.rglob("*.tmp"))
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    with open(out / "results.csv", newline="") as f:
+        done = list(csv.DictReader(f))
+    assert len(done) == 4 and all(r["status"] == "ok" for r in done)
