@@ -165,8 +165,8 @@ def summarize(
     interrupted: bool,
     collisions: int | None,
     renderer: str | None,
+    hold_time: float,
     identity: IdentitySummary | None = None,
-    hold_time: float = 0.5,
 ) -> RunSummary:
     """The run's summary from its trajectory (rows in :data:`~.results.COLUMNS` order);
     ``identity`` the people block (None without the people tracker); ``hold_time`` [s] the
@@ -184,7 +184,9 @@ def summarize(
         dropped_frames=dropped,
         torque_rms=torque_rms(col["tau_r"], col["tau_l"]),
         **torque_smoothness(
-            col["tau_r"], col["tau_l"], capture_index(col["e_d_true"], min_rows=dwell),
+            col["tau_r"],
+            col["tau_l"],
+            capture_index(col["e_d_true"], min_rows=dwell),
             control_rate,
         ),
         lateral_slip_max=float(np.max(np.abs(col["slip"]))) if len(data) else None,

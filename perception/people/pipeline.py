@@ -296,9 +296,7 @@ class PeoplePipeline:
             found.extend(self._fine(left, right, roi, shape))
         found = self._dedupe(found)
         walking = [pr for pr in predictions or () if len(pr) == 4]
-        estimates = [
-            self._estimate(left, right, det, self._walking(det, walking)) for det in found
-        ]
+        estimates = [self._estimate(left, right, det, self._walking(det, walking)) for det in found]
         estimates.sort(key=lambda e: e.range)
         return estimates
 

@@ -26,8 +26,8 @@ with stereo perception in the PyBullet world."""
 
 REPORTED = (
     "capture_time", "rms_distance_error", "max_distance_error", "rms_bearing_error_deg",
-    "valid_fraction", "lost_events", "dropped_frames", "collisions", "lateral_slip_max", "torque_rms",
-    "torque_sign_changes_per_s", "torque_rate_rms", "wall_time",
+    "valid_fraction", "lost_events", "dropped_frames", "collisions", "lateral_slip_max",
+    "torque_rms", "torque_sign_changes_per_s", "torque_rate_rms", "wall_time",
 )  # fmt: skip
 """The summary figures printed after a run (all are in summary.json)."""
 

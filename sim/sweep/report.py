@@ -209,7 +209,8 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
 UNITS = {
     "capture_rate": "fraction of runs, 0–1", "rms_distance_error": "m", "std_distance_error": "m",
     "max_distance_error": "m", "rms_bearing_error_deg": "deg", "valid_fraction": "0–1",
-    "lost_events": "count", "dropped_frames": "count", "perception.range_rmse": "m", "identity.wrong_follow_time": "s",
+    "lost_events": "count", "dropped_frames": "count", "perception.range_rmse": "m",
+    "identity.wrong_follow_time": "s",
     "identity.identity_switches": "count", "identity.reacquire_time_max": "s",
     "identity.not_reacquired": "count", "identity.people_collisions": "count",
     "torque_sign_changes_per_s": "1/s", "torque_rate_rms": "N·m/s",

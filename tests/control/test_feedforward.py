@@ -100,13 +100,14 @@ def test_feed_forward_halves_the_lag_in_the_papers_circle():
     than 10 %."""
     ff = ["controller.feedforward=true", "controller.feedforward_gain=0.5",
           "controller.feedforward_turn_gain=0.0", "controller.feedforward_fade=0.2"]  # fmt: skip
-    runs = {
-        name: batch.run_batch([
-            load_scenario("paper_circle", ['perception="noisy"', f"seed={seed}", *sets])
-            for seed in range(4)
-        ])  # fmt: skip
-        for name, sets in (("paper", []), ("ff", ff))
-    }
+
+    def seeds(sets):
+        return batch.run_batch(
+            [load_scenario("paper_circle", ['perception="noisy"', f"seed={s}", *sets])
+             for s in range(4)]
+        )  # fmt: skip
+
+    runs = {"paper": seeds([]), "ff": seeds(ff)}
     mean = {
         name: {
             key: np.mean([getattr(r.summary, key) for r in results])

@@ -62,7 +62,8 @@ MIXED = [
     ("paper_circle", ['perception="noisy"', "controller.feedforward=true", "controller.d_d=1.0",
                       "noise.drop_p=0.3", "noise.drop_burst_p_stay=0.8", "seed=13"]),
     ("paper_rectangle", ["controller.feedforward=true", "controller.feedforward_gain=0.5",
-                         "controller.feedforward_turn_gain=0.0", "controller.feedforward_fade=0.2"]),
+                         "controller.feedforward_turn_gain=0.0",
+                         "controller.feedforward_fade=0.2"]),
     # the smooth maps, the references smoothed, a walker who changes pace and stops
     ("follow_pace", ['world="model"', 'perception="noisy"', "controller.reference_tau=0.15",
                      *SINGLE]),
