@@ -237,12 +237,9 @@ def _run_tasks(todo, executor, n, scheduler, batched, record, rows) -> list[list
             except BrokenProcessPool:
                 broken.append(futures[fut])
                 continue
-            except OSError as exc:
+            except Exception as exc:  # a worker that failed otherwise (Dask: it died)
                 if disk_full(exc):
                     raise
-                message = " ".join(f"{type(exc).__name__}: {exc}".split())
-                done = [_row(p, "failed", message, None) for p in futures[fut]]
-            except Exception as exc:  # a worker that failed otherwise (Dask: it died)
                 message = " ".join(f"{type(exc).__name__}: {exc}".split())
                 done = [_row(p, "failed", message, None) for p in futures[fut]]
             record(done)
