@@ -21,14 +21,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from stereotrack.control.errors import to_robot_frame
 from stereotrack.control.follower import SEARCH, TRACK
 from stereotrack.control.observation import Observation
 from stereotrack.sim import metrics
 from stereotrack.sim.build import ControllerError, Parts, with_people
 from stereotrack.sim.engine import lanes as engine
 from stereotrack.sim.engine.csv import write_rows
-from stereotrack.sim.engine.laws import tracking_errors  # the kernel's (its hypot)
+from stereotrack.sim.engine.laws import robot_frame, tracking_errors  # the kernel's
 from stereotrack.sim.engine.single import RunningMetrics
 from stereotrack.sim.people_log import PeopleLog
 from stereotrack.sim.results import COLUMNS, MODE_CODES, RunResult
@@ -230,7 +229,7 @@ def loop(
                     odometry.update(phi_r, phi_l, dt)
                 odom = (odometry.x, odometry.y, odometry.theta)
                 tx, ty = target_position()
-                xr, yr = to_robot_frame(tx, ty, x, y, th)
+                xr, yr = robot_frame(tx, ty, x, y, th)
                 if k % every == 0:
                     est_x, est_y, valid = perceive(xr, yr)
                     if faults is not None:

@@ -23,6 +23,7 @@ change the noise of the others.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass as std_dataclass
@@ -30,7 +31,6 @@ from dataclasses import dataclass as std_dataclass
 import numpy as np
 from pydantic import Field, StrictBool, StrictFloat, StrictInt
 from pydantic.dataclasses import dataclass
-from scipy.special import ndtri
 
 from stereotrack.perception.model import StereoErrorModel
 from stereotrack.perception.params import PARAMS
@@ -42,7 +42,15 @@ from stereotrack.perception.people.appearance import (
 )
 from stereotrack.perception.people.track import Observation
 
-_Q = ndtri((np.arange(12) + 0.5) / 12)  # quadrature nodes of a standard normal
+
+@functools.cache
+def _nodes() -> np.ndarray:
+    """Quadrature nodes of a standard normal (scipy.special is slow to import: on first use)."""
+    from scipy.special import ndtri
+
+    return ndtri((np.arange(12) + 0.5) / 12)
+
+
 _LIGHT_STEP = 0.02  # [-] log-brightness resolution of the synthetic histograms
 
 PersonTruth = tuple[int, float, float]
@@ -184,7 +192,7 @@ class AnalyticPeople:
         key = (clothing, light)
         if key not in self._expected:
             p = self.params
-            qh, qs, qv = (a.ravel() for a in np.meshgrid(_Q, _Q, _Q, indexing="ij"))
+            qh, qs, qv = (a.ravel() for a in np.meshgrid(*(_nodes(),) * 3, indexing="ij"))
             parts = []
             for h, s, v in (clothing.upper, clothing.lower):
                 hues = np.mod(h + p.hue_sigma * qh, 1.0)

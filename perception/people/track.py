@@ -56,7 +56,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, StrictFloat, StrictInt, model_validator
 from pydantic.dataclasses import dataclass
-from scipy.optimize import linear_sum_assignment
 
 from stereotrack.perception.params import PARAMS
 from stereotrack.perception.people.appearance import (
@@ -293,6 +292,8 @@ def associate(cost: np.ndarray) -> list[tuple[int, int]]:
         k = int(np.argmin(np.where(allowed, cost, np.inf).ravel()))
         return [(k, 0)] if cost.shape[1] == 1 else [(0, k)]
     big = 1.0 + cost.shape[0] * cost.shape[1] * (float(np.max(np.abs(cost[allowed]))) + 1.0)
+    from scipy.optimize import linear_sum_assignment  # slow to import: on first use
+
     rows, cols = linear_sum_assignment(np.where(allowed, cost, big))
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if allowed[r, c]]
 

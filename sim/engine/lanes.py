@@ -150,7 +150,8 @@ def pack(cfgs: Sequence[ScenarioConfig], distance: FuzzyController, angle: Fuzzy
     s[:, laws.S_X], s[:, laws.S_Y] = p[:, laws.P_START_X], p[:, laws.P_START_Y]
     s[:, laws.S_TH] = p[:, laws.P_START_TH]
     every = r0.perception_every
-    cap = int(r0.control / every) + 8  # sightings within the last second, plus margin
+    # sightings within the last second, plus margin, in a ring of a power of two
+    cap = 1 << (int(r0.control / every) + 8 - 1).bit_length()
     ring = int(p[:, laws.P_LATENCY].max(initial=0.0)) + 1
     ring_init = np.full((lanes, 3, ring), math.nan)
     ring_init[:, 2] = 0.0

@@ -31,8 +31,13 @@ from numba import njit
 from stereotrack.sim.results import COL, COLUMNS
 
 # The laws allocate nothing, so they run without numba's reference counting: the counting of
-# their array arguments, done at every call, would cost more than most laws themselves.
-law = njit(cache=True, _nrt=False)
+# their array arguments, done at every call, would cost more than most laws themselves. They are
+# inlined into their callers at numba's level: called as separate functions, each call passes
+# every array argument as its struct of seven or nine words, which cost more than the laws.
+law = njit(cache=True, _nrt=False, inline="always")
+scalar = njit(cache=True, _nrt=False)
+"""The laws of scalars only (the elementary functions): calls that pass a few registers, left
+to LLVM (inlining them at numba's level too would multiply the compile time)."""
 
 # ---------------------------------------------------------------- lane parameters (p)
 P_R, P_RC, P_K_OMEGA, P_INV_M, P_INV_I, P_CV, P_CW, P_H, P_DT = range(9)
@@ -125,8 +130,180 @@ def new_metrics(n: int) -> np.ndarray:
     return a
 
 
+# ---------------------------------------------------------------- the elementary functions
+# The C library's sin, cos, atan2 and hypot are correctly rounded (or nearly) and cost 30–40 ns a
+# call, most of a control step's time. These follow fdlibm (Sun's freely distributable libm, the
+# algorithms of Java's StrictMath): within an ulp of the correctly rounded values, inlined by
+# the compiler, a few nanoseconds each. The reference implementations (CPython's ``math``) can
+# differ from them in the last bit, hence the kernel agrees with them to 1e-9, not bit for bit.
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_1T = 1.57079632673412561417e00, 6.07710050650619224932e-11
+_PIO2_2, _PIO2_2T = 6.07710050630396597660e-11, 2.02226624879595063154e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+_REDUCE_MAX = 2.0**19 * 1.5707963267948966
+"""Beyond this |x| the two-part reduction by π/2 loses bits: the library's sin and cos."""
+
+
+@scalar
+def _kernel_sin(x, y):
+    """sin(x + y) for |x| ≤ π/4, y the tail of x (fdlibm's __kernel_sin)."""
+    z = x * x
+    v = z * x
+    r = _S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))
+    return x - ((z * (0.5 * y - v * r) - y) - v * _S1)
+
+
+@scalar
+def _kernel_cos(x, y):
+    """cos(x + y) for |x| ≤ π/4, y the tail of x (fdlibm's __kernel_cos; its split of 1 − x²/2
+    for |x| ≥ 0.3 uses x/4 cut to 24 bits, where fdlibm cuts it to 21)."""
+    z = x * x
+    r = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    ax = abs(x)
+    if ax < 0.3:
+        return 1.0 - (0.5 * z - (z * r - x * y))
+    if ax > 0.78125:
+        qx = 0.28125
+    else:
+        qx = math.floor(ax * 0.25 * 16777216.0) / 16777216.0
+    hz = 0.5 * z - qx
+    return (1.0 - qx) - (hz - (z * r - x * y))
+
+
+@scalar
+def sin_cos(x):
+    """(sin x, cos x): x reduced by π/2 in two parts (fdlibm's medium range), then the kernels
+    of its quadrant; the library's beyond |x| = 2¹⁹·π/2 and for inf or NaN."""
+    if not abs(x) <= _REDUCE_MAX:
+        return math.sin(x), math.cos(x)
+    if abs(x) <= 0.7853981633974483:
+        return _kernel_sin(x, 0.0), _kernel_cos(x, 0.0)
+    fn = math.floor(x * _INV_PIO2 + 0.5)
+    r = x - fn * _PIO2_1
+    w = fn * _PIO2_1T
+    y0 = r - w
+    if abs(w) > 1e-9 * abs(y0):  # cancellation: the second part of π/2 as well
+        t = r
+        w = fn * _PIO2_2
+        r = t - w
+        w = fn * _PIO2_2T - ((t - r) - w)
+        y0 = r - w
+    y1 = (r - y0) - w
+    sn, cs = _kernel_sin(y0, y1), _kernel_cos(y0, y1)
+    q = int(fn) & 3
+    if q == 0:
+        return sn, cs
+    if q == 1:
+        return cs, -sn
+    if q == 2:
+        return -sn, -cs
+    return -cs, sn
+
+
+@scalar
+def small_sin_cos(d):
+    """(sin d, cos d) of the small angle between RK4 stages by their Taylor series (for |d| ≤
+    0.1 the truncation is below 3e-17 relative), :func:`sin_cos` beyond."""
+    if not abs(d) <= 0.1:
+        return sin_cos(d)
+    d2 = d * d
+    sn = d + d * d2 * (
+        -1.0 / 6.0
+        + d2
+        * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0))))
+    )
+    cs = 1.0 + d2 * (
+        -0.5
+        + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0 + d2 * (-1.0 / 3628800.0))))
+    )
+    return sn, cs
+
+
+_ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01,
+            9.82793723247329054082e-01, 1.57079632679489655800e00)  # fmt: skip
+_ATAN_LO = (2.26987774529616870924e-17, 3.06161699786838301793e-17,
+            1.39033110312309984516e-17, 6.12323399573676603587e-17)  # fmt: skip
+_AT0, _AT1, _AT2 = (
+    3.33333333333329318027e-01,
+    -1.99999999998764832476e-01,
+    1.42857142725034663711e-01,
+)
+_AT3, _AT4, _AT5 = (
+    -1.11111104054623557880e-01,
+    9.09088713343650656196e-02,
+    -7.69187620504482999495e-02,
+)
+_AT6, _AT7, _AT8 = (
+    6.66107313738753120669e-02,
+    -5.83357013379057348645e-02,
+    4.97687799461593236017e-02,
+)
+_AT9, _AT10 = -3.65315727442169155270e-02, 1.62858201153657823623e-02
+_PI_LO = 1.2246467991473531772e-16
+
+
+@scalar
+def _atan_pos(x):
+    """atan(x) for finite x ≥ 0 (fdlibm's atan: four reference points, one polynomial)."""
+    if x >= 7.378697629483821e19:  # 2**66
+        return _ATAN_HI[3] + _ATAN_LO[3]
+    if x < 0.4375:
+        if x < 1.862645149230957e-09:  # 2**-29
+            return x
+        i = -1
+    elif x < 1.1875:
+        if x < 0.6875:
+            i, x = 0, (2.0 * x - 1.0) / (2.0 + x)
+        else:
+            i, x = 1, (x - 1.0) / (x + 1.0)
+    elif x < 2.4375:
+        i, x = 2, (x - 1.5) / (1.0 + 1.5 * x)
+    else:
+        i, x = 3, -1.0 / x
+    z = x * x
+    w = z * z
+    s1 = z * (_AT0 + w * (_AT2 + w * (_AT4 + w * (_AT6 + w * (_AT8 + w * _AT10)))))
+    s2 = w * (_AT1 + w * (_AT3 + w * (_AT5 + w * (_AT7 + w * _AT9))))
+    if i < 0:
+        return x - x * (s1 + s2)
+    return _ATAN_HI[i] - ((x * (s1 + s2) - _ATAN_LO[i]) - x)
+
+
+@scalar
+def atan2(y, x):
+    """atan2(y, x) as fdlibm computes it for finite x ≠ 0 (the library's for zeros, inf, NaN:
+    their signs and quadrants are its rules)."""
+    if not (math.isfinite(x) and math.isfinite(y)) or x == 0.0 or y == 0.0:
+        return math.atan2(y, x)
+    ay, ax = abs(y), abs(x)
+    if ay > 1.152921504606847e18 * ax:  # |y/x| > 2**60
+        z = 0.5 * math.pi + 0.5 * _PI_LO
+        return z if y > 0.0 else -z
+    if x < 0.0 and ay < 8.673617379884035e-19 * ax:  # |y/x| < 2**-60
+        z = 0.0
+    else:
+        z = _atan_pos(ay / ax)
+    if x > 0.0:
+        return z if y > 0.0 else -z
+    z = math.pi - (z - _PI_LO)
+    return z if y > 0.0 else -z
+
+
+@scalar
+def hypot(x, y):
+    """√(x² + y²) with one rounding more than the library's ``hypot`` (within an ulp), which
+    it falls back to where the squares would overflow or underflow."""
+    q = x * x + y * y
+    if 1e-290 < q < 1e290:
+        return math.sqrt(q)
+    return math.hypot(x, y)
+
+
 # ---------------------------------------------------------------- eq. 15–16
-@law
+@scalar
 def wrap_pi(a):
     """``(a + π) % 2π − π`` with Python's float ``%``, without the library call when a + π is
     within one period of [0, 2π) (the same numbers: fmod is exact there)."""
@@ -142,18 +319,26 @@ def wrap_pi(a):
     return m - math.pi
 
 
-@law
+@scalar
 def tracking_errors(x, y, d_d, phi_d):
     """Eq. 15–16 (:func:`stereotrack.control.errors.tracking_errors`): (e_d [m], e_φ [rad,
     positive = target to the right]) of a robot-frame point (x, y)."""
-    return math.hypot(x, y) - d_d, wrap_pi(-math.atan2(y, x) - phi_d)
+    return hypot(x, y) - d_d, wrap_pi(-atan2(y, x) - phi_d)
 
 
-@law
+@scalar
 def to_robot_frame(px, py, x, y, c, s):
     """A world point in the frame of a robot at (x, y) with heading cos c, sin s."""
     dx, dy = px - x, py - y
     return c * dx + s * dy, -s * dx + c * dy
+
+
+@scalar
+def robot_frame(px, py, x, y, th):
+    """A world point in the frame of a robot at (x, y) with heading th, with the kernel's cos
+    and sin (:func:`sin_cos`): what the Python loop uses, so that it sees what the kernel does."""
+    sn, c = sin_cos(th)
+    return to_robot_frame(px, py, x, y, c, sn)
 
 
 # ---------------------------------------------------------------- the fuzzy table (eq. 17–18)
@@ -243,30 +428,37 @@ def rk4(p, s, n, c, sn):
     """Advance n physics steps: classical RK4 on eq. 4 and eq. 13 with the torques held.
 
     ``c``, ``sn``: cos θ and sin θ of the current heading (the caller has them: the robot frame
-    needs them too); every later stage's come from the C library, as the reference's do."""
+    needs them too). The later stages' and substeps' headings differ from it by small angles;
+    their cos and sin come from rotating (c, sn) by those angles (:func:`small_sin_cos`), within
+    an ulp or two of the reference's library calls."""
     h = p[P_H]
     h2 = 0.5 * h
     h6 = h / 6.0
     f_m, moment_i = s[S_FORCE] * p[P_INV_M], s[S_MOMENT] * p[P_INV_I]
     cv, cw = p[P_CV], p[P_CW]
     x, y, th, v, w = s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W]
-    c1, s1 = c, sn
+    c1, s1, dth = c, sn, 0.0
     for i in range(n):
-        if i:
-            c1, s1 = math.cos(th), math.sin(th)
+        if i:  # the previous substep's heading change
+            sd, cd = small_sin_cos(dth)
+            c1, s1 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-        v2, w2, th2 = v + h2 * a1, w + h2 * b1, th + h2 * w
-        c2, s2 = math.cos(th2), math.sin(th2)
+        v2, w2 = v + h2 * a1, w + h2 * b1
+        sd, cd = small_sin_cos(h2 * w)
+        c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-        v3, w3, th3 = v + h2 * a2, w + h2 * b2, th + h2 * w2
-        c3, s3 = math.cos(th3), math.sin(th3)
+        v3, w3 = v + h2 * a2, w + h2 * b2
+        sd, cd = small_sin_cos(h2 * w2)
+        c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-        v4, w4, th4 = v + h * a3, w + h * b3, th + h * w3
-        c4, s4 = math.cos(th4), math.sin(th4)
+        v4, w4 = v + h * a3, w + h * b3
+        sd, cd = small_sin_cos(h * w3)
+        c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
         a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
         x += h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
         y += h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-        th += h6 * (w + 2.0 * (w2 + w3) + w4)
+        dth = h6 * (w + 2.0 * (w2 + w3) + w4)
+        th += dth
         v += h6 * (a1 + 2.0 * (a2 + a3) + a4)
         w += h6 * (b1 + 2.0 * (b2 + b3) + b4)
     s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W] = x, y, th, v, w
@@ -276,7 +468,8 @@ def rk4(p, s, n, c, sn):
 def rk4_steps(p, s, n):
     """:func:`rk4` from the state's own heading (the model world's ``step``)."""
     th = s[S_TH]
-    rk4(p, s, n, math.cos(th), math.sin(th))
+    sn, c = sin_cos(th)
+    rk4(p, s, n, c, sn)
 
 
 # ---------------------------------------------------------------- eq. 1–2, odometry
@@ -298,14 +491,15 @@ def odometry(p, s, phi_r, phi_l, dt):
     dth = omega * dt
     th = s[S_OTH]
     if abs(dth) < 1e-9:
-        s[S_OX] += v * dt * math.cos(th + 0.5 * dth)
-        s[S_OY] += v * dt * math.sin(th + 0.5 * dth)
+        s_mid, c_mid = sin_cos(th + 0.5 * dth)
+        s[S_OX] += v * dt * c_mid
+        s[S_OY] += v * dt * s_mid
         th_new = th + dth
-        s[S_OCOS], s[S_OSIN] = math.cos(th_new), math.sin(th_new)
+        s[S_OSIN], s[S_OCOS] = sin_cos(th_new)
     else:
         radius = v / omega
         th_new = th + dth
-        c_new, s_new = math.cos(th_new), math.sin(th_new)
+        s_new, c_new = sin_cos(th_new)
         s[S_OX] += radius * (s_new - s[S_OSIN])
         s[S_OY] -= radius * (c_new - s[S_OCOS])
         s[S_OCOS], s[S_OSIN] = c_new, s_new
@@ -372,7 +566,7 @@ def perceive(p, s, xr, yr, bearing, t_world, normals, uniforms, ring):
     s[S_EST_X], s[S_EST_Y], s[S_VALID] = ex, ey, 1.0 if ok else 0.0
 
 
-@law
+@scalar
 def _round_half_even(x):
     """Python's ``round(x)`` of a float (ties to even), as a float."""
     r = math.floor(x)
@@ -390,9 +584,10 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
     search toward where the target went. Updates ``s[S_MODE …]``; returns the status
     (:data:`BAD_INPUT` where the reference raises on a NaN fuzzy input).
 
-    (ox, oy) is the odometry position and (oc, os_) the cos/sin of its heading; ``hist`` (3 × cap)
-    the ring of sightings (t, x, y) of the last second; (dx, dy, ds, dg) and (ax, ay, as_, ag)
-    the distance and angle controllers' tables (:func:`table`)."""
+    (ox, oy) is the odometry position and (oc, os_) the cos/sin of its heading; ``hist``
+    (3 × cap, cap a power of two) the ring of sightings (t, x, y) of the last second;
+    (dx, dy, ds, dg) and (ax, ay, as_, ag) the distance and angle controllers' tables
+    (:func:`table`)."""
     ff = p[P_FF] != 0.0
     if valid and math.isfinite(x) and math.isfinite(y):
         s[S_MODE] = MODE_TRACK
@@ -409,19 +604,20 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
         if ff:
             feed_forward(p, s, oc, os_, dy, ay)
         # _remember: the sightings of the last second decide which way a search would turn
-        cap = hist.shape[1]
+        mask = hist.shape[1] - 1  # the capacity is a power of two
         tail = int(s[S_TAIL])
-        hist[0, tail % cap], hist[1, tail % cap], hist[2, tail % cap] = t, hx, hy
+        slot = tail & mask
+        hist[0, slot], hist[1, slot], hist[2, slot] = t, hx, hy
         tail += 1
         head = int(s[S_HEAD])
         old = t - 1.0
-        while hist[0, head % cap] < old:
+        while hist[0, head & mask] < old:
             head += 1
         s[S_HEAD], s[S_TAIL] = head, tail
-        x0, y0 = hist[1, head % cap], hist[2, head % cap]
+        x0, y0 = hist[1, head & mask], hist[2, head & mask]
         rx, ry = hx - ox, hy - oy
         cross = rx * (hy - y0) - ry * (hx - x0)
-        if math.hypot(hx - x0, hy - y0) > 0.1:
+        if hypot(hx - x0, hy - y0) > 0.1:
             s[S_TURN] = 1.0 if cross > 0 else -1.0
         else:
             s[S_TURN] = -1.0 if s[S_LAST_EPHI] >= 0 else 1.0
@@ -497,7 +693,7 @@ def feed_forward(p, s, oc, os_, dy, ay):
 
 @law
 def _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag):
-    r, a = math.hypot(x, y), math.atan2(y, x)
+    r, a = hypot(x, y), atan2(y, x)
     s[S_EST_R], s[S_EST_A] = r, a
     e_d, e_phi = r - p[P_D_D], wrap_pi(-a - p[P_PHI_D])
     s[S_E_D], s[S_E_PHI] = e_d, e_phi
@@ -580,8 +776,8 @@ def metrics_frame(a, t, hold, valid, est_r, est_a, true_r, true_a):
 def metrics_frame_xy(a, t, hold, valid, est_x, est_y, true_x, true_y):
     """:func:`metrics_frame` from robot-frame points."""
     metrics_frame(
-        a, t, hold, valid, math.hypot(est_x, est_y), math.atan2(est_y, est_x),
-        math.hypot(true_x, true_y), math.atan2(true_y, true_x),
+        a, t, hold, valid, hypot(est_x, est_y), atan2(est_y, est_x),
+        hypot(true_x, true_y), atan2(true_y, true_x),
     )  # fmt: skip
 
 
@@ -594,7 +790,7 @@ assert COLUMNS[C_TRACK] == "track_id"  # no tracker in the kernel: always −1
 N_COLUMNS = len(COLUMNS)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_block(
     p, s, a, hist, ring, normals, uniforms, targets, lane_target, k0, n, every, substeps,
     control_rate, tol, dx, dy, ds, dg, ax, ay, as_, ag, rows,
@@ -637,9 +833,9 @@ def run_block(
             if k:
                 odometry(pi, si, phi_r, phi_l, dt)
             tx, ty = targets[path, j, 0], targets[path, j, 1]
-            c, sn = math.cos(th), math.sin(th)
+            sn, c = sin_cos(th)
             xr, yr = to_robot_frame(tx, ty, x, y, c, sn)
-            r_true, a_true = math.hypot(xr, yr), math.atan2(yr, xr)
+            r_true, a_true = hypot(xr, yr), atan2(yr, xr)
             if k % every == 0:
                 t_world = (k * substeps) * h_world
                 perceive(pi, si, xr, yr, a_true, t_world, normals[i], uniforms[i], ring[i])
@@ -656,9 +852,7 @@ def run_block(
                     metrics_frame(ai, t, hold, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
                 elif valid:
                     ex, ey = si[S_EST_X], si[S_EST_Y]
-                    metrics_frame(
-                        ai, t, hold, True, math.hypot(ex, ey), math.atan2(ey, ex), r_true, a_true
-                    )
+                    metrics_frame(ai, t, hold, True, hypot(ex, ey), atan2(ey, ex), r_true, a_true)
                 else:
                     metrics_frame(ai, t, hold, False, 0.0, 0.0, r_true, a_true)
             status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
@@ -689,7 +883,7 @@ STEP_V, STEP_W, STEP_TAU_R, STEP_TAU_L = range(4)
 """The columns :func:`step_lanes` writes per control step."""
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def step_lanes(p, s, v_ref, w_ref, n_steps, substeps, out):
     """The PD speed loop's step response (the paper's Fig. 6) of every lane: from the state
     ``s`` (rest: :func:`new_state`), ``n_steps`` control periods of measure (eq. 1–2) → PD law

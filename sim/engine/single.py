@@ -8,8 +8,6 @@ wrapper raises the same error."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from stereotrack.control.follower import HOLD, SEARCH, TRACK, FollowerParams
@@ -124,9 +122,10 @@ class TargetFollower:
         returns (v_ref [m/s], ω_ref [rad/s])."""
         ox, oy, oth = pose
         self._fit_history()
+        s_oth, c_oth = laws.sin_cos(oth)  # the odometry's own (the kernel's) cos and sin
         status = laws.follower(
-            self._p, self._s, self._hist, t, x, y, bool(valid), ox, oy, math.cos(oth),
-            math.sin(oth), *self._tables,
+            self._p, self._s, self._hist, t, x, y, bool(valid), ox, oy, c_oth, s_oth,
+            *self._tables,
         )  # fmt: skip
         if status != L.OK:  # the reference raises here: let its controller say why
             self.distance(self.e_d)

@@ -282,7 +282,9 @@ def test_one_lane_laws_follow_the_reference_classes():
             got(math.nan, 0.0, 0.0, 0.0)
     ref_o, got_o = Odometry(robot), single.Odometry(robot)
     for phi_r, phi_l in rng.uniform(-20, 20, (500, 2)).tolist() + [(3.0, 3.0)] * 5:
-        assert ref_o.update(phi_r, phi_l, 1 / 120) == got_o.update(phi_r, phi_l, 1 / 120)
+        # the compiled cos and sin are fdlibm's: within an ulp of the library's
+        want = ref_o.update(phi_r, phi_l, 1 / 120)
+        assert got_o.update(phi_r, phi_l, 1 / 120) == pytest.approx(want, rel=1e-12, abs=1e-12)
     for ff, turn, fade in ((False, 1.0, 0.0), (True, 1.0, 0.0), (True, 0.3, 0.4)):
         params = FollowerParams(
             d_d=0.8, hold_time=0.3, search_rate=1.2, feedforward=ff,
@@ -316,13 +318,44 @@ def test_the_compiled_table_is_the_scalar_call():
         assert same_bits(got, np.array([ctrl(float(v)) for v in x.tolist()]))
 
 
+def test_the_compiled_elementary_functions_are_within_an_ulp_of_cpythons():
+    """sin, cos (every range: the reduction by π/2, the library beyond 2¹⁹·π/2), the small
+    angles' series, atan2 (every quadrant, signed zeros, infinities) and hypot against CPython's
+    ``math``, in units in the last place of the true value."""
+    rng = np.random.default_rng(5)
+    xs = np.concatenate([
+        rng.uniform(-1, 1, 3000) * 10.0 ** rng.integers(-8, 8, 3000),
+        [0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi / 2, math.pi, 1e300, -1e300],
+    ]).tolist()  # fmt: skip
+
+    def ulp(got: float, want: float) -> float:
+        return 0.0 if got == want else abs(got - want) / math.ulp(abs(want) or 1e-300)
+
+    for x in xs:
+        sn, cs = laws.sin_cos(x)
+        assert ulp(sn, math.sin(x)) <= 1 and ulp(cs, math.cos(x)) <= 1, x
+    for d in rng.uniform(-0.2, 0.2, 3000).tolist():
+        sn, cs = laws.small_sin_cos(d)
+        assert ulp(sn, math.sin(d)) <= 1 and ulp(cs, math.cos(d)) <= 1, d
+    special = [0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, 1e-310, 1e308]
+    pairs = [(a, b) for a in special for b in special] + rng.normal(0, 3, (3000, 2)).tolist()
+    pairs += (rng.normal(0, 1, (500, 2)) * [1e-12, 1e12]).tolist()
+    for y, x in pairs:
+        got, want = laws.atan2(y, x), math.atan2(y, x)
+        assert ulp(got, want) <= 1 and math.copysign(1, got) == math.copysign(1, want), (y, x)
+        assert ulp(laws.hypot(x, y), math.hypot(x, y)) <= 1, (x, y)
+    for bad in (math.nan,):
+        assert math.isnan(laws.atan2(bad, 1.0)) and math.isnan(laws.sin_cos(bad)[0])
+
+
 def test_errors_and_rk4_follow_the_reference():
     rng = np.random.default_rng(2)
     for x, y in rng.uniform(-5, 5, (2000, 2)).tolist():
         e_d, e_phi = laws.tracking_errors(x, y, 0.5, 0.1)
         want = tracking_errors(x, y, 0.5, 0.1)
-        # hypot: the C library's differs from CPython's in the last bit at times
-        assert e_phi == want[1] and abs(e_d - want[0]) <= math.ulp(abs(want[0]) + 0.5)
+        # the compiled hypot and atan2 are within an ulp of CPython's
+        assert abs(e_d - want[0]) <= 2 * math.ulp(abs(want[0]) + 0.5)
+        assert abs(e_phi - want[1]) <= 2 * math.ulp(math.pi)
     robot = RobotParams(mass=4.0, com_offset=0.08)
     p, s = np.zeros(L.N_P), L.new_state(1)[0]
     pack_robot(p, robot, 240.0, 120.0)
@@ -334,7 +367,8 @@ def test_errors_and_rk4_follow_the_reference():
         ref.step(2)
         laws.rk4_steps(p, s, 2)
         got = (s[L.S_X], s[L.S_Y], s[L.S_TH], s[L.S_V], s[L.S_W])
-        assert got == (ref.x, ref.y, ref.th, ref.v, ref.w)
+        # the stages' cos and sin by small rotations: within ulps of the library's per step
+        assert got == pytest.approx((ref.x, ref.y, ref.th, ref.v, ref.w), rel=1e-12, abs=1e-13)
     assert not laws.apply_torques(p, s, math.inf, 0.0)
 
 
