@@ -11,10 +11,13 @@ odometry, eq. 15–18 follower, eq. 19–20 PD law), :mod:`stereotrack.perceptio
 stereo error model, drops, latency, the field of view and the crossing occluder) and the model
 world's RK4 of eq. 4 and eq. 13 (its reference is kept in the tests).
 
-Compiled with numba (``cache=True``, no ``fastmath``; the laws without reference counting): IEEE
-operations in the written order, the transcendental functions the C library's, as CPython's
-``math`` uses them — except ``hypot``, which CPython computes with its own algorithm, so e_d can
-differ from the reference's in the last bit.
+Compiled with numba (``cache=True``, no ``fastmath``; the laws without reference counting):
+IEEE operations in the written order. The bits differ from the references' in two places: sin,
+cos, atan2 and hypot are fdlibm's algorithms compiled in (within an ulp of the C library's,
+which CPython's ``math`` calls, at a tenth of the cost), and the RK4 stages' cos and sin come from
+rotating the step's by the small angles between them. A kernel's trajectory agrees with the
+references' to 1e-9 in every column; the Python loop calls these same laws, so it agrees with
+the kernel bit for bit.
 
 Everything compiled lives in this one file on purpose: numba's cache checks only the stamp of
 the file that holds a function, so a kernel cached in another file would keep stale copies of
