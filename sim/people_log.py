@@ -1,6 +1,8 @@
 """What a run records about the people in it: ``people.csv`` (everyone's pose at the perception
 rate, world frame), ``tracks.csv`` (the tracker's people, robot frame) and, from the ground
-truth, whether the robot followed the right person (the summary's ``identity`` block)."""
+truth, whether the robot followed the right person (the summary's ``identity`` block). The
+files are streamed and the identity figures folded frame by frame: nothing grows with the
+run's length."""
 
 from __future__ import annotations
 
@@ -9,10 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
-import numpy as np
-
 from stereotrack.control.errors import to_robot_frame
-from stereotrack.perception.people.track import TrackReport, identity_metrics
+from stereotrack.perception.people.track import IdentityMetrics, TrackReport
 from stereotrack.sim.results import IdentitySummary
 
 PEOPLE_COLUMNS = ("t", "id", "x", "y", "yaw")
@@ -48,7 +48,8 @@ def fully_visible(
 
 class PeopleLog:
     """Everyone's pose at each perception update (people.csv when given a folder) and the
-    identity records behind :meth:`summary`.
+    running identity figures behind :meth:`summary`
+    (:class:`~stereotrack.perception.people.track.IdentityMetrics`).
 
     Args:
         out_dir: the run folder, or None. world: a world with ``people_states()``.
@@ -75,10 +76,7 @@ class PeopleLog:
             if tracks:
                 self._tracks = open(out_dir / "tracks.csv", "w", newline="\n", encoding="ascii")
                 self._tracks.write(",".join(TRACK_COLUMNS) + "\n")
-        self._t: list[float] = []
-        self._est: list[tuple[float, float, float]] = []
-        self._rel: list[list[tuple[float, float]]] = []
-        self._visible: list[bool] = []
+        self.identity = IdentityMetrics()
 
     def record(
         self, t: float, pose: tuple[float, float, float], est: tuple[float, float, bool]
@@ -89,10 +87,8 @@ class PeopleLog:
             self._f.write("".join(f"{t:.12g},{s.id},{s.x:.12g},{s.y:.12g},{s.yaw:.12g}\n"
                                   for s in states))  # fmt: skip
         rel = [to_robot_frame(s.x, s.y, *pose) for s in states]
-        self._t.append(t)
-        self._est.append((est[0], est[1], 1.0 if est[2] else 0.0))
-        self._rel.append(rel)
-        self._visible.append(fully_visible(rel, self.radii[: len(rel)], self.hfov, self.range_max))
+        visible = fully_visible(rel, self.radii[: len(rel)], self.hfov, self.range_max)
+        self.identity.add(t, (est[0], est[1], 1.0 if est[2] else 0.0), rel[0], rel[1:], visible)
 
     def record_tracks(self, t: float, tracks: Sequence[TrackReport]) -> None:
         """The tracker's people at a perception update (tracks.csv)."""
@@ -113,19 +109,8 @@ class PeopleLog:
                 f.close()
 
     def summary(self, people_collisions: int, furniture_collisions: int | None) -> IdentitySummary:
-        """The identity block from what was recorded."""
-        n = len(self._t)
-        k = max((len(r) for r in self._rel), default=1) - 1
-        target = np.full((n, 2), np.nan)
-        others = np.full((n, max(k, 1), 2), np.nan)
-        for i, rel in enumerate(self._rel):
-            target[i] = rel[0]
-            for j, xy in enumerate(rel[1:]):
-                others[i, j] = xy
-        m = identity_metrics(
-            np.asarray(self._t), np.asarray(self._est).reshape(-1, 3), target, others,
-            np.asarray(self._visible, dtype=bool),
-        )  # fmt: skip
+        """The identity block from the frames recorded."""
+        m = self.identity.result()
         return IdentitySummary(
             wrong_follow_time=float(m["wrong_follow_time"]),
             identity_switches=int(m["identity_switches"]),

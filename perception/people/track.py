@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass as std_dataclass
+from fractions import Fraction
 from typing import Any, Literal
 
 import numpy as np
@@ -779,6 +780,127 @@ def _to_robot(x: float, y: float, px: float, py: float, c: float, s: float) -> t
 
 
 # --------------------------------------------------------------------------- evaluation
+class IdentityMetrics:
+    """The identity figures of :func:`identity_metrics`, folded one frame at a time
+    (:meth:`add`), so that a run of any length is summarised without keeping its frames.
+
+    What it keeps does not grow with the number of frames: a few running figures, a count of
+    frames per distinct frame interval (a handful of values at a fixed frame rate; the last
+    frame lasts their median, as in :func:`identity_metrics`) and one entry per
+    re-acquisition. Times are summed exactly from those counts and rounded once.
+
+    Args:
+        radius: [m] how near the estimate must be to a person to be following them.
+    """
+
+    def __init__(self, radius: float = 0.5) -> None:
+        self.radius = float(radius)
+        self.frames = 0
+        self.identity_switches = 0
+        self.reacquire_times: list[float] = []
+        self.not_reacquired = 0
+        self.acquire_time: float | None = None
+        self._intervals: dict[float, int] = {}  # frame interval [s] → frames
+        # frame interval → frames, of the frames on a distractor / on the target / visible
+        self._times: tuple[dict[float, int], ...] = ({}, {}, {})
+        self._last: tuple[float, bool, bool, bool] | None = None  # t, its three flags
+        self._who = -1  # the person followed last (0 the target, j + 1 distractor j)
+        self._first_visible: float | None = None  # [s]
+        self._rise: float | None = None  # [s] the target visible again, not yet followed
+
+    def add(
+        self,
+        t: float,
+        estimate: tuple[float, float, float],
+        target: tuple[float, float],
+        others: Sequence[tuple[float, float]],
+        target_visible: bool,
+    ) -> None:
+        """One frame at time t [s] (increasing): the followed (x, y, valid), the target's true
+        position and everyone else's (NaN for someone absent; always in the same order), in
+        one frame [m]; whether the target could be seen (in view, not hidden)."""
+        t = float(t)
+        ex, ey, ev = (float(v) for v in estimate)
+        dx = [ex - float(target[0])] + [ex - float(p[0]) for p in others]
+        dy = [ey - float(target[1])] + [ey - float(p[1]) for p in others]
+        d_t, *d_o = np.hypot(dx, dy).tolist()  # numpy's hypot, as the whole-history form
+        d_o = [math.inf if d != d else d for d in d_o]
+        nearest = min(range(len(d_o)), key=d_o.__getitem__) if d_o else 0
+        d_near = d_o[nearest] if d_o else math.inf
+        valid = ev > 0.5
+        on_target = valid and d_t <= self.radius and d_t <= d_near
+        on_other = valid and d_near <= self.radius and d_near < d_t
+        visible = bool(target_visible)
+        who = 0 if on_target else nearest + 1 if on_other else -1
+        if who >= 0:
+            if self._who >= 0 and who != self._who:
+                self.identity_switches += 1
+            self._who = who
+        if visible and self._first_visible is None:
+            self._first_visible = t
+        if on_target and self.acquire_time is None and self._first_visible is not None:
+            self.acquire_time = t - self._first_visible
+        last = self._last
+        if last is not None:
+            dt = t - last[0]
+            self._intervals[dt] = self._intervals.get(dt, 0) + 1
+            _count(self._times, dt, last[1:])
+            if visible and not last[3]:  # visible again: until followed or hidden again
+                self._rise = t
+            elif not visible and self._rise is not None:
+                self.not_reacquired += 1
+                self._rise = None
+        if on_target and self._rise is not None:
+            self.reacquire_times.append(t - self._rise)
+            self._rise = None
+        self._last = (t, on_other, on_target, visible)
+        self.frames += 1
+
+    def _median_interval(self) -> float:
+        """The median frame interval (numpy's: the mean of the middle two of an even count)."""
+        n = sum(self._intervals.values())
+        if n == 0:
+            return 0.0
+        ranks = (n // 2,) if n % 2 else (n // 2 - 1, n // 2)
+        values, seen = [], 0
+        for dt in sorted(self._intervals):
+            seen += self._intervals[dt]
+            while len(values) < len(ranks) and ranks[len(values)] < seen:
+                values.append(dt)
+        return values[0] if n % 2 else (values[0] + values[1]) / 2
+
+    def result(self) -> dict[str, float | int | list[float] | None]:
+        """The figures so far, as :func:`identity_metrics` returns them."""
+        if self._last is None:
+            return {
+                "wrong_follow_time": 0.0, "identity_switches": 0, "reacquire_times": [],
+                "not_reacquired": 0, "acquire_time": None, "followed_time": 0.0,
+                "visible_time": 0.0,
+            }  # fmt: skip
+        t, *flags = self._last
+        times = tuple(dict(c) for c in self._times)
+        _count(times, (t + self._median_interval()) - t, flags)  # the last frame
+        wrong, followed, visible = (
+            float(sum((Fraction(dt) * n for dt, n in c.items()), Fraction(0))) for c in times
+        )
+        return {
+            "wrong_follow_time": wrong,
+            "identity_switches": self.identity_switches,
+            "reacquire_times": list(self.reacquire_times),
+            "not_reacquired": self.not_reacquired + (self._rise is not None),
+            "acquire_time": self.acquire_time,
+            "followed_time": followed,
+            "visible_time": visible,
+        }
+
+
+def _count(times: tuple[dict[float, int], ...], dt: float, flags: Sequence[bool]) -> None:
+    """One frame of length dt [s] in the counts of the flags it has."""
+    for flag, counts in zip(flags, times, strict=True):
+        if flag:
+            counts[dt] = counts.get(dt, 0) + 1
+
+
 def identity_metrics(
     t: np.ndarray,
     estimate: np.ndarray,
@@ -803,53 +925,19 @@ def identity_metrics(
     followed; none if it is hidden again first, counted in ``not_reacquired``),
     ``acquire_time`` [s] (from the first visible frame to the first followed one, None if
     never), ``followed_time`` [s] and ``visible_time`` [s]. Each frame lasts until the next
-    (the last one as long as the median frame).
+    (the last one as long as the median frame). A run folds its frames into
+    :class:`IdentityMetrics` instead, as this does.
     """
     t = np.asarray(t, dtype=float)
     est = np.asarray(estimate, dtype=float).reshape(-1, 3)
     tgt = np.asarray(target, dtype=float).reshape(-1, 2)
     n = len(t)
-    dis = np.asarray(distractors, dtype=float).reshape(n, -1, 2)
+    dis = np.asarray(distractors, dtype=float)
+    dis = dis.reshape(n, -1, 2) if dis.size else np.zeros((n, 0, 2))
     vis = np.asarray(target_visible, dtype=bool)
     if not (len(est) == len(tgt) == len(vis) == n):
         raise ValueError("identity_metrics: t, estimate, target, target_visible differ in length")
-    if n == 0:
-        return {
-            "wrong_follow_time": 0.0, "identity_switches": 0, "reacquire_times": [],
-            "not_reacquired": 0, "acquire_time": None, "followed_time": 0.0, "visible_time": 0.0,
-        }  # fmt: skip
-    dt = np.diff(t, append=t[-1] + (np.median(np.diff(t)) if n > 1 else 0.0))
-    valid = est[:, 2] > 0.5
-    d_t = np.hypot(*(est[:, :2] - tgt).T)
-    d_o = np.hypot(est[:, None, 0] - dis[..., 0], est[:, None, 1] - dis[..., 1])
-    d_o = np.where(np.isnan(d_o), np.inf, d_o)
-    nearest = np.argmin(d_o, axis=1) if dis.shape[1] else np.zeros(n, dtype=int)
-    d_near = d_o[np.arange(n), nearest] if dis.shape[1] else np.full(n, np.inf)
-    on_target = valid & (d_t <= radius) & (d_t <= d_near)
-    on_other = valid & (d_near <= radius) & (d_near < d_t)
-    who = np.where(on_target, 0, np.where(on_other, nearest + 1, -1))
-    seq = who[who >= 0]
-    switches = int(np.count_nonzero(seq[1:] != seq[:-1]))
-    reacquire, missed = [], 0
-    first_visible = int(np.argmax(vis)) if vis.any() else None
-    acquire = None
-    if first_visible is not None:
-        hits = np.flatnonzero(on_target[first_visible:])
-        acquire = float(t[first_visible + hits[0]] - t[first_visible]) if hits.size else None
-    rises = [i for i in range(1, n) if vis[i] and not vis[i - 1]]
-    for i in rises:
-        end = i + int(np.argmin(vis[i:])) if not vis[i:].all() else n
-        hits = np.flatnonzero(on_target[i:end])
-        if hits.size:
-            reacquire.append(float(t[i + hits[0]] - t[i]))
-        else:
-            missed += 1
-    return {
-        "wrong_follow_time": float(np.sum(dt[on_other])),
-        "identity_switches": switches,
-        "reacquire_times": reacquire,
-        "not_reacquired": missed,
-        "acquire_time": acquire,
-        "followed_time": float(np.sum(dt[on_target])),
-        "visible_time": float(np.sum(dt[vis])),
-    }
+    acc = IdentityMetrics(radius)
+    for i in range(n):
+        acc.add(float(t[i]), est[i].tolist(), tgt[i].tolist(), dis[i].tolist(), bool(vis[i]))
+    return acc.result()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import pickle
 from dataclasses import dataclass
 
 import cv2
@@ -33,6 +34,7 @@ from stereotrack.perception.people.appearance import (
     distance,
 )
 from stereotrack.perception.people.track import (
+    IdentityMetrics,
     IdentityParams,
     MultiTracker,
     Observation,
@@ -563,6 +565,163 @@ def test_identity_metrics_by_hand():
     assert m["reacquire_times"] == pytest.approx([0.1])
     assert m["acquire_time"] == 0.0 and m["not_reacquired"] == 0
     assert m["followed_time"] == pytest.approx(0.6)
+
+
+def _hand_sequence():
+    """12 frames 0.25 s apart: the target at (2, 0), distractor A at (2, 1.5), distractor B
+    at (3, −1) from frame 6 on (absent, NaN, before)."""
+    t = np.arange(12) * 0.25
+    target = np.tile([2.0, 0.0], (12, 1))
+    others = np.full((12, 2, 2), np.nan)
+    others[:, 0] = (2.0, 1.5)
+    others[6:, 1] = (3.0, -1.0)
+    nan = (math.nan, math.nan, 0.0)
+    on_t, on_a, on_b = (2.0, 0.1, 1.0), (2.0, 1.4, 1.0), (3.0, -0.9, 1.0)
+    est = np.array([nan, nan, on_t, on_a, on_a, nan, on_b, on_t, on_t, nan, nan, nan])
+    vis = np.array([0, 1, 1, 1, 0, 0, 1, 1, 0, 1, 0, 1], dtype=bool)
+    return t, est, target, others, vis
+
+
+def test_identity_metrics_folded_frame_by_frame_by_hand():
+    """Counted by hand: first visible at 0.25 s, followed at 0.5 s (acquired in 0.25 s); on A
+    at frames 3, 4 and on B at 6 (0.75 s wrong; switches target→A→B→target: 3); visible
+    again at frame 1 (after frame 0) and 6, followed 0.25 s later each time; visible again at 9
+    and hidden at 10 before being followed, and again at 11 till the end (2 not re-acquired);
+    followed at 2, 7, 8 (hidden at 8: following needs no view), 0.75 s; visible at 7 frames,
+    1.75 s. Every frame lasts 0.25 s, the last one the median interval."""
+    t, est, target, others, vis = _hand_sequence()
+    acc = IdentityMetrics()
+    for row in zip(t, est, target, others, vis, strict=True):
+        acc.add(*row)
+    expected = {
+        "wrong_follow_time": 0.75, "identity_switches": 3, "reacquire_times": [0.25, 0.25],
+        "not_reacquired": 2, "acquire_time": 0.25, "followed_time": 0.75, "visible_time": 1.75,
+    }  # fmt: skip
+    assert acc.result() == expected
+    assert identity_metrics(t, est, target, others, vis) == expected
+    assert whole_history_identity_metrics(t, est, target, others, vis) == expected
+    assert acc.result() == expected  # asking twice changes nothing
+
+
+def test_the_last_frame_lasts_the_median_interval():
+    """Intervals 0.5, 0.25, 0.25, 1.0: the median of an even count is the mean of the middle
+    two, 0.375 s; without the last one (0.5, 0.25, 0.25) it is 0.25 s; one frame lasts 0."""
+    t = np.array([0.0, 0.5, 0.75, 1.0, 2.0])
+    follow = np.tile([1.0, 0.0, 1.0], (5, 1))
+    target, none, vis = np.tile([1.0, 0.0], (5, 1)), np.zeros((5, 0, 2)), np.ones(5, bool)
+    assert identity_metrics(t, follow, target, none, vis)["followed_time"] == 2.375
+    assert (
+        identity_metrics(t[:4], follow[:4], target[:4], none[:4], vis[:4])["visible_time"] == 1.25
+    )
+    one = identity_metrics(t[:1], follow[:1], target[:1], none[:1], vis[:1])
+    assert one["followed_time"] == 0.0 and one["acquire_time"] == 0.0
+    assert IdentityMetrics().result() == identity_metrics([], [], [], np.zeros((0, 0, 2)), [])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_identity_metrics_folded_equal_the_whole_history_form(seed):
+    """Random followers among three people (one sometimes absent) at a camera's fixed rate
+    and at jittered times: the integers and event times are the same bits, the summed
+    times the same to rounding (exact sums against numpy's pairwise ones)."""
+    rng = np.random.default_rng(seed)
+    n = 900
+    t = np.arange(n) / 30.0 if seed % 2 else np.cumsum(rng.uniform(0.02, 0.05, n))
+    target = rng.normal(0.0, 0.3, (n, 2)) + np.array([2.0, 0.0])
+    others = rng.normal(0.0, 0.3, (n, 3, 2)) + np.array([(2.0, 0.6), (2.4, -0.5), (1.6, 0.2)])
+    others[rng.random(n) < 0.3, 2] = np.nan
+    who = np.repeat(rng.integers(-1, 4, n // 30), 30)  # a person held for 1 s at a time
+    est = np.zeros((n, 3))
+    for i, w in enumerate(who):
+        near = target[i] if w <= 0 else others[i, w - 1]
+        est[i] = (*(near + rng.normal(0.0, 0.2, 2)), w >= 0)
+    est[np.isnan(est[:, 0]), 2] = 0.0
+    vis = np.repeat(rng.random(n // 10) < 0.7, 10)
+    got = identity_metrics(t, est, target, others, vis)
+    ref = whole_history_identity_metrics(t, est, target, others, vis)
+    assert got["identity_switches"] > 5 and got["reacquire_times"] and got["not_reacquired"]
+    assert got["wrong_follow_time"] > 0.0
+    for key, value in ref.items():
+        if key.endswith("_time") and key != "acquire_time":
+            assert got[key] == pytest.approx(value, rel=1e-13, abs=0.0), key
+        else:
+            assert got[key] == value, key
+
+
+def test_identity_metrics_keep_no_history():
+    """What the fold keeps does not grow with the frames: 3,000 and 12,000 frames of a camera
+    at 30 Hz (the target followed, hidden and followed again once) pickle to the same size
+    within a few distinct frame intervals, where a kept history would add ≥ 8 bytes a frame."""
+
+    def fold(n: int) -> IdentityMetrics:
+        acc = IdentityMetrics()
+        for i in range(n):
+            hidden = 100 <= i < 130
+            acc.add(i / 30.0, (2.0, 0.0, 1.0), (2.0, 0.05), [(3.0, 1.0)], not hidden)
+        return acc
+
+    small, big = fold(3000), fold(12000)
+    assert big.result()["reacquire_times"] == small.result()["reacquire_times"]
+    assert len(pickle.dumps(big)) - len(pickle.dumps(small)) < 600
+
+
+def whole_history_identity_metrics(
+    t: np.ndarray,
+    estimate: np.ndarray,
+    target: np.ndarray,
+    distractors: np.ndarray,
+    target_visible: np.ndarray,
+    radius: float = 0.5,
+) -> dict[str, float | int | list[float] | None]:
+    """The identity figures computed from the whole history at once, as runs did before they
+    were folded frame by frame: the reference of :class:`IdentityMetrics`."""
+    t = np.asarray(t, dtype=float)
+    est = np.asarray(estimate, dtype=float).reshape(-1, 3)
+    tgt = np.asarray(target, dtype=float).reshape(-1, 2)
+    n = len(t)
+    dis = np.asarray(distractors, dtype=float).reshape(n, -1, 2)
+    vis = np.asarray(target_visible, dtype=bool)
+    if not (len(est) == len(tgt) == len(vis) == n):
+        raise ValueError("reference: t, estimate, target, target_visible differ in length")
+    if n == 0:
+        return {
+            "wrong_follow_time": 0.0, "identity_switches": 0, "reacquire_times": [],
+            "not_reacquired": 0, "acquire_time": None, "followed_time": 0.0, "visible_time": 0.0,
+        }  # fmt: skip
+    dt = np.diff(t, append=t[-1] + (np.median(np.diff(t)) if n > 1 else 0.0))
+    valid = est[:, 2] > 0.5
+    d_t = np.hypot(*(est[:, :2] - tgt).T)
+    d_o = np.hypot(est[:, None, 0] - dis[..., 0], est[:, None, 1] - dis[..., 1])
+    d_o = np.where(np.isnan(d_o), np.inf, d_o)
+    nearest = np.argmin(d_o, axis=1) if dis.shape[1] else np.zeros(n, dtype=int)
+    d_near = d_o[np.arange(n), nearest] if dis.shape[1] else np.full(n, np.inf)
+    on_target = valid & (d_t <= radius) & (d_t <= d_near)
+    on_other = valid & (d_near <= radius) & (d_near < d_t)
+    who = np.where(on_target, 0, np.where(on_other, nearest + 1, -1))
+    seq = who[who >= 0]
+    switches = int(np.count_nonzero(seq[1:] != seq[:-1]))
+    reacquire, missed = [], 0
+    first_visible = int(np.argmax(vis)) if vis.any() else None
+    acquire = None
+    if first_visible is not None:
+        hits = np.flatnonzero(on_target[first_visible:])
+        acquire = float(t[first_visible + hits[0]] - t[first_visible]) if hits.size else None
+    rises = [i for i in range(1, n) if vis[i] and not vis[i - 1]]
+    for i in rises:
+        end = i + int(np.argmin(vis[i:])) if not vis[i:].all() else n
+        hits = np.flatnonzero(on_target[i:end])
+        if hits.size:
+            reacquire.append(float(t[i + hits[0]] - t[i]))
+        else:
+            missed += 1
+    return {
+        "wrong_follow_time": float(np.sum(dt[on_other])),
+        "identity_switches": switches,
+        "reacquire_times": reacquire,
+        "not_reacquired": missed,
+        "acquire_time": acquire,
+        "followed_time": float(np.sum(dt[on_target])),
+        "visible_time": float(np.sum(dt[vis])),
+    }
 
 
 # --------------------------------------------------------------------------- analytic perception
