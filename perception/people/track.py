@@ -540,6 +540,14 @@ class _Lost:
         self.contested: set[int] = set()  # could not be told from another candidate
         self.since: dict[int, float] = {}  # when each candidate began to match
 
+    def forget(self, live: set[int]) -> None:
+        """Drop what is known of tracks that are gone (ids are never reused), so that a
+        target lost for good among passers-by keeps no record of each of them."""
+        self.excluded &= live
+        self.contested &= live
+        for tid in [tid for tid in self.distinct if tid not in live]:
+            del self.distinct[tid]
+
     def predict(self, t: float) -> None:
         """Carry the target's last motion on to time t [s]."""
         if t > self.t:
@@ -705,6 +713,7 @@ class PeopleTracker:
         is the robot's position (odometry frame)."""
         lost, ip, old = self._lost, self.identity, self._target
         assert lost is not None and old is not None
+        lost.forget({tr.id for tr in self.tracker.tracks})
         reach = ip.reid_speed * (t - lost.t0)
         lost.predict(t)
         soon = t - lost.t0 <= ip.occlusion_window

@@ -567,6 +567,23 @@ def test_identity_metrics_by_hand():
     assert m["followed_time"] == pytest.approx(0.6)
 
 
+def test_a_target_lost_for_good_keeps_no_record_of_each_passer_by():
+    """The target seen for 1 s, then gone for 2 minutes while someone new passes every 2 s
+    (each seen for 0.5 s, then deleted): what the lost target's record holds about candidates
+    stays within the tracks alive, however many went by."""
+    pt = PeopleTracker()
+    for k in range(30):
+        pt.update(k / RATE, [Observation.isotropic(2.0, 0.0, 0.05)])
+    assert pt.target_id is not None
+    for k in range(30, 30 * 121):
+        seen = k % 60 < 15  # far from the target, on either side by turns
+        side = 1.0 if k % 120 < 60 else -1.0
+        pt.update(k / RATE, [Observation.isotropic(3.0, 2.5 * side, 0.05)] if seen else [])
+    lost, live = pt._lost, {tr.id for tr in pt.tracker.tracks}
+    assert pt.tracker._next_id > 50  # that many came and went
+    assert set(lost.distinct) | lost.excluded | lost.contested <= live
+
+
 def _hand_sequence():
     """12 frames 0.25 s apart: the target at (2, 0), distractor A at (2, 1.5), distractor B
     at (3, −1) from frame 6 on (absent, NaN, before)."""
