@@ -393,6 +393,18 @@ def child_long_run(duration: float, out: str) -> dict[str, Any]:
     return {"minute1": s[60.0], "end": s[duration - 1.0], "peak": peak_rss_bytes()}
 
 
+def child_long_people_run(duration: float, out: str) -> dict[str, Any]:
+    """In a child: a long model-world run with people (follow_walker, noisy perception, the
+    people tracker, people.csv and tracks.csv streamed, the identity block folded); the RSS at
+    minute 1 and at the end."""
+    overrides = [f"duration={duration}", "world=model", "perception=noisy"]
+    cfg = load_scenario("follow_walker", overrides)
+    sampler = RssSampler([60.0, duration - 1.0])
+    run(build(cfg), Path(out), observers=(sampler,))
+    s = sampler.samples
+    return {"minute1": s[60.0], "end": s[duration - 1.0], "peak": peak_rss_bytes()}
+
+
 def child_baseline_rss() -> dict[str, Any]:
     """In a child: the RSS of an interpreter with stereotrack's heavy imports loaded."""
     # imported here on purpose: what they take is what this measures
@@ -415,7 +427,13 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
         base = _call_child("child_baseline_rss")
         loop = _call_child("child_stereo_loop", loop_duration, str(Path(tmp) / "loop"))
         long = _call_child("child_long_run", long_duration, str(Path(tmp) / "long"))
+        people = _call_child("child_long_people_run", long_duration, str(Path(tmp) / "people"))
     overhead = loop["wall"] / loop["render"]
+
+    def growth(r: dict[str, Any]) -> float:
+        return (r["end"] - r["minute1"]) / MB
+
+    worst = max(long, people, key=growth)
     figures = [
         Figure(
             "loop_overhead", loop["wall"], loop["render"], overhead, 1.10, "s", "lower",
@@ -436,10 +454,13 @@ def bench_loop_and_memory(loop_duration: float, long_duration: float) -> list[Fi
             {"stereo_run_growth_mb": loop["growth"] / MB},
         ),
         Figure(
-            "memory_growth", (long["end"] - long["minute1"]) / MB, long["minute1"] / MB,
-            long["end"] / long["minute1"], 20.0, "MB", "lower",
-            f"RSS growth from minute 1 to the end of a {long_duration / 60:g}-minute model run "
-            "(noise stages, KF, CSV streamed); baseline: the RSS at minute 1",
+            "memory_growth", (worst["end"] - worst["minute1"]) / MB, worst["minute1"] / MB,
+            worst["end"] / worst["minute1"], 20.0, "MB", "lower",
+            f"RSS growth from minute 1 to the end of a {long_duration / 60:g}-minute model run, "
+            "the larger of two: paper_circle (noise stages, KF, CSV streamed) and follow_walker "
+            "(people, the tracker, people.csv and tracks.csv streamed); baseline: its RSS at "
+            "minute 1",
+            {"single_target_growth_mb": growth(long), "people_growth_mb": growth(people)},
             target_on="value",
         ),
     ]  # fmt: skip
