@@ -210,7 +210,8 @@ def simulate(
             streams[i] = open(d / "trajectory.csv", "wb", buffering=0)
     kept: list[list[np.ndarray]] = [[] for _ in range(n)] if keep_data else []
     p, s, a = lanes.p, lanes.s, lanes.a
-    _load_compiled(lanes, rows)  # the first use in a process loads the kernel: not the run's time
+    tile = np.zeros((laws.N_T, laws.TILE))
+    _load_compiled(lanes, rows, tile)  # a first use in a process loads the kernel: not timed
     wall0 = time.perf_counter()
     k = 0
     try:
@@ -227,7 +228,7 @@ def simulate(
             run_block(
                 p, s, a, lanes.hist, lanes.ring, normals, uniforms, targets, lanes.lane_target,
                 k, m, every, lanes.substeps, lanes.control_rate, metrics.CAPTURE_TOLERANCE,
-                *lanes.tables, rows,
+                *lanes.tables, rows, tile,
             )  # fmt: skip
             for i, f in streams.items():
                 write_rows(f, rows[i, :m], header)
@@ -265,7 +266,7 @@ def simulate(
     return Outcome(summaries, data, interrupted, wall)
 
 
-def _load_compiled(lanes: Lanes, rows: np.ndarray) -> None:
+def _load_compiled(lanes: Lanes, rows: np.ndarray, tile: np.ndarray) -> None:
     """Load the compiled kernel (and the row formatter) for these argument types: a call with no
     lanes and no steps (the compile cache's load is what a process pays at its first use)."""
     p0 = lanes.p[:0]
@@ -273,6 +274,7 @@ def _load_compiled(lanes: Lanes, rows: np.ndarray) -> None:
         p0, lanes.s[:0], lanes.a[:0], lanes.hist[:0], lanes.ring[:0], np.zeros((0, 2)),
         np.zeros((0, 1)), np.zeros((1, 1, 2)), lanes.lane_target[:0], 0, 0, lanes.every,
         lanes.substeps, lanes.control_rate, metrics.CAPTURE_TOLERANCE, *lanes.tables, rows[:0],
+        tile,
     )  # fmt: skip
     if rows.shape[0]:
         encode(rows[0, :0])

@@ -206,23 +206,43 @@ def sin_cos(x):
     return -cs, sn
 
 
+SMALL_ANGLE = 0.5
+"""[rad] Up to this |d| the series of :func:`series_sin_cos` are within an ulp; a lane whose
+angular speed would step further per physics step (ω > SMALL_ANGLE / h: 120 rad/s at 240 Hz)
+leaves the kernel for the Python loop, whose :func:`small_sin_cos` calls :func:`sin_cos`."""
+
+
+@law
+def series_sin_cos(d):
+    """(sin d, cos d) by their Taylor series to d¹⁵ and d¹⁶: for |d| ≤ :data:`SMALL_ANGLE` the
+    truncation is below 1e-19. Inlined, without a branch: the kernel's RK4 over a tile of lanes
+    is vectorised with it."""
+    d2 = d * d
+    ps = -1.0 / 1307674368000.0  # Horner in d²: −1/15!, 1/13!, …, −1/3!
+    ps = 1.0 / 6227020800.0 + d2 * ps
+    ps = -1.0 / 39916800.0 + d2 * ps
+    ps = 1.0 / 362880.0 + d2 * ps
+    ps = -1.0 / 5040.0 + d2 * ps
+    ps = 1.0 / 120.0 + d2 * ps
+    ps = -1.0 / 6.0 + d2 * ps
+    pc = 1.0 / 20922789888000.0  # 1/16!, −1/14!, …, −1/2
+    pc = -1.0 / 87178291200.0 + d2 * pc
+    pc = 1.0 / 479001600.0 + d2 * pc
+    pc = -1.0 / 3628800.0 + d2 * pc
+    pc = 1.0 / 40320.0 + d2 * pc
+    pc = -1.0 / 720.0 + d2 * pc
+    pc = 1.0 / 24.0 + d2 * pc
+    pc = -0.5 + d2 * pc
+    return d + d * d2 * ps, 1.0 + d2 * pc
+
+
 @scalar
 def small_sin_cos(d):
-    """(sin d, cos d) of the small angle between RK4 stages by their Taylor series (for |d| ≤
-    0.1 the truncation is below 3e-17 relative), :func:`sin_cos` beyond."""
-    if not abs(d) <= 0.1:
+    """(sin d, cos d) of the small angle between RK4 stages: :func:`series_sin_cos` up to
+    :data:`SMALL_ANGLE`, :func:`sin_cos` beyond."""
+    if not abs(d) <= SMALL_ANGLE:
         return sin_cos(d)
-    d2 = d * d
-    sn = d + d * d2 * (
-        -1.0 / 6.0
-        + d2
-        * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0 + d2 * (-1.0 / 39916800.0))))
-    )
-    cs = 1.0 + d2 * (
-        -0.5
-        + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0 + d2 * (-1.0 / 3628800.0))))
-    )
-    return sn, cs
+    return series_sin_cos(d)
 
 
 _ATAN_HI = (4.63647609000806093515e-01, 7.85398163397448278999e-01,
@@ -473,6 +493,58 @@ def rk4_steps(p, s, n):
     th = s[S_TH]
     sn, c = sin_cos(th)
     rk4(p, s, n, c, sn)
+
+
+TILE = 16
+"""Lanes per tile: the kernel runs a tile's control step lane by lane, then the physics of all
+its lanes in one loop (:func:`rk4_tile`), which the compiler vectorises."""
+T_X, T_Y, T_TH, T_V, T_W, T_FM, T_MI, T_CV, T_CW, T_C, T_S, T_DMAX = range(12)
+"""A tile's rows: pose and body velocity, force/m and moment/I, m·d/m and m·d/I, cos and sin
+of the heading, and the largest small angle a lane's stages turned by."""
+N_T = 12
+
+
+@njit(cache=True, _nrt=False)
+def rk4_tile(tile, count, substeps, h):
+    """:func:`rk4` for the first ``count`` lanes of a tile (rows ``T_*``), operation for
+    operation, with the stages' cos and sin by :func:`series_sin_cos` (no branch, so the loop
+    over lanes is vectorised); ``T_DMAX`` gets the largest |angle| each lane's series took, for
+    the caller to check against :data:`SMALL_ANGLE` (beyond it :func:`rk4` would take another
+    branch)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    xs, ys, ths, vs, ws = tile[T_X], tile[T_Y], tile[T_TH], tile[T_V], tile[T_W]
+    fms, mis, cvs, cws = tile[T_FM], tile[T_MI], tile[T_CV], tile[T_CW]
+    cs, ss, dmax = tile[T_C], tile[T_S], tile[T_DMAX]
+    for j in range(count):
+        dmax[j] = 0.0
+    for _ in range(substeps):
+        for j in range(count):
+            x, y, th, v, w = xs[j], ys[j], ths[j], vs[j], ws[j]
+            f_m, moment_i, cv, cw, c1, s1 = fms[j], mis[j], cvs[j], cws[j], cs[j], ss[j]
+            a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
+            v2, w2 = v + h2 * a1, w + h2 * b1
+            sd, cd = series_sin_cos(h2 * w)
+            c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+            a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
+            v3, w3 = v + h2 * a2, w + h2 * b2
+            sd, cd = series_sin_cos(h2 * w2)
+            c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+            a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
+            v4, w4 = v + h * a3, w + h * b3
+            sd, cd = series_sin_cos(h * w3)
+            c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+            a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
+            xs[j] = x + h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
+            ys[j] = y + h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
+            dth = h6 * (w + 2.0 * (w2 + w3) + w4)
+            ths[j] = th + dth
+            vs[j] = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            ws[j] = w + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            sd, cd = series_sin_cos(dth)
+            cs[j], ss[j] = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+            big = max(abs(h2 * w), abs(h2 * w2), abs(h * w3), abs(dth))
+            dmax[j] = max(dmax[j], big)
 
 
 # ---------------------------------------------------------------- eq. 1–2, odometry
@@ -796,15 +868,18 @@ N_COLUMNS = len(COLUMNS)
 @njit(cache=True, _nrt=False)
 def run_block(
     p, s, a, hist, ring, normals, uniforms, targets, lane_target, k0, n, every, substeps,
-    control_rate, tol, dx, dy, ds, dg, ax, ay, as_, ag, rows,
+    control_rate, tol, dx, dy, ds, dg, ax, ay, as_, ag, rows, tile,
 ):  # fmt: skip
     """Advance every lane from control step ``k0`` by ``n`` steps: the model world's whole
-    control loop, lane after lane (a lane never reads another's numbers, so its result does not
-    depend on its neighbours or on their count). Per step, exactly the sequence of
-    :func:`stereotrack.sim.runner.run`: sense (pose, encoder rates, odometry) → at the perception
-    rate perceive, the timing faults, the follower → the PD law → the running metrics (and the
-    trajectory row, when rows are wanted) → RK4 over the physics substeps. What changes between
-    blocks (the random numbers, the target positions) the caller refills (:mod:`.lanes`).
+    control loop, a tile of :data:`TILE` lanes after another: each step, every lane's control
+    (:func:`_control_step`), then the tile's physics in one vectorised loop (:func:`rk4_tile`).
+    A lane never reads another's numbers and the vectorised loop does per lane the operations of
+    its scalar remainder, so a lane's result does not depend on its neighbours or on their
+    count. Per step, exactly the sequence of :func:`stereotrack.sim.runner.run`: sense (pose,
+    encoder rates, odometry) → at the perception rate perceive, the timing faults, the follower
+    → the PD law → the running metrics (and the trajectory row, when rows are wanted) → RK4 over
+    the physics substeps. What changes between blocks (the random numbers, the target
+    positions) the caller refills (:mod:`.lanes`).
 
     Args:
         p, s, a: the lanes' parameters, state and running metrics (rows of :mod:`.laws`).
@@ -816,67 +891,103 @@ def run_block(
         control_rate: [Hz]; tol: the capture band [m].
         dx, dy, ds, dg, ax, ay, as_, ag: the distance and angle controllers' tables.
         rows: (lanes, n, columns) to receive the trajectory rows, or (0, 0, 0) for none.
+        tile: (N_T, TILE) work space of the physics.
 
     A lane whose numbers go non-finite where the reference raises is marked ``S_FAILED`` and
-    stops there (its caller re-runs it through the Python loop for the reference's error).
+    stops there (its caller re-runs it through the Python loop for the reference's error), as
+    does one that turns faster than :data:`SMALL_ANGLE` per physics step.
     """
     write = rows.shape[0] > 0
-    for i in range(p.shape[0]):
-        pi, si, ai = p[i], s[i], a[i]
-        if si[S_FAILED] != 0.0:
-            continue
-        d_d, phi_d, dt = pi[P_D_D], pi[P_PHI_D], pi[P_DT]
-        h_world = pi[P_H]
-        path = lane_target[i]
-        for j in range(n):
-            k = k0 + j
+    lanes, width = p.shape[0], tile.shape[1]
+    for t0 in range(0, lanes, width):
+        count = min(width, lanes - t0)
+        h = p[t0, P_H]  # the lanes of a batch share their rates
+        for j in range(count):
+            pi, si = p[t0 + j], s[t0 + j]
+            tile[T_CV, j], tile[T_CW, j] = pi[P_CV], pi[P_CW]
+            tile[T_X, j], tile[T_Y, j], tile[T_TH, j] = si[S_X], si[S_Y], si[S_TH]
+            tile[T_V, j], tile[T_W, j] = si[S_V], si[S_W]
+            tile[T_FM, j] = tile[T_MI, j] = 0.0
+        for jj in range(n):
+            k = k0 + jj
             t = k / control_rate
-            x, y, th = si[S_X], si[S_Y], si[S_TH]
-            phi_r, phi_l, vm, wm = measured_velocity(pi, si)
-            if k:
-                odometry(pi, si, phi_r, phi_l, dt)
-            tx, ty = targets[path, j, 0], targets[path, j, 1]
-            sn, c = sin_cos(th)
-            xr, yr = to_robot_frame(tx, ty, x, y, c, sn)
-            r_true, a_true = hypot(xr, yr), atan2(yr, xr)
-            if k % every == 0:
-                t_world = (k * substeps) * h_world
-                perceive(pi, si, xr, yr, a_true, t_world, normals[i], uniforms[i], ring[i])
-                valid = si[S_VALID] > 0.0
-                status = follower(
-                    pi, si, hist[i], t, si[S_EST_X], si[S_EST_Y], valid, si[S_OX], si[S_OY],
-                    si[S_OCOS], si[S_OSIN], dx, dy, ds, dg, ax, ay, as_, ag,
-                )  # fmt: skip
-                if status != 0:
+            perceiving = k % every == 0
+            for j in range(count):
+                i = t0 + j
+                pi, si = p[i], s[i]
+                if si[S_FAILED] == 0.0 and not _control_step(
+                    pi, si, a[i], hist[i], ring[i], normals[i], uniforms[i], targets,
+                    lane_target[i], k, jj, t, perceiving, substeps, tol,
+                    dx, dy, ds, dg, ax, ay, as_, ag, rows, i, write, tile, j,
+                ):  # fmt: skip
                     si[S_FAILED] = 1.0
-                    break
-                hold = pi[P_HOLD]
-                if valid and si[S_MODE] == MODE_TRACK:  # the follower has the estimate's polar
-                    metrics_frame(ai, t, hold, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
-                elif valid:
-                    ex, ey = si[S_EST_X], si[S_EST_Y]
-                    metrics_frame(ai, t, hold, True, hypot(ex, ey), atan2(ey, ex), r_true, a_true)
-                else:
-                    metrics_frame(ai, t, hold, False, 0.0, 0.0, r_true, a_true)
-            status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
-            if status != 0:
-                si[S_FAILED] = 1.0
-                break
-            e_d_true, e_phi_true = r_true - d_d, wrap_pi(-a_true - phi_d)
-            metrics_step(ai, k, tol, e_d_true, e_phi_true, tau_r, tau_l, 0.0)
-            if write:
-                row = rows[i, j]
-                row[C_T], row[C_X], row[C_Y], row[C_TH] = t, x, y, th
-                row[C_V], row[C_W], row[C_VREF], row[C_WREF] = vm, wm, si[S_V_REF], si[S_W_REF]
-                row[C_TAUR], row[C_TAUL], row[C_TX], row[C_TY] = tau_r, tau_l, tx, ty
-                row[C_EX], row[C_EY], row[C_VALID] = si[S_EST_X], si[S_EST_Y], si[S_VALID]
-                row[C_ED], row[C_EPHI], row[C_XR], row[C_YR] = si[S_E_D], si[S_E_PHI], xr, yr
-                row[C_ED_TRUE], row[C_EPHI_TRUE] = e_d_true, e_phi_true
-                row[C_SLIP], row[C_MODE], row[C_TRACK] = 0.0, si[S_MODE], -1.0
-            if not apply_torques(pi, si, tau_r, tau_l):
-                si[S_FAILED] = 1.0
-                break
-            rk4(pi, si, substeps, c, sn)
+            rk4_tile(tile, count, substeps, h)
+            for j in range(count):
+                si = s[t0 + j]
+                if si[S_FAILED] != 0.0:
+                    continue
+                if not tile[T_DMAX, j] <= SMALL_ANGLE:  # rk4 would take its other branch
+                    si[S_FAILED] = 1.0
+                    continue
+                si[S_X], si[S_Y], si[S_TH] = tile[T_X, j], tile[T_Y, j], tile[T_TH, j]
+                si[S_V], si[S_W] = tile[T_V, j], tile[T_W, j]
+
+
+@law
+def _control_step(
+    pi, si, ai, hist, ring, normals, uniforms, targets, path, k, jj, t, perceiving, substeps,
+    tol, dx, dy, ds, dg, ax, ay, as_, ag, rows, i, write, tile, j,
+):  # fmt: skip
+    """One lane's control step k (the block's jj-th) of :func:`run_block`, up to the torques,
+    which it leaves in the tile's column j with the heading's cos and sin for the physics;
+    False where the lane fails (a non-finite number where the reference raises)."""
+    d_d, phi_d = pi[P_D_D], pi[P_PHI_D]
+    x, y, th = si[S_X], si[S_Y], si[S_TH]
+    phi_r, phi_l, vm, wm = measured_velocity(pi, si)
+    if k:
+        odometry(pi, si, phi_r, phi_l, pi[P_DT])
+    tx, ty = targets[path, jj, 0], targets[path, jj, 1]
+    sn, c = sin_cos(th)
+    xr, yr = to_robot_frame(tx, ty, x, y, c, sn)
+    r_true, a_true = hypot(xr, yr), atan2(yr, xr)
+    if perceiving:
+        t_world = (k * substeps) * pi[P_H]
+        perceive(pi, si, xr, yr, a_true, t_world, normals, uniforms, ring)
+        valid = si[S_VALID] > 0.0
+        status = follower(
+            pi, si, hist, t, si[S_EST_X], si[S_EST_Y], valid, si[S_OX], si[S_OY],
+            si[S_OCOS], si[S_OSIN], dx, dy, ds, dg, ax, ay, as_, ag,
+        )  # fmt: skip
+        if status != 0:
+            return False
+        hold = pi[P_HOLD]
+        if valid and si[S_MODE] == MODE_TRACK:  # the follower has the estimate's polar
+            metrics_frame(ai, t, hold, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
+        elif valid:
+            ex, ey = si[S_EST_X], si[S_EST_Y]
+            metrics_frame(ai, t, hold, True, hypot(ex, ey), atan2(ey, ex), r_true, a_true)
+        else:
+            metrics_frame(ai, t, hold, False, 0.0, 0.0, r_true, a_true)
+    status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
+    if status != 0:
+        return False
+    e_d_true, e_phi_true = r_true - d_d, wrap_pi(-a_true - phi_d)
+    metrics_step(ai, k, tol, e_d_true, e_phi_true, tau_r, tau_l, 0.0)
+    if write:
+        row = rows[i, jj]
+        row[C_T], row[C_X], row[C_Y], row[C_TH] = t, x, y, th
+        row[C_V], row[C_W], row[C_VREF], row[C_WREF] = vm, wm, si[S_V_REF], si[S_W_REF]
+        row[C_TAUR], row[C_TAUL], row[C_TX], row[C_TY] = tau_r, tau_l, tx, ty
+        row[C_EX], row[C_EY], row[C_VALID] = si[S_EST_X], si[S_EST_Y], si[S_VALID]
+        row[C_ED], row[C_EPHI], row[C_XR], row[C_YR] = si[S_E_D], si[S_E_PHI], xr, yr
+        row[C_ED_TRUE], row[C_EPHI_TRUE] = e_d_true, e_phi_true
+        row[C_SLIP], row[C_MODE], row[C_TRACK] = 0.0, si[S_MODE], -1.0
+    if not apply_torques(pi, si, tau_r, tau_l):
+        return False
+    tile[T_FM, j] = si[S_FORCE] * pi[P_INV_M]
+    tile[T_MI, j] = si[S_MOMENT] * pi[P_INV_I]
+    tile[T_C, j], tile[T_S, j] = c, sn
+    return True
 
 
 # ---------------------------------------------------------------- the PD step response over lanes

@@ -23,7 +23,7 @@ from stereotrack.perception.noise import Chain
 from stereotrack.sim import batch, build, metrics, runner
 from stereotrack.sim.config import load_scenario
 from stereotrack.sim.engine import csv as engine_csv
-from stereotrack.sim.engine import laws, single
+from stereotrack.sim.engine import lanes, laws, single
 from stereotrack.sim.engine import laws as L
 from stereotrack.sim.engine.lanes import lane_generators, unsupported_reason
 from stereotrack.sim.engine.pack import pack_follower, pack_robot, pack_speed_loop, tables
@@ -474,3 +474,19 @@ def test_ties_and_decade_edges_format_as_python_does():
     assert engine_csv.encode(arr).decode() == "".join(
         engine_csv._PYTHON_ROW % tuple(r) for r in arr.tolist()
     )
+
+
+def test_a_lane_turning_too_fast_for_the_series_leaves_the_kernel():
+    """At 20 Hz physics a 14 rad/s search turns 0.7 rad per step, beyond the stages' series
+    (laws.SMALL_ANGLE): the kernel declines the lane and the batch gives the Python loop's run,
+    whose RK4 takes the library's cos and sin there."""
+    sets = ["rates.physics=20.0", "rates.control=20.0", "rates.perception=20.0",
+            "start.theta=3.1", "controller.search_rate=14.0", "duration=3.0",
+            'perception="noisy"', "noise.model_fov=true"]  # fmt: skip
+    cfg = load_scenario("paper_circle", sets)
+    got, outcome = lanes.run([cfg], DIST, ANGLE)
+    assert got == [None] and outcome.summaries == [None]
+    result = batch.run_batch([cfg], keep_data=True)[0]
+    loop = runner._run_loop(build.build(cfg), None, False, (), True)
+    assert same_bits(result.data, loop.data)
+    assert np.abs(result.data[:, COL["omega"]]).max() * 0.05 > laws.SMALL_ANGLE
