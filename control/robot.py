@@ -24,13 +24,19 @@ from stereotrack.control.params import PARAMS
 class RobotParams:
     """Physical parameters of the robot (section ``[robot]``); the paper's Section 5 values are
     the defaults. The moment of inertia is about the vertical axis through the axle midpoint
-    (the paper's eq. 14 uses it directly, as in Fierro & Lewis's reduced model)."""
+    (the paper's eq. 14 uses it directly, as in Fierro & Lewis's reduced model). The upper
+    bounds are generous for a wheeled robot and keep the laws' arithmetic finite (a 1e300 kg
+    robot made NaN torques)."""
 
-    mass: StrictFloat = Field(3.6, gt=0, description="[kg] total mass m")
-    inertia: StrictFloat = Field(0.1, gt=0, description="[kg·m²] I about the axle midpoint")
-    com_offset: StrictFloat = Field(0.05, ge=0, description="[m] d, CoM ahead of the axle")
-    wheel_radius: StrictFloat = Field(0.05, gt=0, description="[m] driving-wheel radius r")
-    half_axle: StrictFloat = Field(0.2025, gt=0, description="[m] r_c, axle midpoint to a wheel")
+    mass: StrictFloat = Field(3.6, gt=0, le=1000, description="[kg] total mass m")
+    inertia: StrictFloat = Field(
+        0.1, gt=0, le=1000, description="[kg·m²] I about the axle midpoint"
+    )
+    com_offset: StrictFloat = Field(0.05, ge=0, le=1.0, description="[m] d, CoM ahead of the axle")
+    wheel_radius: StrictFloat = Field(0.05, gt=0, le=1.0, description="[m] driving-wheel radius r")
+    half_axle: StrictFloat = Field(
+        0.2025, gt=0, le=2.0, description="[m] r_c, axle midpoint to a wheel"
+    )
 
     def b_matrix(self) -> np.ndarray:
         """B̄ of eq. 14 (maps wheel torques [τ_R, τ_L] to [force N, moment N·m])."""

@@ -109,12 +109,10 @@ def make_target(cfg: ScenarioConfig) -> TargetPath:
 def load_controller(spec: str, key: str) -> FuzzyController:
     """A shipped fuzzy system name or a .fis path; problems name the config key."""
     path = Path(spec)
-    if not path.is_file():
-        try:
-            path = shipped_fis_path(spec)
-        except ValueError as exc:
-            raise ConfigError(f"controller.{key}: {exc}") from None
-    return load_fis_cached(path)
+    try:
+        return load_fis_cached(path if path.is_file() else shipped_fis_path(spec))
+    except ValueError as exc:  # FisError: an unknown name, a missing or malformed file
+        raise ConfigError(f"controller.{key}: {exc}") from None
 
 
 def with_people(cfg: ScenarioConfig) -> bool:

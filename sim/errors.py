@@ -17,3 +17,9 @@ class UsageError(Exception):
 
 class ConfigError(ValueError):
     """A configuration problem, as one line: ``file: dotted.key: reason``."""
+
+
+class DivergedError(ConfigError):
+    """A run whose state went non-finite (or absurdly large) part way: the configuration
+    validated, but its robot, gains and rates make an unstable loop. One line; the rows up to
+    it stay on disk."""

@@ -30,6 +30,7 @@ from stereotrack.sim.engine import lanes as engine
 from stereotrack.sim.engine.csv import write_rows
 from stereotrack.sim.engine.laws import tracking_errors  # the kernel's (its hypot)
 from stereotrack.sim.engine.single import RunningMetrics
+from stereotrack.sim.errors import DivergedError
 from stereotrack.sim.people_log import PeopleLog
 from stereotrack.sim.results import COLUMNS, MODE_CODES, RunResult
 from stereotrack.sim.stop import sigint_flag
@@ -216,6 +217,7 @@ def loop(
     control_rate = loop_.control_rate
     header = True
     finished = False
+    t = 0.0
     wall0 = time.perf_counter()
     try:
         with sigint_flag() as stop:
@@ -291,6 +293,10 @@ def loop(
             world.close()
             interrupted = bool(stop)
             finished = True
+    except ValueError as exc:  # a guard against NaN fired: say so if the state blew up
+        if _diverged(world):
+            raise DivergedError(f"the run diverged at t = {t:.4g} s ({exc})") from None
+        raise
     finally:
         if not finished:  # closed early or failed: what ran is on disk, nothing is left open
             if rows and stream is not None:
@@ -323,6 +329,19 @@ def loop(
         data = np.concatenate(blocks) if blocks else np.empty((0, len(COLUMNS)))
     trajectory = None if out_dir is None else out_dir / "trajectory.csv"
     return RunResult(cfg, data, summary, trajectory)
+
+
+_DIVERGED = 1e9
+"""A robot coordinate [m, rad] or wheel rate [rad/s] this large means the run blew up."""
+
+
+def _diverged(world) -> bool:
+    """Whether the robot's pose or wheel rates are non-finite or beyond :data:`_DIVERGED`."""
+    try:
+        state = (*world.robot_pose(), *world.wheel_rates())
+    except Exception:  # a world that failed itself: no verdict, the original error stands
+        return False
+    return not all(math.isfinite(v) and abs(v) < _DIVERGED for v in state)
 
 
 def _target_velocity(tracks) -> tuple[float, float] | None:

@@ -450,5 +450,10 @@ def shipped_fis_path(name: str) -> Path:
     shipped = sorted(p.stem for p in d.glob("*.fis")) if d.is_dir() else []
     stem = name[:-4] if name.endswith(".fis") else name
     if stem not in shipped:
-        raise FisError(f"unknown fuzzy system {name!r}; shipped: {', '.join(shipped) or 'none'}")
+        names = ", ".join(shipped) or "none"
+        if Path(name).is_dir():
+            raise FisError(f"{name}: a folder, not a .fis file")
+        if name.endswith(".fis") or len(Path(name).parts) > 1:  # meant as a file
+            raise FisError(f"{name}: no such .fis file (nor a shipped system: {names})")
+        raise FisError(f"unknown fuzzy system {name!r}; shipped: {names}")
     return d / f"{stem}.fis"

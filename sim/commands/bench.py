@@ -9,10 +9,14 @@ import time
 from pathlib import Path
 
 from stereotrack.sim.bench import HEADER, format_details, run_bench
+from stereotrack.sim.commands.common import check_output_file
 
 
 def main_bench(args: argparse.Namespace) -> int:
-    """``stereotrack bench [--json FILE] [--quick]``."""
+    """``stereotrack bench [--json FILE] [--quick]``; a --json that cannot be written is
+    refused before the measurements (minutes), not after them."""
+    if args.json:
+        check_output_file(args.json, "--json")
     print(HEADER, flush=True)
     t0 = time.perf_counter()
     figures = run_bench(quick=args.quick, log=lambda line: print(line, flush=True))

@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 from stereotrack.sim.build import Parts
+from stereotrack.sim.commands.common import check_output_file
 from stereotrack.sim.errors import UsageError
 from stereotrack.sim.output.mcap import export_mcap
 from stereotrack.sim.output.recording import FrameRecorder
@@ -21,8 +22,8 @@ def check_export_targets(args: argparse.Namespace) -> None:
         path = getattr(args, flag)
         if path is not None and not path.parent.is_dir():
             raise UsageError(f"--{flag} {path}: no such folder {path.parent}")
-        if path is not None and path.is_dir():
-            raise UsageError(f"--{flag} {path}: is a folder; give a file name")
+        if path is not None:
+            check_output_file(path, f"--{flag}")
     if args.rerun is not None and importlib.util.find_spec("rerun") is None:
         raise UsageError("--rerun needs the optional rerun-sdk: pip install 'stereotrack[rerun]'")
 

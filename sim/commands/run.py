@@ -15,8 +15,14 @@ from stereotrack.sim.commands.export import (
     export_after_run,
     record_frames_for_export,
 )
-from stereotrack.sim.config import load_scenario, scenario_description, scenario_names
-from stereotrack.sim.errors import EXIT_INTERRUPTED, UsageError
+from stereotrack.sim.config import (
+    load_scenario,
+    scenario_description,
+    scenario_names,
+    scenario_path,
+)
+from stereotrack.sim.config.load import blame
+from stereotrack.sim.errors import EXIT_INTERRUPTED, ConfigError, DivergedError, UsageError
 from stereotrack.sim.output.recording import FrameRecorder
 from stereotrack.sim.sweep.spec import slug
 
@@ -31,6 +37,9 @@ REPORTED = (
 )  # fmt: skip
 """The summary figures printed after a run (all are in summary.json)."""
 
+
+UNSTABLE = ("robot.", "controller.k", "rates.")
+"""The keys whose --set items a diverged run names (the robot, the PD gains, the rates)."""
 
 NOT_MEASURED = {
     "capture_time": "never (the error did not settle in the band)",
@@ -47,17 +56,25 @@ NOT_MEASURED = {
 def main_run(args: argparse.Namespace) -> int:
     """Run a scenario into a new output folder and print its summary."""
     overrides = list(args.overrides)
+    labels = {}  # the options that became overrides, named as the user typed them
     for key in ("world", "perception", "duration", "seed"):
         value = getattr(args, key)
         if value is not None:
-            overrides.append(f"{key}={value!r}" if isinstance(value, str) else f"{key}={value}")
-    cfg = load_scenario(args.scenario, overrides)
+            item = f"{key}={value!r}" if isinstance(value, str) else f"{key}={value}"
+            overrides.append(item)
+            labels[item] = f"--{key} {value}"
+    cfg = load_scenario(args.scenario, overrides, labels)
+    source = str(scenario_path(args.scenario))
     if (args.dump_images or args.video) and cfg.world != "pybullet":
         raise UsageError("--dump-images/--video need a rendering world (--world pybullet)")
     out = args.out or Path("runs") / f"{slug(cfg.name)}-{time.strftime('%Y%m%d-%H%M%S')}"
     refuse_existing_run(out)
     check_export_targets(args)
-    parts = build(cfg)  # validates worlds, perception and .fis files before writing
+    try:
+        parts = build(cfg)  # validates worlds, perception and .fis files before writing
+    except ConfigError as exc:  # "key: reason": name who set the key
+        loc = str(exc).partition(":")[0]
+        raise ConfigError(f"{blame(loc, source, overrides, labels)}: {exc}") from None
     observers = ()
     if args.dump_images or args.video:
         out.mkdir(parents=True, exist_ok=True)
@@ -75,7 +92,14 @@ def main_run(args: argparse.Namespace) -> int:
     if (args.mcap or args.rerun) and cfg.world == "pybullet" and not args.dump_images:
         export_frames = record_frames_for_export(out, parts)
         observers = (*observers, export_frames)
-    result = runner.run(parts, out, progress=interactive(), observers=observers)
+    try:
+        result = runner.run(parts, out, progress=interactive(), observers=observers)
+    except DivergedError as exc:
+        given = [labels.get(i, f"--set {i!r}") for i in overrides if i.startswith(UNSTABLE)]
+        raise DivergedError(
+            f"{', '.join(given) or source}: {exc}; robot.*, the controller's gains and the "
+            f"rates make an unstable loop (the rows so far are in {out / 'trajectory.csv'})"
+        ) from None
     export_after_run(args, out, export_frames)
     if not args.no_plots:
         from stereotrack.sim.output.plots import plot_run  # matplotlib is slow to import

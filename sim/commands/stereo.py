@@ -24,6 +24,8 @@ def main_disparity(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     if args.preview is not None:
         check_output_file(args.preview, "--preview")
+        if args.preview.suffix.lower() != ".png":
+            raise UsageError(f"--preview {args.preview}: a .png file (the colour map is a PNG)")
     left, right = read_pair(args.left, args.right, f"{args.left} / {args.right}")
     calib = None
     if args.calib is not None:

@@ -7,7 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
-from stereotrack.sim.commands.common import interactive
+from stereotrack.sim.commands.common import check_output_folder, interactive
 from stereotrack.sim.errors import EXIT_INTERRUPTED, EXIT_RUNS_FAILED, ConfigError
 from stereotrack.sim.sweep.run import run_sweep
 from stereotrack.sim.sweep.spec import load_spec, slug
@@ -19,6 +19,9 @@ def main_sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"sweep-{slug(spec.path.stem)}"
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: must be >= 1, got {args.workers}")
+    if args.scheduler and args.executor != "dask":  # before the folder is made
+        raise ConfigError("--scheduler: only with --executor dask")
+    check_output_folder(out)
     # Ctrl-C stops the sweep after the runs in flight, also when this process was started with
     # SIGINT ignored (a parent that ignores it, e.g. a test runner or a script's background
     # job: Python then installs no KeyboardInterrupt handler), as `stereotrack run` does

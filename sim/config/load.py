@@ -111,24 +111,48 @@ def suggest(loc: str) -> str:
     return f" (did you mean {'.'.join([*section, near[0]])}?)" if near else ""
 
 
+RELATED = {"perception": ("world",)}
+"""Keys whose rule spans other keys: an error at the key may be the others' doing."""
+
+
+def blame(
+    loc: str, source: str, overrides: list[str] | None = None, labels: dict | None = None
+) -> str:
+    """Who set the dotted key ``loc``: the last ``--set`` item (shown as ``labels[item]`` when
+    given, e.g. ``--world model``) that set it, a section holding it, a key it holds, the
+    ``path`` kind of its section (a circle's keys are wrong once --set made it a polyline) or
+    a key of :data:`RELATED`; else ``source`` (the scenario file)."""
+    related = RELATED.get(loc, ())
+    for item in reversed(overrides or []):
+        key = item.partition("=")[0].strip()
+        section = key.rpartition(".")[0]
+        if (
+            loc == key
+            or loc.startswith(key + ".")
+            or key.startswith(loc + ".")
+            or (key.endswith(".path") and loc.startswith(section + "."))
+            or key in related
+        ):
+            return (labels or {}).get(item, f"--set {item!r}")
+    return source
+
+
 def validate(
-    raw: dict[str, Any], source: str, overrides: list[str] | None = None
+    raw: dict[str, Any],
+    source: str,
+    overrides: list[str] | None = None,
+    labels: dict[str, str] | None = None,
 ) -> ScenarioConfig:
     """Validate a raw mapping (from TOML) into a ScenarioConfig. An error names the ``--set``
-    item that set the key when one did, else ``source``; an unknown key gets the nearest known
-    one as a suggestion."""
+    item that set the key when one did (:func:`blame`), else ``source``; an unknown key gets
+    the nearest known one as a suggestion."""
     try:
         return ScenarioConfig.model_validate(raw)
     except pydantic.ValidationError as exc:
         loc, msg = describe(exc)
         if msg.startswith("unknown key"):
             msg = msg.replace("unknown key", "unknown key" + suggest(loc), 1)
-        for item in reversed(overrides or []):
-            key = item.partition("=")[0].strip()
-            if loc == key or loc.startswith(key + ".") or key.startswith(loc + "."):
-                source = f"--set {item!r}"
-                break
-        raise ConfigError(f"{source}: {loc}: {msg}") from None
+        raise ConfigError(f"{blame(loc, source, overrides, labels)}: {loc}: {msg}") from None
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
@@ -141,10 +165,21 @@ def parse_override(item: str) -> tuple[list[str], Any]:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    except RecursionError:
+        value = None
+    if value is None or _too_deep({"v": value}) is not None:
+        raise ConfigError(f"--set {_quote(item)}: the value is nested too deeply")
     parts = key.split(".")
     if any(not p for p in parts):
         raise ConfigError(f"--set {item!r}: malformed key {key!r}")
+    if len(parts) > MAX_DEPTH:
+        raise ConfigError(f"--set {_quote(item)}: the key has more than {MAX_DEPTH} parts")
     return parts, value
+
+
+def _quote(item: str, limit: int = 80) -> str:
+    """``item`` quoted for a message, shortened with an ellipsis past ``limit`` characters."""
+    return repr(item) if len(item) <= limit else repr(item[: limit - 1]) + "…"
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
@@ -176,9 +211,14 @@ def scenario_path(name_or_path: str) -> Path:
     if name_or_path in scenario_names():
         return Path(str(SCENARIO_DIR / f"{name_or_path}.toml"))
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ConfigError(f"{name_or_path}: no such scenario file")
+    try:
+        exists, is_file = path.exists(), path.is_file()
+    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL byte
+        raise ConfigError(f"{name_or_path}: not a usable file name ({exc})") from None
+    if path.suffix == ".toml" or exists:
+        if not is_file:
+            what = "a folder, not a scenario file" if path.is_dir() else "no such scenario file"
+            raise ConfigError(f"{name_or_path}: {what}")
         return path
     raise ConfigError(
         f"{name_or_path}: not a shipped scenario (try: {', '.join(scenario_names())}) "
@@ -186,21 +226,58 @@ def scenario_path(name_or_path: str) -> Path:
     )
 
 
+MAX_DEPTH = 16
+"""The deepest nesting of tables and arrays a TOML file may have (a scenario needs 5: a
+``[[scene.people]]`` route's waypoints); deeper is refused before anything recurses into it."""
+
+
 def read_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file; a syntax or encoding problem is a one-line ConfigError naming it."""
+    """Read a TOML file; a syntax or encoding problem is a one-line ConfigError naming it. A
+    UTF-8 byte-order mark (some Windows editors write one) is skipped."""
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
+        data = Path(path).read_bytes()
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: a folder, not a TOML file") from None
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    try:
+        text = data.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     except RecursionError:
         raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    deep = _too_deep(raw)
+    if deep is not None:
+        raise ConfigError(f"{path}: {deep}: nested more than {MAX_DEPTH} tables or arrays deep")
+    return raw
 
 
-def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> ScenarioConfig:
-    """Load a shipped scenario or a TOML file, apply ``--set`` overrides, validate.
+def _too_deep(raw: dict[str, Any]) -> str | None:
+    """The dotted key at which ``raw`` first nests deeper than :data:`MAX_DEPTH`, else None
+    (walked without recursion, so that any depth is safe)."""
+    todo: list[tuple[Any, tuple[str, ...]]] = [(raw, ())]
+    while todo:
+        node, where = todo.pop()
+        if len(where) > MAX_DEPTH:
+            return ".".join(where[:MAX_DEPTH]) + ".…"
+        items = node.items() if isinstance(node, dict) else enumerate(node)
+        for k, v in items:
+            if isinstance(v, dict | list):
+                todo.append((v, (*where, str(k))))
+    return None
+
+
+def load_scenario(
+    name_or_path: str, overrides: list[str] | None = None, labels: dict[str, str] | None = None
+) -> ScenarioConfig:
+    """Load a shipped scenario or a TOML file, apply ``--set`` overrides, validate (errors
+    name an override as ``labels[item]`` when given, else as ``--set 'item'``).
 
     Relative ``.fis`` paths are resolved against the scenario file's folder, so the resolved
     configuration works from any working directory.
@@ -215,7 +292,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scen
                 candidate = path.parent / value
                 if candidate.is_file():
                     controller[key] = str(candidate.resolve())
-    return validate(raw, str(path), overrides)
+    return validate(raw, str(path), overrides, labels)
 
 
 def scenario_description(name: str) -> str:

@@ -49,6 +49,7 @@ PerceptionName = Literal["ideal", "noisy", "stereo"]
 the stereo pipeline on rendered images (PyBullet world)."""
 
 _WHOLE = 1e-9  # tolerance when checking that one rate is a whole multiple of another
+_MAX_RATIO = 1e6  # the most faster steps per slower one (physics per control, control per frame)
 
 
 @dataclass(frozen=True, config=PARAMS)
@@ -72,6 +73,11 @@ class RatesConfig:
     def _whole_multiples(self) -> RatesConfig:
         for fast, slow in (("physics", "control"), ("control", "perception")):
             ratio = getattr(self, fast) / getattr(self, slow)
+            if ratio > _MAX_RATIO:  # a step count the loops cannot hold
+                raise ValueError(
+                    f"{slow}: {getattr(self, slow)} Hz is more than {_MAX_RATIO:.0e} times "
+                    f"slower than the {fast} rate {getattr(self, fast)} Hz"
+                )
             if ratio < 1 - _WHOLE or abs(ratio - round(ratio)) > _WHOLE * ratio:
                 raise ValueError(
                     f"{fast}: {getattr(self, fast)} Hz is not a whole multiple of the "
@@ -189,6 +195,15 @@ class ScenarioConfig(BaseModel):
         if name.startswith(".") or any(c in "/\\" or not c.isprintable() for c in name):
             raise ValueError("no '/', '\\', leading '.' or control characters")
         return name
+
+    @model_validator(mode="after")
+    def _stereo_needs_images(self) -> ScenarioConfig:
+        if self.perception == "stereo" and self.world != "pybullet":
+            raise ValueError(
+                f"perception: 'stereo' needs a rendering world (world = \"pybullet\"), not "
+                f"{self.world!r}"
+            )
+        return self
 
     def to_toml(self) -> str:
         """The fully resolved configuration as TOML (unset optional values are left out)."""
