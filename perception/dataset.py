@@ -74,17 +74,29 @@ def _read_table(
 ) -> dict[int, tuple[float, ...]]:
     """A CSV with a header naming at least ``columns`` (first is the int frame index, the rest
     finite numbers). A frame listed twice is refused (it would take another row's values), and
-    so is a column named by ``increasing`` that does not rise strictly with the frame."""
-    if not path.is_file():
+    so is a column named by ``increasing`` that does not rise strictly with the frame, and a
+    row with more cells than the header names (its cells would not be where the header says).
+    A UTF-8 byte-order mark (spreadsheets write one) and spaces after the commas are skipped.
+    """
+    if not path.exists():
         return {}
+    if not path.is_file():
+        raise DatasetError(f"{path}: not a file")
     out: dict[int, tuple[float, ...]] = {}
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in columns if c not in (reader.fieldnames or [])]
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.DictReader(f, skipinitialspace=True)
+            names = [n.strip() for n in reader.fieldnames or []]
+            reader.fieldnames = names
+            missing = [c for c in columns if c not in names]
             if missing:
                 raise DatasetError(f"{path}: missing column(s) {', '.join(missing)}")
             for line, row in enumerate(reader, start=2):
+                if None in row:
+                    raise DatasetError(
+                        f"{path}: line {line}: more cells than the {len(names)} columns of the "
+                        "header"
+                    )
                 try:
                     frame = int(row[columns[0]])
                     values = tuple(float(row[c]) for c in columns[1:])
@@ -116,8 +128,8 @@ def _truth_columns(root: Path) -> tuple[str, ...]:
     uses); datasets written before the rename call them ``target_x, target_y``."""
     path = root / "ground_truth.csv"
     if path.is_file():
-        with open(path, newline="", encoding="utf-8", errors="replace") as f:
-            header = next(csv.reader(f), [])  # not text: _read_table says so
+        with open(path, newline="", encoding="utf-8-sig", errors="replace") as f:
+            header = [n.strip() for n in next(csv.reader(f), [])]  # not text: _read_table says so
         if "true_x" not in header and "target_x" in header:
             return ("frame", "t", "target_x", "target_y")
     return ("frame", "t", "true_x", "true_y")
@@ -153,6 +165,15 @@ class Dataset:
             if (self.root / "frames" / "left").is_dir():
                 hint = f" (a run's images are in {self.root / 'frames'}: process that folder)"
             raise DatasetError(f"{self.root}: no images in left/ and right/{hint}")
+        for side, images in (("left", left), ("right", right)):  # every frame would be bad
+            if not images:
+                folder = self.root / side
+                what = "no such folder"
+                if folder.is_dir():
+                    what = "no images in it"
+                elif folder.exists():
+                    what = "a file, not a folder"
+                raise DatasetError(f"{folder}: {what}; a dataset holds its pairs in left/, right/")
         names = sorted(set(left) | set(right))
         self.pairs = [FramePair(i, n, left.get(n), right.get(n)) for i, n in enumerate(names)]
         self.masks = _images(self.root / "mask")
@@ -162,7 +183,9 @@ class Dataset:
         self.calib: StereoCalibration = load_calibration(calib_path)
         self.timestamps = {k: v[0] for k, v in _read_table(
             self.root / "timestamps.csv", ("frame", "t"), increasing="t").items()}  # fmt: skip
-        self.ground_truth = _read_table(self.root / "ground_truth.csv", _truth_columns(self.root))
+        self.ground_truth = _read_table(
+            self.root / "ground_truth.csv", _truth_columns(self.root), increasing="t"
+        )
 
     def __len__(self) -> int:
         return len(self.pairs)

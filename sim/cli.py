@@ -50,6 +50,16 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message} (see --help)")
 
 
+def _path(text: str) -> Path:
+    """A file or folder argument: not empty (``--out "$UNSET"`` would mean the current
+    folder) and without a NUL byte (no file system takes one)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path")
+    if "\x00" in text:
+        raise argparse.ArgumentTypeError(f"a NUL byte in the path {text!r}")
+    return Path(text)
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -110,10 +120,10 @@ CALIBRATION_FORMATS = (
 
 
 def _record_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mcap", type=Path, metavar="FILE", help="write a ROS 2 MCAP file (Foxglove)")
+    p.add_argument("--mcap", type=_path, metavar="FILE", help="write a ROS 2 MCAP file (Foxglove)")
     p.add_argument(
         "--rerun",
-        type=Path,
+        type=_path,
         metavar="FILE",
         help="write a Rerun .rrd (needs the optional extra: pip install 'stereotrack[rerun]')",
     )
@@ -149,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a dotted config key, e.g. --set controller.d_d=1.0 (repeatable)",
     )
-    p.add_argument("--out", type=Path, help="output folder (default: runs/NAME-TIMESTAMP)")
+    p.add_argument("--out", type=_path, help="output folder (default: runs/NAME-TIMESTAMP)")
     p.add_argument("--no-plots", action="store_true", help="skip plots/")
     p.add_argument(
         "--dump-images", action="store_true", help="write frames/, a dataset (PyBullet world)"
@@ -166,12 +176,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=main_scenarios)
 
     p = sub.add_parser("export", help="a run folder as a ROS 2 MCAP file (Foxglove) or Rerun")
-    p.add_argument("run_dir", type=Path, help="a run folder (trajectory.csv, config.toml)")
+    p.add_argument("run_dir", type=_path, help="a run folder (trajectory.csv, config.toml)")
     _record_arguments(p)
     p.set_defaults(func=main_export)
 
     p = sub.add_parser("step", help="step response of the PD speed loop (paper Fig. 6)")
-    p.add_argument("--out", type=Path, default=Path("runs/step"), help="output folder")
+    p.add_argument("--out", type=_path, default=Path("runs/step"), help="output folder")
     p.add_argument("--v-ref", type=_finite, default=1.0, help="linear velocity step [m/s]")
     p.add_argument("--omega-ref", type=_finite, default=1.0, help="angular velocity step [rad/s]")
     p.add_argument("--duration", type=_positive, default=2.0, help="simulated seconds")
@@ -191,10 +201,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=main_step)
 
     p = sub.add_parser("disparity", help="one stereo pair → a disparity map (.pfm, .npy, .png)")
-    p.add_argument("left", type=Path, help="left image (any format OpenCV reads)")
-    p.add_argument("right", type=Path, help="right image")
+    p.add_argument("left", type=_path, help="left image (any format OpenCV reads)")
+    p.add_argument("right", type=_path, help="right image")
     p.add_argument(
-        "--calib", type=Path, help=f"calibration to rectify the pair with: {CALIBRATION_FORMATS}"
+        "--calib", type=_path, help=f"calibration to rectify the pair with: {CALIBRATION_FORMATS}"
     )
     p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
     p.add_argument(
@@ -205,26 +215,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         required=True,
         help=".pfm or .npy (float32 [px], invalid = +inf) or .png (KITTI 16-bit: disparity x 256,"
         " 0 = invalid)",
     )
-    p.add_argument("--preview", type=Path, metavar="PNG", help="also a colour map with a bar")
+    p.add_argument("--preview", type=_path, metavar="PNG", help="also a colour map with a bar")
     p.set_defaults(func=main_disparity)
 
     p = sub.add_parser("process", help="target estimates for every frame of a recorded dataset")
     p.add_argument(
-        "dataset", type=Path, help="a folder with left/, right/ and a calibration (see README)"
+        "dataset", type=_path, help="a folder with left/, right/ and a calibration (see README)"
     )
     p.add_argument(
         "--calib",
-        type=Path,
+        type=_path,
         help=f"calibration (default: DATASET/calib.yaml): {CALIBRATION_FORMATS}",
     )
     p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
     p.add_argument("--detector", choices=get_args(DetectorName), default="color")
-    p.add_argument("--out", type=Path, help="output CSV (default: DATASET/estimates.csv)")
+    p.add_argument("--out", type=_path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
     p.add_argument(
         "--num-disparities",
@@ -255,19 +265,19 @@ def build_parser() -> argparse.ArgumentParser:
         "finished), 3 some runs failed (their error is in results.csv), 130 interrupted "
         "(re-run the same command to finish).",
     )
-    p.add_argument("spec", type=Path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
+    p.add_argument("spec", type=_path, help="sweep spec (TOML: scenario, seeds, [grid], ...)")
     p.add_argument("--workers", type=int, help="parallel runs (default: the number of CPUs)")
     p.add_argument("--executor", choices=get_args(ExecutorName), default="local")
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="Dask scheduler (default: a local cluster)"
     )
-    p.add_argument("--out", type=Path, help="output folder (default: runs/sweep-SPEC); resumes")
+    p.add_argument("--out", type=_path, help="output folder (default: runs/sweep-SPEC); resumes")
     p.set_defaults(func=main_sweep)
 
     _tune_parsers(sub)
 
     p = sub.add_parser("bench", help="performance figures, each against a same-run baseline")
-    p.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
+    p.add_argument("--json", type=_path, metavar="FILE", help="also write the figures as JSON")
     p.add_argument("--quick", action="store_true", help="smaller measurements (<= 30 s)")
     p.set_defaults(func=main_bench)
 
@@ -285,7 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--k-coefficients", type=int, help="radial terms estimated (default: 2)")
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("calib.yaml"),
         help="OpenCV YAML; ROS camera_info left.yaml and right.yaml go beside it",
     )
@@ -296,7 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fis", help="print a fuzzy system and plot it")
     p.add_argument("file", help="a .fis file, or a shipped system name (distance, angle)")
-    p.add_argument("--plot", type=Path, metavar="PNG", help="plot sets and control curve here")
+    p.add_argument("--plot", type=_path, metavar="PNG", help="plot sets and control curve here")
     p.set_defaults(func=main_fis)
     return parser
 
@@ -319,7 +329,7 @@ def _tune_parsers(sub) -> None:
     )
     tsub = p.add_subparsers(dest="tune_command", required=True, parser_class=_Parser)
     common = _Parser(add_help=False)
-    common.add_argument("--out", type=Path, required=True, help="output folder; resumes")
+    common.add_argument("--out", type=_path, required=True, help="output folder; resumes")
     common.add_argument("--seed", type=_seed, default=0, help="the swarm's seed (default: 0)")
     common.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

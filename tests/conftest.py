@@ -75,3 +75,25 @@ def standing_path(x: float, y: float, facing: float) -> PolylinePath:
 def standing():
     """``standing(x, y, facing)``: a path that keeps a person standing still, facing a way."""
     return standing_path
+
+
+@pytest.fixture
+def refused(capsys):
+    """``refused(*args, fragments=(), absent=())``: run ``stereotrack ARGS`` in this process
+    and check that it was refused as bad input: exit status 2, exactly one line on stderr,
+    starting ``stereotrack: error: `` and holding every fragment, no traceback, and none of
+    the ``absent`` paths left behind. Returns the line (the bad-input corpus's check)."""
+
+    def call(*args, fragments=(), absent=()) -> str:
+        status = main([str(a) for a in args])
+        err = capsys.readouterr().err
+        assert status == 2, (status, err)
+        assert "Traceback" not in err and err.count("\n") == 1, err
+        assert err.startswith("stereotrack: error: "), err
+        for fragment in fragments:
+            assert str(fragment) in err, (fragment, err)
+        for path in absent:
+            assert not Path(path).exists(), f"{path} left behind: {err}"
+        return err.strip()
+
+    return call

@@ -9,9 +9,14 @@ import numpy as np
 
 from stereotrack.perception.bag import BagParams, StereoBag, is_bag, process_bag
 from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
-from stereotrack.perception.dataset import Dataset, process_dataset, read_pair
+from stereotrack.perception.dataset import Dataset, DatasetError, process_dataset, read_pair
 from stereotrack.perception.dispio import SUPPORTED_SUFFIXES, write_disparity, write_preview
-from stereotrack.perception.stereo.matcher import DisparityMatcher, matcher_for, to_gray
+from stereotrack.perception.stereo.matcher import (
+    DisparityMatcher,
+    MatcherConfig,
+    matcher_for,
+    to_gray,
+)
 from stereotrack.perception.stereo.pipeline import PipelineConfig
 from stereotrack.sim.commands.common import check_output_file, progress
 from stereotrack.sim.errors import UsageError
@@ -33,6 +38,7 @@ def main_disparity(args: argparse.Namespace) -> int:
         check_image_size(calib, (left.shape[1], left.shape[0]), str(args.calib))
         left, right = Rectifier(calib).rectify(left, right)
     cfg = matcher_for(args.matcher, getattr(calib, "ndisp", None), args.num_disparities)
+    check_matchable((left.shape[1], left.shape[0]), cfg, args.left)
     disparity = DisparityMatcher(cfg).compute(to_gray(left), to_gray(right))
     write_disparity(args.out, disparity)
     if args.preview is not None:
@@ -43,6 +49,17 @@ def main_disparity(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_matchable(size: tuple[int, int], cfg: MatcherConfig, source) -> None:
+    """Refuse images (width, height) [px] smaller than the matcher's block: OpenCV's
+    matchers fail on them (SGBM raises), and no block fits to match."""
+    w, h = size
+    if min(w, h) < cfg.block_size:
+        raise DatasetError(
+            f"{source}: image_size: {w}x{h} px is smaller than the {cfg.block_size} px "
+            f"matching block of {cfg.kind}"
+        )
+
+
 def main_process(args: argparse.Namespace) -> int:
     """Target estimates for every frame pair of a recorded dataset, to a CSV file."""
     if is_bag(args.dataset):
@@ -51,6 +68,7 @@ def main_process(args: argparse.Namespace) -> int:
     out = args.out or args.dataset / "estimates.csv"
     check_output_file(out)
     matcher = matcher_for(args.matcher, dataset.calib.ndisp, args.num_disparities)
+    check_matchable(dataset.calib.image_size, matcher, dataset.root)
     cfg = PipelineConfig(matcher=matcher, detector=args.detector)
 
     def bar(items):
@@ -76,6 +94,7 @@ def main_process_bag(args: argparse.Namespace) -> int:
     out = args.out or folder / "estimates.csv"
     check_output_file(out)
     matcher = matcher_for(args.matcher, bag.calib.ndisp, args.num_disparities)
+    check_matchable(bag.calib.image_size, matcher, args.dataset)
     cfg = PipelineConfig(matcher=matcher, detector=args.detector)
 
     def bar(items):

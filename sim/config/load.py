@@ -23,9 +23,12 @@ _FIELD_MESSAGE = re.compile(r"^(?:Value error, )?([a-z_][a-z0-9_]*): (.*)$", re.
 
 
 def _format_loc(loc: tuple) -> str:
-    parts = [str(p) for p in loc]
-    if len(parts) > 1 and parts[0] == "target" and parts[1] in TARGET_TAGS:
-        del parts[1]
+    """A pydantic error location as the dotted key a user writes: without the path kind's tag
+    pydantic puts after ``target`` or a person's ``route``; an empty key shown as ``""``."""
+    parts = [str(p) or '""' for p in loc]
+    for i in range(len(parts) - 1, 0, -1):
+        if parts[i - 1] in ("target", "route") and parts[i] in TARGET_TAGS:
+            del parts[i]
     return ".".join(parts) or "(top level)"
 
 
@@ -70,7 +73,7 @@ def _kinds(annotation: Any) -> list[Any]:
     origin = typing.get_origin(annotation)
     if origin is typing.Annotated:
         return _kinds(typing.get_args(annotation)[0])
-    if origin in (typing.Union, types.UnionType):
+    if origin in (typing.Union, types.UnionType, list, tuple):  # a list's items too
         return [k for a in typing.get_args(annotation) for k in _kinds(a)]
     return []
 
@@ -80,6 +83,8 @@ def known_keys(section: list[str]) -> list[str]:
     target, the keys of every path kind."""
     kinds: list[Any] = [ScenarioConfig]
     for part in section:
+        if part.isdigit():  # an item of a list (scene.people.0): its kind is the list's
+            continue
         kinds = [k for kind in kinds if part in _fields(kind)
                  for k in _kinds(_fields(kind)[part].annotation)]  # fmt: skip
     return sorted({name for kind in kinds for name in _fields(kind)})

@@ -5,6 +5,7 @@ order. Every run's resolved config is validated before anything runs."""
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
 import math
@@ -54,7 +55,9 @@ def load_spec(path: Path | str) -> SweepSpec:
     raw = read_toml(path)
     for key in raw:
         if key not in SPEC_KEYS:
-            raise _fail(path, key, f"unknown key (expected one of {', '.join(SPEC_KEYS)})")
+            near = difflib.get_close_matches(key, SPEC_KEYS, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]}? " if near else ""
+            raise _fail(path, key, f"unknown key ({hint}expected one of {', '.join(SPEC_KEYS)})")
     scen = raw.get("scenario")
     if scen is None:
         raise _fail(path, "scenario", "missing (a scenario name or path, or a list of them)")
@@ -96,6 +99,13 @@ def load_spec(path: Path | str) -> SweepSpec:
             raise _fail(path, where, f"a list of values, got {values!r}")
         if not values:
             raise _fail(path, where, "empty list (give at least one value)")
+        if not key or any(not part.strip() for part in key.split(".")):
+            raise _fail(path, f"grid.{key!r}", "not a dotted config key such as noise.sigma_d")
+        shown = [toml_value(v) for v in values]
+        repeated = sorted({v for v in shown if shown.count(v) > 1})
+        if repeated:  # the same runs twice, counted twice in the report's statistics
+            twice = ", ".join(repeated)
+            raise _fail(path, where, f"repeated value {twice} in {toml_value(values)}")
         if key in ("seed", *fixed):
             raise _fail(path, where, f"set {key!r} at the top level of the spec, not in [grid]")
     spec = SweepSpec(path, tuple(scenarios), tuple(seeds), dict(grid), fixed)
@@ -104,6 +114,8 @@ def load_spec(path: Path | str) -> SweepSpec:
         try:
             load_scenario(s, base)
         except ConfigError as exc:
+            if str(exc).startswith("--set "):  # the spec's world/perception/duration: its key
+                raise ConfigError(f"{path}: {re.sub(r'^--set .*?: ', '', str(exc))}") from None
             raise _fail(path, "scenario", str(exc)) from None
         for key, values in spec.grid.items():
             for v in values:
