@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+import pydantic
+
 from stereotrack.perception.calib.chessboard import (
     ChessboardParams,
     calibrate_stereo,
@@ -11,7 +13,8 @@ from stereotrack.perception.calib.chessboard import (
     parse_board,
     write_calibration,
 )
-from stereotrack.sim.commands.common import progress
+from stereotrack.sim.commands.common import check_output_file, progress
+from stereotrack.sim.config import describe
 from stereotrack.sim.errors import UsageError
 
 
@@ -26,7 +29,12 @@ def main_calibrate(args: argparse.Namespace) -> int:
         for k in ("detector", "distortion", "k_coefficients")
         if getattr(args, k) is not None
     }
-    params = ChessboardParams(cols=cols, rows=rows, square=float(args.square), **given)
+    try:
+        params = ChessboardParams(cols=cols, rows=rows, square=float(args.square), **given)
+    except pydantic.ValidationError as exc:  # an option's value: name it as typed
+        key, reason = describe(exc)
+        raise UsageError(f"calibrate: --{key.replace('_', '-')}: {reason}") from None
+    check_output_file(args.out)  # before the corners (minutes for many pictures)
     pairs, unmatched = pair_images(args.left, args.right)
 
     def bar(items):

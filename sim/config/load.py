@@ -73,9 +73,16 @@ def _kinds(annotation: Any) -> list[Any]:
     origin = typing.get_origin(annotation)
     if origin is typing.Annotated:
         return _kinds(typing.get_args(annotation)[0])
-    if origin in (typing.Union, types.UnionType, list, tuple):  # a list's items too
+    if origin in (typing.Union, types.UnionType):
         return [k for a in typing.get_args(annotation) for k in _kinds(a)]
     return []
+
+
+def _item_kinds(annotation: Any) -> list[Any]:
+    """:func:`_kinds`, and for a list (``scene.people``) the kinds of its items."""
+    if typing.get_origin(annotation) is list:
+        return [k for a in typing.get_args(annotation) for k in _kinds(a)]
+    return _kinds(annotation)
 
 
 def known_keys(section: list[str]) -> list[str]:
@@ -86,7 +93,7 @@ def known_keys(section: list[str]) -> list[str]:
         if part.isdigit():  # an item of a list (scene.people.0): its kind is the list's
             continue
         kinds = [k for kind in kinds if part in _fields(kind)
-                 for k in _kinds(_fields(kind)[part].annotation)]  # fmt: skip
+                 for k in _item_kinds(_fields(kind)[part].annotation)]  # fmt: skip
     return sorted({name for kind in kinds for name in _fields(kind)})
 
 
