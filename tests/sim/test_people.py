@@ -210,7 +210,8 @@ def test_crowd_routes_are_drawn_from_the_seed_inside_the_area():
 
     def crowd(seed, count):
         cfg = load_scenario(
-            "follow_crowd", ['world="model"', f"seed={seed}", f"scene.crowd.count={count}"]
+            "follow_crowd",
+            ['world="model"', 'perception="noisy"', f"seed={seed}", f"scene.crowd.count={count}"],
         )
         return cfg, scene_people(cfg)[len(cfg.scene.people) :]
 
