@@ -45,8 +45,8 @@ from stereotrack.perception.people.track import Observation
 
 @functools.cache
 def _nodes() -> np.ndarray:
-    """Quadrature nodes of a standard normal (scipy.special is slow to import: on first use)."""
-    from scipy.special import ndtri
+    """Quadrature nodes of a standard normal."""
+    from scipy.special import ndtri  # slow to import: on first use
 
     return ndtri((np.arange(12) + 0.5) / 12)
 

@@ -121,6 +121,7 @@ def test_rendered_corners_land_on_the_rig_projection(vga):
 def test_calibrate_recovers_the_rig_and_beats_the_sample_recipe(vga, tmp_path, capsys):
     rig, root, _ = vga
     out = tmp_path / "cal" / "calib.yaml"
+    out.parent.mkdir()  # a missing folder is refused (bad input), not made
     assert main(["calibrate", str(root / "left"), str(root / "right" / "*.png"), "--board",
                  "9x6", "--square", str(SQUARE), "--out", str(out), "--plot"]) == 0  # fmt: skip
     report = capsys.readouterr().out
@@ -174,6 +175,7 @@ def qvga_calibration(tmp_path_factory):
     root = tmp_path_factory.mktemp("qvga")
     _render_set(root, rig, 25, seed=12, fill=(0.5, 0.9))
     out = root / "cal" / "calib.yaml"
+    out.parent.mkdir()
     assert main(["calibrate", str(root / "left"), str(root / "right"), "--board", "9x6",
                  "--square", str(SQUARE), "--out", str(out)]) == 0  # fmt: skip
     return load_calibration(out)
