@@ -265,6 +265,15 @@ def process_frames(
     return counts
 
 
+def _seconds(t: str) -> float | None:
+    """A job's time cell as seconds for the pipeline's motion test (None when unknown)."""
+    try:
+        value = float(t)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
 def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) -> dict[str, int]:
     counts = {"frames": 0, "valid": 0, "bad": 0}
     with open(path, "w", newline="\n", encoding="utf-8") as f:
@@ -291,7 +300,7 @@ def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) 
                 f.flush()
                 continue
             left, right = rectifier.rectify(left, right)
-            est = pipeline.process(left, right, truth_mask)
+            est = pipeline.process(left, right, truth_mask, t=_seconds(job.t))
             counts["valid"] += int(est.valid)
             cells = [
                 str(job.frame), job.t, _g(est.x), _g(est.y), _g(est.range), _g(est.bearing),

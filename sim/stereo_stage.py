@@ -79,7 +79,7 @@ class StereoPerception:
                 ),
             )
         t0 = time.perf_counter()
-        est = self.pipeline.process(frame.left, frame.right, frame.mask)
+        est = self.pipeline.process(frame.left, frame.right, frame.mask, t=self.world.time)
         self.perception_seconds += time.perf_counter() - t0
         self.last_pair, self.last_estimate = frame, est
         return est.x, est.y, est.valid

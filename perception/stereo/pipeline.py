@@ -34,9 +34,20 @@ from stereotrack.perception.stereo.denoise import denoise_pair
 from stereotrack.perception.stereo.detect import Detection, DetectorName, make_detector
 from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
 from stereotrack.perception.stereo.refine import _ndimage, refine_disparity
+from stereotrack.perception.validity import (
+    REASON_MOTION,
+    REASON_RANGE_END,
+    VALIDITY_REASONS,
+    MotionGate,
+    RangeChecks,
+)
 
-REASONS = ("", "not detected", "too few pixels", "out of disparity range", "at image border")
-"""Why an estimate is invalid ('' when valid)."""
+REASONS = (
+    "", "not detected", "too few pixels", "out of disparity range", "at image border",
+    *VALIDITY_REASONS,
+)  # fmt: skip
+"""Why an estimate is invalid ('' when valid); :mod:`stereotrack.perception.validity` says
+when an estimate is refused as one stereo cannot have measured."""
 
 RangeCue = Literal["surface", "silhouette"]
 """Where the range comes from (:attr:`PipelineConfig.range_cue`)."""
@@ -114,6 +125,10 @@ class PipelineConfig:
     way it faces, and image noise does not move it where it biases the surface disparity of a
     coarsely textured body; at long range it is coarser than the refined surface (its edges are
     whole pixels), and on a box torso seen square-on it is the front or back face.
+
+    ``validity``: the checks that refuse a range stereo cannot have measured (a body nearer
+    than the disparity range, an outline the wrong size for its range, a jump no person
+    makes; :mod:`stereotrack.perception.validity`).
     """
 
     matcher: MatcherConfig = Field(default_factory=MatcherConfig)
@@ -146,6 +161,7 @@ class PipelineConfig:
     silhouette_tolerance: StrictFloat = Field(
         0.4, gt=0, description="[m] largest outline-to-surface depth gap the outline is used at"
     )
+    validity: RangeChecks = Field(default_factory=RangeChecks)
 
 
 def _extent_slices(det: Detection, shape: tuple[int, ...]) -> tuple[slice, slice]:
@@ -218,6 +234,7 @@ class StereoPipeline:
         m = self.cfg.matcher
         self._d_min, self._d_max = m.min_disparity + 0.5, m.min_disparity + m.num_disparities - 1
         self._d_pred: float | None = None  # the last valid estimate's disparity [px]
+        self.motion = MotionGate(self.cfg.validity)
         self._grid: tuple[np.ndarray, np.ndarray] | None = None
         self.last_disparity: np.ndarray | None = None
         self.last_detection: Detection | None = None
@@ -236,8 +253,10 @@ class StereoPipeline:
         self._d_pred = None if value is None else float(value)
 
     def reset(self) -> None:
-        """Forget the previous detection and disparity (the next frame is matched in full)."""
+        """Forget the previous detection and disparity (the next frame is matched in full) and
+        the range the next one's motion is judged against."""
         self._d_pred = None
+        self.motion.reset()
 
     # ----------------------------------------------------------------- geometry
     def _rays(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -365,9 +384,11 @@ class StereoPipeline:
         left_rgb: np.ndarray,
         right_rgb: np.ndarray,
         truth_mask: np.ndarray | None = None,
+        t: float | None = None,
     ) -> Estimate:
         """One rectified pair (H×W×3 uint8 RGB) → an estimate. ``truth_mask`` feeds the
-        oracle detector (ignored by the others)."""
+        oracle detector (ignored by the others). ``t`` [s]: the pair's time, for the
+        plausible-motion test (None: not tested, a frame interval is not assumed)."""
         left = to_gray(left_rgb)
         self.last_blur = 0.0
         self.last_range_cue = ""
@@ -402,6 +423,14 @@ class StereoPipeline:
             if det is None:
                 return Estimate(False, "not detected")
         est = self._estimate(left, right, det, disparity, d_silhouette)
+        if est.valid:
+            if self.motion.check(t, est.range, est.sigma_range):
+                self.motion.accept(t, est.range, est.sigma_range)
+            else:
+                est = Estimate(
+                    False, REASON_MOTION, disparity=est.disparity, n_pixels=est.n_pixels,
+                    detector=est.detector, box=est.box,
+                )  # fmt: skip
         self._d_pred = est.disparity if est.valid else None
         return est
 
@@ -430,9 +459,14 @@ class StereoPipeline:
             return Estimate(False, "at image border", **common)
         if n < cfg.min_pixels:
             return Estimate(False, "too few pixels", **common)
-        d0 = float(np.median(disp[usable]))
+        values = disp[usable]
+        d0 = float(np.median(values))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
+        if cfg.validity.range_end(values, cfg.matcher.max_disparity) or self._beyond(
+            left, right, det
+        ):
+            return Estimate(False, REASON_RANGE_END, disparity=d0, **common)
         offset = cfg.body_offset
         fb = self.f * self.baseline
         # in depth, not disparity: how far the outline lies behind the visible surface is a
@@ -447,6 +481,10 @@ class StereoPipeline:
             d = self._refine(left, right, inner, disp, usable, d0)
             self.last_range_cue = "surface"
         z = fb / (d + self.doffs)
+        y0, y1 = det.box[1], det.box[3]
+        refused = cfg.validity.size(x1 - x0 + 1, y1 - y0 + 1, z, self.f, cut_left or cut_right)
+        if refused:
+            return Estimate(False, refused, disparity=d, **common)
         # Direction: the bisector of the silhouette's two edge rays (pixel edges x0 − ½ and
         # x1 + ½). For a round body it is exactly the centre's direction; the median column of
         # the visible pixels is pulled toward a side face seen at an angle.
@@ -468,6 +506,21 @@ class StereoPipeline:
         ex, ey = sx + offset * dx / norm, sy + offset * dy / norm
         sigma = float(self.error_model.depth_sigma(z))
         return Estimate(True, "", ex, ey, sx, sy, d, sigma, n, det.detector, det.box)
+
+    def _beyond(self, left: np.ndarray, right: np.ndarray, det: Detection) -> bool:
+        """The probe (:meth:`RangeChecks.beyond`): the detection's box matched at
+        1/``probe_scale`` over ``probe_range`` times the configured range; True when too much
+        of the target matches beyond the configured range."""
+        v = self.cfg.validity
+        if v.probe_scale == 0:
+            return False
+        m = self.cfg.matcher
+        probe = self._match_scaled(
+            left, right, det.box, v.probe_scale, v.probe_disparities(m.max_disparity)
+        )
+        inner = _extent_slices(det, left.shape)
+        d = probe[inner][det.mask[inner]]
+        return v.beyond(d[np.isfinite(d)], m.max_disparity)
 
     def _refine(
         self,
