@@ -21,6 +21,12 @@
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
    ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` both ways
    for a person the image's side cuts (the part left in view pulls the centre inwards).
+5. Trust: a detection nearer than the disparity range can measure (its torso's disparities
+   piled at the range's end, or its box matching beyond the range in the quarter-resolution
+   probe; :mod:`stereotrack.perception.validity`) is refused, with its reason, into
+   ``last_refused``: what the matcher reports for it is an alias, too far. A range wrong by a
+   large factor also fails the detector's gates (the height and width of the triangulated
+   points, a size-versus-range test); a jump no person makes is the tracker's gate.
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from stereotrack.perception.people.detect import (
 )
 from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
 from stereotrack.perception.stereo.refine import refine_disparity
+from stereotrack.perception.validity import REASON_RANGE_END, RangeChecks
 
 Scale = Literal[1, 2, 4]
 """A matching scale: the images are matched at 1/scale of their resolution."""
@@ -146,6 +153,7 @@ class PeoplePipelineParams:
     dedupe: StrictFloat = Field(
         0.3, gt=0, description="[m] two fine detections this near are one person"
     )
+    validity: RangeChecks = Field(default_factory=RangeChecks)
 
 
 @dataclass(frozen=True)
@@ -247,6 +255,7 @@ class PeoplePipeline:
         self.last_coarse_disparity: np.ndarray | None = None
         self.last_cloud: Cloud | None = None  # the coarse pass's points above the floor
         self.last_rois: list[tuple[int, int, int, int]] = []
+        self.last_refused: list[tuple[PersonDetection, str]] = []  # and why (step 5)
         self.coarse_ran = False  # whether the last frame ran the coarse pass
 
     # ------------------------------------------------------------------ public
@@ -294,7 +303,7 @@ class PeoplePipeline:
         found: list[PersonDetection] = []
         for roi in rois:
             found.extend(self._fine(left, right, roi, shape))
-        found = self._dedupe(found)
+        found = self._dedupe(self._trusted(left, right, found))
         walking = [pr for pr in predictions or () if len(pr) == 4]
         estimates = [self._estimate(left, right, det, self._walking(det, walking)) for det in found]
         estimates.sort(key=lambda e: e.range)
@@ -443,6 +452,40 @@ class PeoplePipeline:
         bx0, by0, bx1, by1 = box_s
         region = (bx0 * s, by0 * s, bx1 * s + s - 1, by1 * s + s - 1)
         return self.detector.detect(cloud, self.geometry, shape, scale=s, region=region)
+
+    def _trusted(
+        self, left: np.ndarray, right: np.ndarray, found: list[PersonDetection]
+    ) -> list[PersonDetection]:
+        """The detections whose range stereo can have measured (step 5 of the module doc);
+        the others go to ``last_refused`` with the reason."""
+        v, m = self.params.validity, self.params.matcher
+        self.last_refused = []
+        keep = []
+        for det in found:
+            torso = det.torso_points
+            d = det.points.d[torso] if np.count_nonzero(torso) else det.points.d
+            if v.range_end(d, m.max_disparity) or self._beyond(left, right, det):
+                self.last_refused.append((det, REASON_RANGE_END))
+            else:
+                keep.append(det)
+        return keep
+
+    def _beyond(self, left: np.ndarray, right: np.ndarray, det: PersonDetection) -> bool:
+        """The probe (:meth:`RangeChecks.beyond`) over the detection's box and pixels."""
+        v, m = self.params.validity, self.params.matcher
+        s = v.probe_scale
+        if s == 0:
+            return False
+        h, w = left.shape
+        x0, y0, x1, y1 = det.box
+        box_s = (x0 // s, y0 // s, min(x1 // s, w // s - 1), min(y1 // s, h // s - 1))
+        disp = self.matcher.compute(
+            _downscale(left, s), _downscale(right, s), roi=box_s,
+            disparities=v.probe_disparities(m.max_disparity),
+        )  # fmt: skip
+        mask = det.mask[: h // s * s : s, : w // s * s : s]
+        d = disp[mask] * s
+        return v.beyond(d[np.isfinite(d)], m.max_disparity)
 
     def _dedupe(self, found: list[PersonDetection]) -> list[PersonDetection]:
         """One detection per person: of two within ``dedupe`` metres, the one with more
