@@ -50,10 +50,16 @@ class RangeChecks:
     ``range_end_margin`` 2 px: OpenCV's sub-pixel fit reports at most one pixel below the
     range's end, and a pixel whose true disparity lies beyond the range gets the clamped
     minimum there — 62.0–63.0 px with a 64 px range on every rendered body nearer than it.
-    ``max_range_end_fraction`` 0.1: a body wholly inside the range has (almost) none of its
-    matched pixels there (0–2 % measured at 0.8 m with a 64 px range), while one whose front
-    lies beyond the range has 14–95 % there (0.2–0.65 m); between them (0.75 m, 21–34 %) the
-    front of the body is already beyond the range, and the median of what is left is too far.
+    ``max_range_end_fraction`` 0.8: the fallback without the probe, for a body almost wholly
+    beyond the range (67–95 % of its matches there at 0.2–0.3 m with a 64 px range). A body
+    whose front only reaches past the range keeps up to 69 % of its matches there (0.7 m, a
+    corner of follow_rectangle at 0.85 m) and is still measured to within 0.1 m by its part
+    inside, so the share at the end alone does not tell a wrong range from a right one.
+    ``blind_range_end_fraction`` 0.1 where the probe is blind (it matched less than
+    ``min_probe_density`` 0.5 of the target's pixels, or is off): a body at the left border
+    nearer than the range has no match in the right image at its true disparity, for the probe
+    as for the search; there a body inside the range has 0–2 % of its matches at the end (0.8
+    m), one beyond it 14–95 % (0.2–0.65 m), and the 21–34 % of 0.75 m are refused with them.
     ``min_width`` 0.1 m, ``max_width`` 1.2 m, ``max_height`` 2.4 m: a person seen from the side
     is about 0.25 m deep, from the front 0.35–0.55 m across the shoulders and up to about 1 m
     with arms and a bag; nobody is taller than 2.4 m. The bounds are generous (a person is
@@ -66,8 +72,12 @@ class RangeChecks:
     16,000. ``probe_scale`` 4, ``probe_range`` 3: the probe searches up to 3× the configured
     disparities at quarter resolution (a 64 px range: 192 px, a body 0.18 m from the camera)
     for about a sixth of the cost of the configured search over the same box at full
-    resolution. ``max_beyond_fraction`` 0.2: measured on rendered bodies, 0 % of a body inside
-    the range matches beyond it, and 31–100 % of one nearer than the range does.
+    resolution. ``max_beyond_fraction`` 0.5: measured on the rendered proxy, a body inside the
+    range has 0–14 % of its probe matches beyond it (0.75–0.9 m), one whose front reaches past
+    the range while its range is still right within 0.07 m 36–52 % (0.7 m standing, 0.87 m at
+    follow_rectangle's corners), and one whose range is 0.11–1 m wrong 82–100 % (0.2–0.65 m,
+    the legs of issue 16's circle at 0.4–0.57 m). Half: the body's median is beyond the range.
+    (The corners' deepest frames, 61–71 % and 0.02–0.09 m off, are refused with it.)
     ``motion_memory`` 1 s: a refused jump is judged against the last accepted range
     only this long; after it the next range is accepted on its own (so a wrong range accepted
     once cannot lock the right one out for more than a second).
@@ -77,7 +87,13 @@ class RangeChecks:
         2.0, ge=0, le=16, description="[px] a disparity this near the range's end is at it"
     )
     max_range_end_fraction: StrictFloat = Field(
-        0.1, gt=0, le=1, description="[-] larger share of the target's pixels at the end refused"
+        0.8, gt=0, le=1, description="[-] larger share of the target's pixels at the end refused"
+    )
+    blind_range_end_fraction: StrictFloat = Field(
+        0.1, gt=0, le=1, description="[-] the same where the probe is blind"
+    )
+    min_probe_density: StrictFloat = Field(
+        0.5, ge=0, le=1, description="[-] the probe sees a target it matched this much of"
     )
     probe_scale: Literal[0, 2, 4, 8] = Field(
         4, description="[-] resolution 1/s of the probe beyond the range (0: no probe)"
@@ -86,7 +102,7 @@ class RangeChecks:
         3.0, gt=1, le=8, description="[-] the probe searches this many times the range"
     )
     max_beyond_fraction: StrictFloat = Field(
-        0.2, gt=0, le=1, description="[-] larger share of the probe's matches beyond refused"
+        0.5, gt=0, le=1, description="[-] larger share of the probe's matches beyond refused"
     )
     min_width: StrictFloat = Field(
         0.1, ge=0, description="[m] narrowest person (an outline the image border does not cut)"
@@ -106,15 +122,28 @@ class RangeChecks:
         1.0, gt=0, description="[s] a range is judged against the last accepted one this long"
     )
 
-    def range_end(self, disparities: np.ndarray, d_end: float) -> bool:
-        """True when more than ``max_range_end_fraction`` of the target's matched
-        ``disparities`` [px] lie within ``range_end_margin`` of ``d_end``, one past the
-        largest disparity searched [px] (``MatcherConfig.max_disparity``)."""
+    def range_end(self, disparities: np.ndarray, d_end: float, blind: bool = False) -> bool:
+        """True when more than ``max_range_end_fraction`` (``blind_range_end_fraction`` when
+        the probe is ``blind``) of the target's matched ``disparities`` [px] lie within
+        ``range_end_margin`` of ``d_end``, one past the largest disparity searched [px]
+        (``MatcherConfig.max_disparity``)."""
         d = np.asarray(disparities)
         if d.size == 0:
             return False
         at_end = np.count_nonzero(d >= d_end - 1.0 - self.range_end_margin)
-        return at_end > self.max_range_end_fraction * d.size
+        share = self.blind_range_end_fraction if blind else self.max_range_end_fraction
+        return at_end > share * d.size
+
+    def nearer_than_range(
+        self, disparities: np.ndarray, probe: np.ndarray | None, n_target: int, d_end: float
+    ) -> bool:
+        """Both range-end tests: ``disparities`` the target's matches in the configured
+        search, ``probe`` the probe's finite matches over the same ``n_target`` pixels (None:
+        no probe), ``d_end`` one past the configured range's largest disparity [px]."""
+        if probe is not None and self.beyond(probe, d_end):
+            return True
+        blind = probe is None or probe.size < self.min_probe_density * max(n_target, 1)
+        return self.range_end(disparities, d_end, blind)
 
     def beyond(self, probe_disparities: np.ndarray, d_end: float) -> bool:
         """True when more than ``max_beyond_fraction`` of the target's probe matches [px,

@@ -464,18 +464,22 @@ class PeoplePipeline:
         for det in found:
             torso = det.torso_points
             d = det.points.d[torso] if np.count_nonzero(torso) else det.points.d
-            if v.range_end(d, m.max_disparity) or self._beyond(left, right, det):
+            probe, n_target = self._probe(left, right, det)
+            if v.nearer_than_range(d, probe, n_target, m.max_disparity):
                 self.last_refused.append((det, REASON_RANGE_END))
             else:
                 keep.append(det)
         return keep
 
-    def _beyond(self, left: np.ndarray, right: np.ndarray, det: PersonDetection) -> bool:
-        """The probe (:meth:`RangeChecks.beyond`) over the detection's box and pixels."""
+    def _probe(
+        self, left: np.ndarray, right: np.ndarray, det: PersonDetection
+    ) -> tuple[np.ndarray | None, int]:
+        """The probe (:meth:`RangeChecks.beyond`) over the detection's box: its finite
+        disparities [px] at the detection's pixels (None: no probe), and how many pixels."""
         v, m = self.params.validity, self.params.matcher
         s = v.probe_scale
         if s == 0:
-            return False
+            return None, int(np.count_nonzero(det.mask))
         h, w = left.shape
         x0, y0, x1, y1 = det.box
         box_s = (x0 // s, y0 // s, min(x1 // s, w // s - 1), min(y1 // s, h // s - 1))
@@ -485,7 +489,7 @@ class PeoplePipeline:
         )  # fmt: skip
         mask = det.mask[: h // s * s : s, : w // s * s : s]
         d = disp[mask] * s
-        return v.beyond(d[np.isfinite(d)], m.max_disparity)
+        return d[np.isfinite(d)], int(np.count_nonzero(mask))
 
     def _dedupe(self, found: list[PersonDetection]) -> list[PersonDetection]:
         """One detection per person: of two within ``dedupe`` metres, the one with more

@@ -463,9 +463,8 @@ class StereoPipeline:
         d0 = float(np.median(values))
         if not (self._d_min <= d0 <= self._d_max):
             return Estimate(False, "out of disparity range", disparity=d0, **common)
-        if cfg.validity.range_end(values, cfg.matcher.max_disparity) or self._beyond(
-            left, right, det
-        ):
+        probe, n_target = self._probe(left, right, det)
+        if cfg.validity.nearer_than_range(values, probe, n_target, cfg.matcher.max_disparity):
             return Estimate(False, REASON_RANGE_END, disparity=d0, **common)
         offset = cfg.body_offset
         fb = self.f * self.baseline
@@ -507,20 +506,25 @@ class StereoPipeline:
         sigma = float(self.error_model.depth_sigma(z))
         return Estimate(True, "", ex, ey, sx, sy, d, sigma, n, det.detector, det.box)
 
-    def _beyond(self, left: np.ndarray, right: np.ndarray, det: Detection) -> bool:
+    def _probe(
+        self, left: np.ndarray, right: np.ndarray, det: Detection
+    ) -> tuple[np.ndarray | None, int]:
         """The probe (:meth:`RangeChecks.beyond`): the detection's box matched at
-        1/``probe_scale`` over ``probe_range`` times the configured range; True when too much
-        of the target matches beyond the configured range."""
+        1/``probe_scale`` over ``probe_range`` times the configured range. Returns the
+        target's finite probe disparities [full-resolution px] (None: no probe) and the
+        number of target pixels."""
         v = self.cfg.validity
+        inner = _extent_slices(det, left.shape)
+        target = det.mask[inner]
+        n_target = int(np.count_nonzero(target))
         if v.probe_scale == 0:
-            return False
+            return None, n_target
         m = self.cfg.matcher
         probe = self._match_scaled(
             left, right, det.box, v.probe_scale, v.probe_disparities(m.max_disparity)
         )
-        inner = _extent_slices(det, left.shape)
-        d = probe[inner][det.mask[inner]]
-        return v.beyond(d[np.isfinite(d)], m.max_disparity)
+        d = probe[inner][target]
+        return d[np.isfinite(d)], n_target
 
     def _refine(
         self,

@@ -70,13 +70,13 @@ def well_posed(frame, mask, fb: float, d_end: float, width: int) -> bool:
 
 # ---------------------------------------------------------------------------- the checks alone
 def test_range_end_counts_the_matches_at_the_end_of_the_range():
-    checks = RangeChecks()  # 2 px margin, 10 % share
+    checks = RangeChecks()  # 2 px margin, 80 % share
     inside = np.full(1000, 40.0)
     assert not checks.range_end(inside, 64)
     piled = inside.copy()
-    piled[:150] = 62.0  # OpenCV's clamped minimum one pixel short of the end
+    piled[:850] = 62.0  # OpenCV's clamped minimum one pixel short of the end
     assert checks.range_end(piled, 64)
-    piled[:150] = 60.5  # 2.5 px short: inside
+    piled[:850] = 60.5  # 2.5 px short: inside
     assert not checks.range_end(piled, 64)
     assert not checks.range_end(np.array([]), 64)
 
@@ -85,8 +85,14 @@ def test_probe_counts_the_matches_beyond_the_range():
     checks = RangeChecks()
     assert checks.probe_disparities(64) == (0, 48)  # 3 × 64 px at quarter resolution
     assert checks.probe_disparities(96) == (0, 80)
-    assert checks.beyond(np.r_[np.full(70, 20.0), np.full(30, 88.0)], 64)
-    assert not checks.beyond(np.r_[np.full(90, 20.0), np.full(10, 88.0)], 64)
+    assert checks.beyond(np.r_[np.full(40, 20.0), np.full(60, 88.0)], 64)
+    assert not checks.beyond(np.r_[np.full(60, 20.0), np.full(40, 88.0)], 64)
+    # a probe that matched little of the target is blind: the strict range-end share decides
+    piled = np.r_[np.full(80, 40.0), np.full(20, 62.0)]
+    seen = np.full(100, 40.0)
+    assert not checks.nearer_than_range(piled, seen, 100, 64)
+    assert checks.nearer_than_range(piled, seen[:30], 100, 64)
+    assert checks.nearer_than_range(piled, None, 100, 64)
 
 
 def test_size_against_range():
