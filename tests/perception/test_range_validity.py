@@ -150,10 +150,10 @@ def test_a_jump_is_refused_with_its_reason():
 # ---------------------------------------------------------------------------- single target
 def test_standing_proxy_0p2_to_8m():
     """The round proxy standing 0.2–8 m away, five places across the view, facing the robot.
-    Measured: every view nearer than 0.8 m is refused ('nearer than the disparity range',
+    Measured: every view nearer than 0.7 m is refused ('nearer than the disparity range',
     'at image border', 'too large for its range'); before the checks all but six were valid
     at 0.75–0.90 m whatever the true range (0.2–0.7 m). From 0.8 m every view is valid and
-    within max(0.1 m, 4σ_Z); of the 50 well-posed views 49 are valid (98 %; required 95 %)."""
+    within max(0.1 m, 4σ_Z); all 50 well-posed views are valid (required: 95 %)."""
     world = PyBulletWorld(RobotParams(), standing(0, 0, 0), (0, 0, 0), 240.0)
     rig = world.rig
     fb = rig.fx * rig.baseline
