@@ -664,7 +664,8 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
     (dx, dy, ds, dg) and (ax, ay, as_, ag) the distance and angle controllers' tables
     (:func:`table`)."""
     ff = p[P_FF] != 0.0
-    if valid and math.isfinite(x) and math.isfinite(y):
+    track = valid and math.isfinite(x) and math.isfinite(y)
+    if track:
         s[S_MODE] = MODE_TRACK
         hx = ox + oc * x - os_ * y
         hy = oy + os_ * x + oc * y
@@ -675,10 +676,25 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
             velocity_filter(p, s, t, hx, hy)
             s[S_HELD_VX], s[S_HELD_VY] = s[S_KF_VX], s[S_KF_VY]
         s[S_LAST_SEEN] = t
-        status = _steer(p, s, x, y, dx, dy, ds, dg, ax, ay, as_, ag)
-        if ff:
-            feed_forward(p, s, oc, os_, dy, ay)
-        # _remember: the sightings of the last second decide which way a search would turn
+        gx, gy = x, y
+    elif t - s[S_LAST_SEEN] <= p[P_HOLD]:
+        s[S_MODE] = MODE_HOLD
+        hx, hy = s[S_HELD_X], s[S_HELD_Y]
+        if ff:  # the held point walks on at the target's last velocity
+            age = t - s[S_LAST_SEEN]
+            hx, hy = hx + s[S_HELD_VX] * age, hy + s[S_HELD_VY] * age
+        gx, gy = to_robot_frame(hx, hy, ox, oy, oc, os_)
+    else:
+        s[S_MODE] = MODE_SEARCH
+        s[S_E_D] = s[S_E_PHI] = math.nan
+        s[S_V_REF] = 0.0
+        s[S_W_REF] = s[S_TURN] * p[P_SEARCH]
+        return OK
+    # one call site each (the laws are inlined: a second site would compile them twice)
+    status = _steer(p, s, gx, gy, dx, dy, ds, dg, ax, ay, as_, ag)
+    if ff:
+        feed_forward(p, s, oc, os_, dy, ay)
+    if track:  # the sightings of the last second decide which way a search would turn
         mask = hist.shape[1] - 1  # the capacity is a power of two
         tail = int(s[S_TAIL])
         slot = tail & mask
@@ -696,23 +712,7 @@ def follower(p, s, hist, t, x, y, valid, ox, oy, oc, os_, dx, dy, ds, dg, ax, ay
             s[S_TURN] = 1.0 if cross > 0 else -1.0
         else:
             s[S_TURN] = -1.0 if s[S_LAST_EPHI] >= 0 else 1.0
-        return status
-    if t - s[S_LAST_SEEN] <= p[P_HOLD]:
-        s[S_MODE] = MODE_HOLD
-        hx, hy = s[S_HELD_X], s[S_HELD_Y]
-        if ff:  # the held point walks on at the target's last velocity
-            age = t - s[S_LAST_SEEN]
-            hx, hy = hx + s[S_HELD_VX] * age, hy + s[S_HELD_VY] * age
-        hx, hy = to_robot_frame(hx, hy, ox, oy, oc, os_)
-        status = _steer(p, s, hx, hy, dx, dy, ds, dg, ax, ay, as_, ag)
-        if ff:
-            feed_forward(p, s, oc, os_, dy, ay)
-        return status
-    s[S_MODE] = MODE_SEARCH
-    s[S_E_D] = s[S_E_PHI] = math.nan
-    s[S_V_REF] = 0.0
-    s[S_W_REF] = s[S_TURN] * p[P_SEARCH]
-    return OK
+    return status
 
 
 @law
@@ -960,14 +960,13 @@ def _control_step(
         )  # fmt: skip
         if status != 0:
             return False
-        hold = pi[P_HOLD]
         if valid and si[S_MODE] == MODE_TRACK:  # the follower has the estimate's polar
-            metrics_frame(ai, t, hold, True, si[S_EST_R], si[S_EST_A], r_true, a_true)
+            est_r, est_a = si[S_EST_R], si[S_EST_A]
         elif valid:
-            ex, ey = si[S_EST_X], si[S_EST_Y]
-            metrics_frame(ai, t, hold, True, hypot(ex, ey), atan2(ey, ex), r_true, a_true)
+            est_r, est_a = hypot(si[S_EST_X], si[S_EST_Y]), atan2(si[S_EST_Y], si[S_EST_X])
         else:
-            metrics_frame(ai, t, hold, False, 0.0, 0.0, r_true, a_true)
+            est_r = est_a = 0.0
+        metrics_frame(ai, t, pi[P_HOLD], valid, est_r, est_a, r_true, a_true)
     status, tau_r, tau_l = pd_torques(pi, si, si[S_V_REF], si[S_W_REF], vm, wm)
     if status != 0:
         return False
