@@ -238,7 +238,14 @@ def make_people_perception(
         sigma_d=0.0 if ideal else noise.sigma_d, sigma_u=0.0 if ideal else noise.sigma_u,
     )  # fmt: skip
     seen = dataclasses.replace(noise.people, footprint_sigma=0.0) if ideal else noise.people
-    detector = AnalyticPeople(seen, model, cfg.camera.hfov, rng, 0, cfg.tracker.appearance)
+    # the calibration error, as for a single target (ideal perception has none)
+    scale = 1.0 if ideal else noise.calib_baseline_scale
+    offset = (
+        0.0 if ideal else cfg.camera.focal_px * math.tan(noise.calib_yaw) - noise.calib_cx_offset
+    )
+    detector = AnalyticPeople(
+        seen, model, cfg.camera.hfov, rng, 0, cfg.tracker.appearance, scale, offset
+    )
     look = [cfg.scene.human, *(p.params for p in scene_people(cfg))]
     for pid, person in enumerate(look):
         if person.same_clothes_as is not None:  # a look-alike in the scene looks alike here too

@@ -115,6 +115,10 @@ class AnalyticPeople:
         hfov: horizontal field of view [rad], 0 < hfov < π. rng: this stage's generator.
         target_id: the person the robot is to follow (distractors are dressed against it).
         appearance: the descriptor bins (the tracker's).
+        disparity_scale, disparity_offset: a calibration error the model does not know, as
+            :class:`~stereotrack.perception.model.NoisyPerception` has it: the true disparity
+            is ``disparity_scale·f·B/Z + disparity_offset`` [px] while triangulation assumes
+            f·B/Z (so ``noise.calib_*`` act on the people as on a single target).
     """
 
     name = "analytic_people"
@@ -127,6 +131,8 @@ class AnalyticPeople:
         rng: np.random.Generator,
         target_id: int,
         appearance: AppearanceParams | None = None,
+        disparity_scale: float = 1.0,
+        disparity_offset: float = 0.0,
     ) -> None:
         if not 0 < hfov < math.pi:
             raise ValueError(f"hfov must be in (0, π) rad, got {hfov!r}")
@@ -139,6 +145,7 @@ class AnalyticPeople:
         self._expected: dict[tuple[Clothing, float], Descriptor] = {}
         self._clothes: dict[int, Clothing] = {}
         self._fb = model.focal_px * model.baseline
+        self.disparity_scale, self.disparity_offset = disparity_scale, disparity_offset
         self.last_visible: frozenset[int] = frozenset()
         self._clothes[target_id] = self._random_clothing()
 
@@ -245,7 +252,9 @@ class AnalyticPeople:
             if p.miss_p > 0 and rng.random() < p.miss_p:
                 continue
             desc = self._descriptor(rng, self.clothing(pid), float(light))
-            disparity = self._fb / x + sd * float(n_d)
+            disparity = (
+                self.disparity_scale * self._fb / x + self.disparity_offset + sd * float(n_d)
+            )
             if disparity <= 0.0:
                 continue
             z = self._fb / disparity
