@@ -269,7 +269,8 @@ def process_frames(
 ) -> dict[str, int]:
     """Estimate the target in every frame pair (rectified with ``calib``); stream one row per
     job to ``out_csv``: :data:`OUTPUT_COLUMNS`, then ``err_x, err_y`` when ``has_gt``, then
-    ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``.
+    ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``, and with ground truth
+    ``accuracy`` (:func:`accuracy`, or None without a valid frame that has truth).
 
     The rows go to ``NAME.partial.csv`` beside ``out_csv``, renamed to ``out_csv`` once every
     job is done: an output that stopped early (``--strict``'s bad frame, Ctrl-C) says so by its
@@ -288,8 +289,28 @@ def process_frames(
     return counts
 
 
-def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) -> dict[str, int]:
-    counts = {"frames": 0, "valid": 0, "bad": 0}
+def accuracy(errors: list[tuple[float, float, float, float]]) -> dict[str, float] | None:
+    """The estimates' accuracy against ground truth, from (est_x, est_y, true_x, true_y) [m]
+    of the valid frames (robot frame): ``n``, ``range_bias`` and ``range_rmse`` [m] (estimated
+    minus true range, as a run's ``perception`` block), ``position_rmse`` [m] (the distance
+    between estimate and truth) and ``bearing_rmse_deg``; None for no frames."""
+    if not errors:
+        return None
+    ex, ey, tx, ty = np.asarray(errors, dtype=float).T
+    dr = np.hypot(ex, ey) - np.hypot(tx, ty)
+    db = np.angle(np.exp(1j * (np.arctan2(ey, ex) - np.arctan2(ty, tx))))
+    return {
+        "n": float(len(dr)),
+        "range_bias": float(np.mean(dr)),
+        "range_rmse": float(np.sqrt(np.mean(dr**2))),
+        "position_rmse": float(np.sqrt(np.mean((ex - tx) ** 2 + (ey - ty) ** 2))),
+        "bearing_rmse_deg": float(np.degrees(np.sqrt(np.mean(db**2)))),
+    }
+
+
+def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) -> dict:
+    counts: dict = {"frames": 0, "valid": 0, "bad": 0}
+    truth: list[tuple[float, float, float, float]] = []
     with open(path, "w", newline="\n", encoding="utf-8") as f:
         f.write(",".join(columns) + "\n")
         for job in jobs:
@@ -327,8 +348,12 @@ def _stream_rows(jobs, rectifier, pipeline, cfg, path, columns, has_gt, strict) 
                     cells += ["nan", "nan"]
                 else:
                     cells += [_g(est.x - gt[0]), _g(est.y - gt[1])]
+                    if est.valid:
+                        truth.append((est.x, est.y, gt[0], gt[1]))
             f.write(",".join([*cells, *job.extra]) + "\n")
             f.flush()
+    if has_gt:
+        counts["accuracy"] = accuracy(truth)
     return counts
 
 
@@ -342,7 +367,8 @@ def process_dataset(
 ) -> dict[str, int]:
     """Estimate the target in every frame pair; stream rows to ``out_csv``.
 
-    Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read).
+    Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read), and
+    ``accuracy`` when the dataset has ground truth (see :func:`process_frames`).
     """
     if cfg.detector == "oracle" and not dataset.masks:
         raise DatasetError(

@@ -77,7 +77,21 @@ def main_process(args: argparse.Namespace) -> int:
     counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=bar)
     print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
           f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
+    if "accuracy" in counts:
+        print(accuracy_line(counts["accuracy"]))
     return 0
+
+
+def accuracy_line(acc: dict[str, float] | None) -> str:
+    """The accuracy summary against ground_truth.csv (``acc`` from
+    :func:`~stereotrack.perception.dataset.accuracy`), one line."""
+    if acc is None:
+        return "against ground_truth.csv: no valid estimate of a frame with ground truth"
+    return (
+        f"against ground_truth.csv ({acc['n']:.0f} valid frames): range bias "
+        f"{acc['range_bias']:+.4g} m, range RMSE {acc['range_rmse']:.4g} m, position RMSE "
+        f"{acc['position_rmse']:.4g} m, bearing RMSE {acc['bearing_rmse_deg']:.4g} deg"
+    )
 
 
 def main_process_bag(args: argparse.Namespace) -> int:

@@ -43,6 +43,29 @@ def test_offline_reproduces_the_live_estimates(live_run, tmp_path, capsys):
             "sigma_range", "err_x", "err_y"} <= set(offline[0])  # fmt: skip
 
 
+def test_process_prints_its_accuracy_against_the_ground_truth(live_run, tmp_path, capsys):
+    """With ground_truth.csv, `process` ends with a line of accuracy figures; on the live run's
+    own frames they are the figures the run measured in the loop (its summary.json, folded
+    step by step by the runner, not from the offline rows)."""
+    import json
+    import re
+
+    assert run_cli("process", live_run / "frames", "--out", tmp_path / "est.csv") == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.startswith("against ground_truth.csv (60 valid frames): "), line
+    got = dict(re.findall(r"(range bias|range RMSE|bearing RMSE) ([-+\d.e]+)", line))
+    live = json.loads((live_run / "summary.json").read_text())["perception"]
+    assert float(got["range bias"]) == pytest.approx(live["range_bias"], rel=1e-3)
+    assert float(got["range RMSE"]) == pytest.approx(live["range_rmse"], rel=1e-3)
+    assert float(got["bearing RMSE"]) == pytest.approx(live["bearing_rmse_deg"], rel=1e-3)
+    # without ground truth, no accuracy line
+    data = tmp_path / "frames"
+    shutil.copytree(live_run / "frames", data)
+    (data / "ground_truth.csv").unlink()
+    assert run_cli("process", data, "--out", tmp_path / "no_gt.csv") == 0
+    assert "ground_truth" not in capsys.readouterr().out
+
+
 def test_bad_frames_are_skipped_with_a_reason(live_run, tmp_path, capsys):
     data = tmp_path / "frames"
     shutil.copytree(live_run / "frames", data)
