@@ -134,6 +134,21 @@ def target_losses(t: np.ndarray, valid: np.ndarray, hold_time: float) -> tuple[i
     return int(np.count_nonzero(began)), int(np.count_nonzero(gap))
 
 
+def lost_time(t: np.ndarray, valid: np.ndarray, hold_time: float) -> float:
+    """[s] how long the target was lost, from perception frames at times ``t`` [s] (evenly
+    spaced, the first at the run's start): the frames without it more than ``hold_time``
+    after it was last seen — or after the run began, so a target never seen is lost for the
+    whole run but its first ``hold_time`` — times the frame period. The gaps the follower
+    bridges by holding its last estimate (dropped frames) cost nothing."""
+    v = np.asarray(valid, dtype=bool)
+    t = np.asarray(t, dtype=float)
+    if v.size < 2:
+        return 0.0
+    last_seen = np.maximum.accumulate(np.where(v, t, t[0]))
+    lost = ~v & (t - last_seen > hold_time)
+    return float(np.count_nonzero(lost) * (t[1] - t[0]))
+
+
 def torque_rms(tau_r: np.ndarray, tau_l: np.ndarray) -> float | None:
     """RMS wheel torque over both wheels [N·m]."""
     return _rms(np.concatenate([tau_r, tau_l]))

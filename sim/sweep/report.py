@@ -11,12 +11,13 @@ import numpy as np
 
 from stereotrack.perception.model import StereoErrorModel
 from stereotrack.sim.config.load import key_unit
+from stereotrack.sim.metrics import lost_time
 from stereotrack.sim.output.files import write_text_atomic
 from stereotrack.sim.sweep.spec import RunPlan, SweepSpec, slug, toml_value
 
 REPORT_METRICS = ("rms_distance_error", "std_distance_error", "max_distance_error",
-                  "rms_bearing_error_deg", "valid_fraction", "lost_events", "dropped_frames",
-                  "perception.range_rmse", "torque_sign_changes_per_s",
+                  "rms_bearing_error_deg", "valid_fraction", "lost_time", "lost_events",
+                  "dropped_frames", "perception.range_rmse", "torque_sign_changes_per_s",
                   "torque_rate_rms")  # fmt: skip
 IDENTITY_METRICS = ("identity.wrong_follow_time", "identity.identity_switches",
                     "identity.reacquire_time_max", "identity.not_reacquired",
@@ -73,6 +74,17 @@ def whole_run_errors(folder: Path) -> dict[str, float] | None:
         "std_distance_error": float(np.std(e_d)),
         "rms_bearing_error_deg": float(np.degrees(np.sqrt(np.mean(e_phi**2)))),
     }
+
+
+def run_lost_time(plan: RunPlan) -> float | None:
+    """The run's :func:`~stereotrack.sim.metrics.lost_time` [s] from its trajectory.csv (the
+    perception rows' ``est_valid``, the follower's hold time); None if unreadable."""
+    try:
+        t, valid = _columns(plan.folder / "trajectory.csv", ("t", "est_valid")).T
+    except (OSError, ValueError):
+        return None
+    every = plan.config.rates.perception_every
+    return lost_time(t[::every], valid[::every] > 0.5, plan.config.controller.hold_time)
 
 
 def _columns(path: Path, names: tuple[str, ...]) -> np.ndarray:
@@ -137,13 +149,21 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
         "`c` with their count): dropping them would make heavy noise look harmless. Where "
         f"the other swept keys have at most {SPLIT_LIMIT} combinations, each combination is a "
         "row of its own (and a line in the plot); beyond that the cells pool over them too. "
-        "n counts the runs with a value.",
+        "n counts the runs with a value. `lost_time` [s] is the time the target was lost: "
+        "the perception frames without it more than the follower's hold time after it was "
+        "last seen (or after the run began: a target never seen is lost for the whole run "
+        "but the hold time), times the frame period; the short gaps the hold bridges are "
+        "`dropped_frames`, and `lost_events` counts the losses.",
         "",
     ]
     whole: dict[int, dict | None] = {}
+    lost: dict[int, float | None] = {}
+    plan_of = {p.index: p for p in plans}
     for r in ok:
         if r.get("capture_time") is None:
             whole[r["index"]] = whole_run_errors(out / r["folder"])
+        if r["index"] in plan_of:
+            lost[r["index"]] = run_lost_time(plan_of[r["index"]])
     for key in spec.grid:
         groups = _groups(rows, key, spec)
         lines += [f"## `{key}`", "", f"![{key}](plots/{slug(key)}.png)", ""]
@@ -158,7 +178,7 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
             for m in metrics:
                 vals, censored = [], 0
                 for r in members:
-                    v = r[m]
+                    v = lost.get(r["index"]) if m == "lost_time" else r[m]
                     if v is None and m in CENSORED and whole.get(r["index"]) is not None:
                         v, censored = whole[r["index"]][m], censored + 1
                     if v is not None:
@@ -209,13 +229,17 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
 UNITS = {
     "capture_rate": "fraction of runs, 0–1", "rms_distance_error": "m", "std_distance_error": "m",
     "max_distance_error": "m", "rms_bearing_error_deg": "deg", "valid_fraction": "0–1",
-    "lost_events": "count", "dropped_frames": "count", "perception.range_rmse": "m",
+    "lost_time": "s", "lost_events": "count", "dropped_frames": "count",
+    "perception.range_rmse": "m",
     "identity.wrong_follow_time": "s",
     "identity.identity_switches": "count", "identity.reacquire_time_max": "s",
     "identity.not_reacquired": "count", "identity.people_collisions": "count",
     "torque_sign_changes_per_s": "1/s", "torque_rate_rms": "N·m/s",
 }  # fmt: skip
 """The y-axis unit of each plotted metric."""
+
+FRACTIONS = ("capture_rate", "valid_fraction")
+"""Metrics that are fractions: their panels show the whole of [0, 1]."""
 
 PLOT_COLUMNS = 3
 """Panels per row of a swept key's plot (a grid, not a strip of every metric)."""
@@ -247,6 +271,7 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
         ax.set_visible(False)
     x_label = axis_label(key, key_unit(key))
     for ax, m in zip(axes, metrics, strict=False):
+        drawn = False
         for scen in scenarios:
             pts = [(xs[v], *stats_by_metric[m][(s, v)]) for s, v in groups
                    if s == scen and (s, v) in stats_by_metric[m]]  # fmt: skip
@@ -255,6 +280,12 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
             x, mean, lo, hi = (np.array(c, dtype=float) for c in zip(*sorted(pts), strict=True))
             line = ax.plot(x, mean, "o-", lw=1.2, label=scen)[0]
             ax.fill_between(x, lo, hi, alpha=0.2, color=line.get_color())
+            drawn = True
+        if not drawn:
+            ax.text(0.5, 0.5, "no run has a value", ha="center", va="center", fontsize=8,
+                    transform=ax.transAxes, color="0.4")  # fmt: skip
+        if m in FRACTIONS:
+            ax.set_ylim(-0.03, 1.03)
         ax.set_ylabel(axis_label(m, UNITS.get(m)), fontsize=8)
         ax.set_xlabel(x_label, fontsize=8)
         ax.tick_params(labelsize=7)
@@ -269,7 +300,8 @@ def _plot_key(path: Path, key: str, groups: dict, stats_by_metric: dict) -> None
         fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     fig.suptitle(f"{key}: mean and 95 % interval (bootstrap; capture rate: Wilson)", fontsize=10)
     bottom = min(0.4, 0.25 * legend_rows / fig.get_figheight())
-    fig.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
+    top = 1.0 - 0.4 / fig.get_figheight()  # the title's own strip, above the panels
+    fig.tight_layout(rect=(0.0, bottom, 1.0, top))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -298,7 +330,7 @@ def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: flo
             )
     if not groups:
         return False
-    fig, ax = plt.subplots(figsize=(6.8, 4.6))
+    fig, ax = plt.subplots(figsize=(9.0, 4.6))
     drawn = False
     for (sigma_d, baseline, f), parts in sorted(groups.items()):
         z = np.concatenate([a for a, _ in parts])
@@ -327,7 +359,8 @@ def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: flo
     ax.set_yscale("log")  # the error spans decades (and heavy tails at large σ_d)
     ax.set_ylabel("RMS range error [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    # beside the axes, not on the data (the curves fill the panel)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_title("perception range error against range", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -1,7 +1,9 @@
 """Parameter sweeps: executors agree, resume, failures, bad specs, the report."""
 
 import csv
+import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -541,3 +543,94 @@ def test_runs_that_never_capture_are_counted_not_dropped(tmp_path):
     assert "(n=3, c=3)" in cells[3] and rms > 1.0
     bounds = [float(x) for r in rows for x in re.findall(r"\[(-?[\d.e+-]+),", r)]
     assert bounds and min(bounds) >= 0.0
+
+
+SUPPORT = {"capture_rate": (0.0, 1.0), "valid_fraction": (0.0, 1.0)}
+"""The range of the fractions; every other reported quantity (errors, RMS, counts, times,
+rates per second) is nonnegative."""
+
+
+def _support(name: str) -> tuple[float, float]:
+    return SUPPORT.get(name, (0.0, math.inf))
+
+
+def test_report_figures_of_a_sweep_where_some_runs_never_capture(tmp_path, monkeypatch):
+    """A real model-world sweep in which heavy disparity noise keeps runs from capturing: the
+    report's figures show the capture rate (that of results.csv at each σ_d), and no drawn
+    interval — nor any interval in report.md — leaves its quantity's range."""
+    import matplotlib.axes
+
+    bands: list[tuple[object, np.ndarray, np.ndarray]] = []
+    fill = matplotlib.axes.Axes.fill_between
+
+    def recording(self, x, lo, hi, *args, **kwargs):
+        bands.append((self, np.asarray(lo, float), np.asarray(hi, float)))
+        return fill(self, x, lo, hi, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "fill_between", recording)
+    spec = write_spec(tmp_path, SPEC.replace("duration = 3.0", "duration = 20.0")
+                      .replace("seeds = [0, 1]", "seeds = [0, 1, 2]")
+                      .replace("[0.25, 1.0]", "[0.25, 8.0]"))  # fmt: skip
+    out = tmp_path / "out"
+    run_sweep(load_spec(spec), out, workers=1)
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    captured = {v: sum(r["capture_time"] != "" for r in rows if r["noise.sigma_d"] == v)
+                for v in ("0.25", "8.0")}  # fmt: skip
+    assert captured["0.25"] == 3 and captured["8.0"] < 3, captured  # some never capture
+    by_metric: dict[str, list] = {}
+    for ax, lo, hi in bands:
+        by_metric.setdefault(ax.get_ylabel().split(" [")[0], []).append((ax, lo, hi))
+    assert {"capture_rate", "lost_time", "rms_distance_error", "dropped_frames"} <= set(by_metric)
+    for name, drawn in by_metric.items():
+        low, high = _support(name)
+        for _, lo, hi in drawn:
+            ok = np.isfinite(lo) & np.isfinite(hi)
+            assert np.all(lo[ok] >= low) and np.all(hi[ok] <= high), (name, lo, hi)
+    ((ax, _, _),) = by_metric["capture_rate"]
+    (line,) = ax.get_lines()
+    rate = dict(zip(line.get_xdata(), line.get_ydata(), strict=True))
+    assert rate == pytest.approx({0.25: 1.0, 8.0: captured["8.0"] / 3})
+    assert ax.get_ylim()[0] <= 0.0 and ax.get_ylim()[1] >= 1.0  # the whole range is shown
+    assert (out / "plots" / "noise_sigma_d.png").stat().st_size > 10_000
+    # report.md: every "mean [lo, hi]" cell within its column's range
+    table = [line.split(" | ") for line in (out / "report.md").read_text().splitlines()
+             if line.startswith("| runs |") or line.startswith("| circle |")]  # fmt: skip
+    header, cells = table[0], table[1:]
+    assert len(cells) == 2
+    for row in cells:
+        for name, cell in zip(header, row, strict=True):
+            bounds = re.match(r"([-\d.e+]+) \[([-\d.e+]+), ([-\d.e+]+)\]", cell)
+            if bounds:
+                low, high = _support(name.strip("| "))
+                mean, lo, hi = map(float, bounds.groups())
+                assert low <= lo <= mean <= hi <= high, (name, cell)
+
+
+def test_lost_time_is_the_time_beyond_the_hold_of_each_gap(tmp_path):
+    """A crossing occluder hides the target for width/speed = 0.4 s three times in 20 s: the
+    report's lost_time is 3·(0.4 s − hold) to a frame per crossing, the hold's share of each
+    gap being bridged (dropped frames, not lost time)."""
+    from stereotrack.sim.metrics import lost_time
+
+    spec = write_spec(
+        tmp_path,
+        SPEC.replace("duration = 3.0", "duration = 20.0").replace("seeds = [0, 1]", "seeds = [0]")
+        .split("[grid]")[0] + '[grid]\n"controller.hold_time" = [0.15, 0.25]\n'
+        '"scene.crossing.period" = [6.0]\n"scene.crossing.first" = [4.05]\n'
+        '"scene.crossing.width" = [0.6]\n"scene.crossing.speed" = [1.5]\n',
+    )  # fmt: skip
+    out = tmp_path / "out"
+    run_sweep(load_spec(spec), out, workers=1)
+    report = (out / "report.md").read_text().splitlines()
+    header = next(line for line in report if line.startswith("| runs | controller.hold_time"))
+    column = header.split(" | ").index("lost_time")
+    frame = 1 / 30
+    for hold in (0.15, 0.25):
+        row = next(r for r in report if r.startswith("| circle") and f" | {hold} | " in r)
+        got = float(row.split(" | ")[column].split()[0])
+        assert abs(got - 3 * (0.4 - hold)) <= 3 * frame + 1e-9, (hold, got)
+    # closed forms: never seen → the whole run but the hold; seen throughout → 0
+    t = np.arange(300) * frame
+    assert lost_time(t, np.zeros(300, bool), 0.5) == pytest.approx((300 - 16) * frame)
+    assert lost_time(t, np.ones(300, bool), 0.5) == 0.0
