@@ -634,3 +634,21 @@ def test_lost_time_is_the_time_beyond_the_hold_of_each_gap(tmp_path):
     t = np.arange(300) * frame
     assert lost_time(t, np.zeros(300, bool), 0.5) == pytest.approx((300 - 16) * frame)
     assert lost_time(t, np.ones(300, bool), 0.5) == 0.0
+
+
+def test_a_sweep_with_a_failed_run_exits_3_as_its_help_says(tmp_path, capsys):
+    """`sweep --help` states the exit statuses; a sweep in which one run failed ends with the
+    one it gives for that, and says where the error is."""
+    from stereotrack.sim.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "3 some runs failed" in help_text
+    bad = tmp_path / "broken.fis"
+    bad.write_text("[System]\nName='broken'\nthis is not a fuzzy system\n")
+    spec = write_spec(tmp_path, SPEC.replace("seeds = [0, 1]", "seeds = [0]").split("[grid]")[0]
+                      + f'[grid]\n"controller.distance_fis" = ["distance", "{bad}"]\n')  # fmt: skip
+    assert main(["sweep", str(spec), "--workers", "1", "--out", str(tmp_path / "out")]) == 3
+    err = capsys.readouterr().err
+    assert "1 run(s) failed" in err and "Traceback" not in err
