@@ -218,7 +218,9 @@ def write_report(out: Path, spec: SweepSpec, plans: list[RunPlan], rows: list[di
             "",
             "RMS of (estimated − true) range of the valid estimates at the perception rate, "
             "in 0.25 m bins of true range, against the stereo model's σ_Z = Z²σ_d/(f·B) "
-            "(f = (height/2)/tan(vfov/2)), one curve per (σ_d, B, f) in the sweep.",
+            "(f = (height/2)/tan(vfov/2)), one curve per (σ_d, B, f) in the sweep; the runs "
+            "with a calibration error (`noise.calib_*`) are left out, their bias being no "
+            "part of that model.",
             "",
             "![range error](plots/range_error.png)",
             "",
@@ -316,14 +318,18 @@ def _range_errors(p: RunPlan) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _plot_range_error(path: Path, plans: list[RunPlan], ok: set[int], width: float = 0.25) -> bool:
-    """Binned RMS range error per (σ_d, B, f) against the stereo curve; False if no data."""
+    """Binned RMS range error per (σ_d, B, f) against the stereo curve, over the runs without
+    a calibration error; False if no data."""
     from stereotrack.sim.output.plots import pyplot  # matplotlib is slow to import
 
     plt = pyplot()
 
     groups: dict[tuple[float, float, float], list[tuple[np.ndarray, np.ndarray]]] = {}
     for p in plans:
-        if p.index in ok and p.config.perception != "ideal":
+        n = p.config.noise  # a calibration error is a bias the σ_Z model does not predict
+        errors = (n.calib_yaw, n.calib_pitch, n.calib_roll, n.calib_cx_offset)
+        calibrated = n.calib_baseline_scale == 1.0 and not any(errors)
+        if p.index in ok and p.config.perception != "ideal" and calibrated:
             c = p.config
             groups.setdefault((c.noise.sigma_d, c.camera.baseline, c.camera.focal_px), []).append(
                 _range_errors(p)
