@@ -447,6 +447,41 @@ def apply_torques(p, s, tau_r, tau_l):
 
 
 @law
+def rk4_substep(x, y, th, v, w, f_m, moment_i, cv, cw, c1, s1, h, series):
+    """One classical RK4 step of eq. 4 and eq. 13 over h with the torques held (force/m
+    ``f_m``, moment/I ``moment_i``; ``cv``, ``cw``: m·d/m, m·d/I), from the heading's cos ``c1``
+    and sin ``s1``. The stages' cos and sin rotate (c1, s1) by the small angles between them:
+    by :func:`series_sin_cos` with ``series`` (no branch: the kernel's vectorised tiles), else
+    :func:`small_sin_cos`. Returns the new state, the new heading's cos and sin, and the largest
+    |angle| rotated by (for the tiles' check against :data:`SMALL_ANGLE`)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
+    v2, w2 = v + h2 * a1, w + h2 * b1
+    sd, cd = series_sin_cos(h2 * w) if series else small_sin_cos(h2 * w)
+    c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+    a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
+    v3, w3 = v + h2 * a2, w + h2 * b2
+    sd, cd = series_sin_cos(h2 * w2) if series else small_sin_cos(h2 * w2)
+    c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+    a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
+    v4, w4 = v + h * a3, w + h * b3
+    sd, cd = series_sin_cos(h * w3) if series else small_sin_cos(h * w3)
+    c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+    a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
+    x += h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
+    y += h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
+    dth = h6 * (w + 2.0 * (w2 + w3) + w4)
+    th += dth
+    v += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+    w += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+    sd, cd = series_sin_cos(dth) if series else small_sin_cos(dth)
+    c1, s1 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
+    big = max(abs(h2 * w), abs(h2 * w2), abs(h * w3), abs(dth))
+    return x, y, th, v, w, c1, s1, big
+
+
+@law
 def rk4(p, s, n, c, sn):
     """Advance n physics steps: classical RK4 on eq. 4 and eq. 13 with the torques held.
 
@@ -454,36 +489,12 @@ def rk4(p, s, n, c, sn):
     needs them too). The later stages' and substeps' headings differ from it by small angles;
     their cos and sin come from rotating (c, sn) by those angles (:func:`small_sin_cos`), within
     an ulp or two of the reference's library calls."""
-    h = p[P_H]
-    h2 = 0.5 * h
-    h6 = h / 6.0
     f_m, moment_i = s[S_FORCE] * p[P_INV_M], s[S_MOMENT] * p[P_INV_I]
-    cv, cw = p[P_CV], p[P_CW]
-    x, y, th, v, w = s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W]
-    c1, s1, dth = c, sn, 0.0
-    for i in range(n):
-        if i:  # the previous substep's heading change
-            sd, cd = small_sin_cos(dth)
-            c1, s1 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-        a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-        v2, w2 = v + h2 * a1, w + h2 * b1
-        sd, cd = small_sin_cos(h2 * w)
-        c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-        a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-        v3, w3 = v + h2 * a2, w + h2 * b2
-        sd, cd = small_sin_cos(h2 * w2)
-        c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-        a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-        v4, w4 = v + h * a3, w + h * b3
-        sd, cd = small_sin_cos(h * w3)
-        c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-        a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
-        x += h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
-        y += h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-        dth = h6 * (w + 2.0 * (w2 + w3) + w4)
-        th += dth
-        v += h6 * (a1 + 2.0 * (a2 + a3) + a4)
-        w += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+    x, y, th, v, w, c1, s1 = s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W], c, sn
+    for _ in range(n):
+        x, y, th, v, w, c1, s1, _ = rk4_substep(
+            x, y, th, v, w, f_m, moment_i, p[P_CV], p[P_CW], c1, s1, p[P_H], False
+        )
     s[S_X], s[S_Y], s[S_TH], s[S_V], s[S_W] = x, y, th, v, w
 
 
@@ -506,13 +517,10 @@ N_T = 12
 
 @njit(cache=True, _nrt=False)
 def rk4_tile(tile, count, substeps, h):
-    """:func:`rk4` for the first ``count`` lanes of a tile (rows ``T_*``), operation for
-    operation, with the stages' cos and sin by :func:`series_sin_cos` (no branch, so the loop
-    over lanes is vectorised); ``T_DMAX`` gets the largest |angle| each lane's series took, for
-    the caller to check against :data:`SMALL_ANGLE` (beyond it :func:`rk4` would take another
-    branch)."""
-    h2 = 0.5 * h
-    h6 = h / 6.0
+    """:func:`rk4` for the first ``count`` lanes of a tile (rows ``T_*``): the same
+    :func:`rk4_substep`, its stages' cos and sin by :func:`series_sin_cos` (no branch, so the
+    loop over lanes is vectorised; up to :data:`SMALL_ANGLE` the same bits as :func:`rk4`'s);
+    ``T_DMAX`` gets the largest |angle| each lane's series took, for the caller to check."""
     xs, ys, ths, vs, ws = tile[T_X], tile[T_Y], tile[T_TH], tile[T_V], tile[T_W]
     fms, mis, cvs, cws = tile[T_FM], tile[T_MI], tile[T_CV], tile[T_CW]
     cs, ss, dmax = tile[T_C], tile[T_S], tile[T_DMAX]
@@ -520,30 +528,10 @@ def rk4_tile(tile, count, substeps, h):
         dmax[j] = 0.0
     for _ in range(substeps):
         for j in range(count):
-            x, y, th, v, w = xs[j], ys[j], ths[j], vs[j], ws[j]
-            f_m, moment_i, cv, cw, c1, s1 = fms[j], mis[j], cvs[j], cws[j], cs[j], ss[j]
-            a1, b1 = f_m + cv * w * w, moment_i - cw * w * v
-            v2, w2 = v + h2 * a1, w + h2 * b1
-            sd, cd = series_sin_cos(h2 * w)
-            c2, s2 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-            a2, b2 = f_m + cv * w2 * w2, moment_i - cw * w2 * v2
-            v3, w3 = v + h2 * a2, w + h2 * b2
-            sd, cd = series_sin_cos(h2 * w2)
-            c3, s3 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-            a3, b3 = f_m + cv * w3 * w3, moment_i - cw * w3 * v3
-            v4, w4 = v + h * a3, w + h * b3
-            sd, cd = series_sin_cos(h * w3)
-            c4, s4 = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-            a4, b4 = f_m + cv * w4 * w4, moment_i - cw * w4 * v4
-            xs[j] = x + h6 * (v * c1 + 2.0 * (v2 * c2 + v3 * c3) + v4 * c4)
-            ys[j] = y + h6 * (v * s1 + 2.0 * (v2 * s2 + v3 * s3) + v4 * s4)
-            dth = h6 * (w + 2.0 * (w2 + w3) + w4)
-            ths[j] = th + dth
-            vs[j] = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            ws[j] = w + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-            sd, cd = series_sin_cos(dth)
-            cs[j], ss[j] = c1 * cd - s1 * sd, s1 * cd + c1 * sd
-            big = max(abs(h2 * w), abs(h2 * w2), abs(h * w3), abs(dth))
+            xs[j], ys[j], ths[j], vs[j], ws[j], cs[j], ss[j], big = rk4_substep(
+                xs[j], ys[j], ths[j], vs[j], ws[j], fms[j], mis[j], cvs[j], cws[j], cs[j],
+                ss[j], h, True,
+            )  # fmt: skip
             dmax[j] = max(dmax[j], big)
 
 
