@@ -16,7 +16,7 @@ import numpy as np
 from stereotrack.control import follower as reference
 from stereotrack.control.fuzzy import FuzzyController, shipped_fis_path
 from stereotrack.control.robot import RobotParams
-from stereotrack.perception.kalman import ConstantVelocityKF
+from stereotrack.perception.kalman import ConstantVelocityKF, make_filter
 from stereotrack.perception.model import IdealPerception, NoisyPerception, StereoErrorModel
 from stereotrack.perception.noise import Chain, ImageNoise
 from stereotrack.perception.people.analytic import AnalyticPeople
@@ -343,6 +343,6 @@ def build(cfg: ScenarioConfig) -> Parts:
         odometry=odometry,
         settings=settings,
         faults=Chain(fault_stages) if fault_stages else None,
-        filter=ConstantVelocityKF(cfg.filter) if cfg.filter.enabled else None,
+        filter=make_filter(cfg.filter) if cfg.filter.enabled else None,
         controller=user,
     )

@@ -244,9 +244,12 @@ def loop(
                         frame = perceive.last_people
                         track_id = frame.target.track_id if valid else -1
                         people.record_tracks(t, frame.tracks)
+                        velocity = _target_velocity(frame.tracks)
+                        if kf is not None and valid:  # the filter's model of the walker
+                            velocity = kf.velocity_in(odom)
                         obs = Observation(
                             t, bool(valid), est_x, est_y, v, omega, odom, frame.tracks,
-                            perceive.clearance, _target_velocity(frame.tracks),
+                            perceive.clearance, velocity,
                         )  # fmt: skip
                     else:
                         obs = Observation(t, bool(valid), est_x, est_y, v, omega, odom)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from stereotrack.perception.kalman import ConstantVelocityKF, KalmanParams
+from stereotrack.perception.kalman import ConstantVelocityKF, KalmanParams, make_filter
 
 
 def test_tracks_a_walker_better_than_raw_measurements():
@@ -39,3 +39,66 @@ def test_robot_frame_round_trip():
     pose = (1.0, 2.0, math.pi / 2)
     x, y, valid = kf.step_in(0.0, (3.0, -1.0), pose)
     assert valid and (x, y) == pytest.approx((3.0, -1.0))
+
+
+def _circle(t, R=3.0, v=1.0):
+    a = v / R * t
+    return (R * math.cos(a), R * math.sin(a)), (-v * math.sin(a), v * math.cos(a))
+
+
+def _heading_error(f, vel):
+    d = math.atan2(f.x[3], f.x[2]) - math.atan2(vel[1], vel[0])
+    return (d + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_the_turn_model_follows_an_arc_without_the_constant_velocity_lag():
+    """On a 3 m circle at 1 m/s the constant-velocity filter's velocity points along an
+    earlier tangent; the coordinated turn learns ω = v/R and has no such lag."""
+    out = {}
+    for model in ("cv", "turn"):
+        f = make_filter(KalmanParams(model=model, accel_sigma=0.5, meas_sigma=0.05))
+        errs = []
+        for k in range(600):
+            t = k / 30
+            z, vel = _circle(t)
+            f.step(t, z)
+            if t > 10:
+                errs.append(_heading_error(f, vel))
+        out[model] = np.mean(errs)
+    assert math.degrees(out["cv"]) < -2.0  # lags the turn (clockwise of the true heading)
+    assert abs(math.degrees(out["turn"])) < 0.1
+    assert f.x[4] == pytest.approx(1 / 3, rel=1e-3)
+
+
+def test_turn_motion_jacobian_against_finite_differences():
+    from stereotrack.perception.kalman import turn_motion
+
+    for w in (0.0, 1e-6, 0.4, -2.0):
+        state = np.array([0.3, -1.0, 0.8, -0.5, w])
+        _, F = turn_motion(state, 1 / 30)
+        num = np.empty((5, 5))
+        for j in range(5):
+            h = np.zeros(5)
+            h[j] = 1e-6
+            num[:, j] = (turn_motion(state + h, 1 / 30)[0] - turn_motion(state - h, 1 / 30)[0]) / 2e-6
+        assert np.allclose(F, num, atol=1e-8), w
+
+
+def test_turn_motion_is_the_exact_arc():
+    from stereotrack.perception.kalman import turn_motion
+
+    (x0, y0), (vx, vy) = _circle(0.0)
+    moved, _ = turn_motion(np.array([x0, y0, vx, vy, 1 / 3]), 2.0)
+    (x1, y1), (wx, wy) = _circle(2.0)
+    assert moved[:4] == pytest.approx([x1, y1, wx, wy], abs=1e-12)
+
+
+def test_the_turn_model_at_rest_and_after_a_stop_stays_finite_and_bounded():
+    f = make_filter(KalmanParams(model="turn", max_turn=3.0))
+    rng = np.random.default_rng(1)
+    for k in range(300):  # a person standing: ω unobserved, the filter stays put
+        x, y, valid = f.step(k / 30, tuple(rng.normal(0.0, 0.05, 2)))
+        assert valid and math.isfinite(x) and math.isfinite(y)
+    assert abs(f.x[4]) <= 3.0 and np.all(np.isfinite(f.P))
+    assert math.hypot(x, y) < 0.1
+    assert f.velocity_in((0.0, 0.0, math.pi / 2)) == pytest.approx((f.x[3], -f.x[2]))
