@@ -939,9 +939,12 @@ def body_offset(
     An articulated body is wider across the shoulders (with the arms) than it is deep, so the
     surface a camera sees lies nearer the centre seen from the front or back than from the
     side (where the near arm stands out). People walk facing forward, so a person's walking
-    direction tells the view best: ``walking_cos`` is the cosine of the angle between it and
+    direction tells the view best: ``walking_cos`` is the cosine of the angle α between it and
     the line of sight (1: walking straight away, the back seen; −1: towards the camera), and
-    the offset is ``offset_back`` (or ``offset_front``)·cos² + ``offset_side``·sin². Without
+    the offset is the radius at α of an ellipse with the semi-axes ``offset_back`` (or
+    ``offset_front``) along the walk and ``offset_side`` across it,
+    1/√(cos²α/a² + sin²α/b²): a torso's horizontal section is about elliptic, and a blend of
+    the two offsets linear in cos²α overstates it at every view in between. Without
     it (None: standing, or not yet tracked) the visible width tells the views apart: the
     offset is interpolated linearly between (``width_side``, ``offset_side``) and
     (``width_front``, the mean of ``offset_front`` and ``offset_back``), held at the ends.
@@ -951,7 +954,9 @@ def body_offset(
     if walking_cos is not None:
         c2 = min(1.0, walking_cos * walking_cos)
         along = p.offset_back if walking_cos >= 0.0 else p.offset_front
-        return along * c2 + p.offset_side * (1.0 - c2)
+        if along <= 0.0 or p.offset_side <= 0.0:  # a degenerate ellipse: the blend
+            return along * c2 + p.offset_side * (1.0 - c2)
+        return 1.0 / math.sqrt(c2 / (along * along) + (1.0 - c2) / (p.offset_side**2))
     if not math.isfinite(width):
         return p.offset_back
     t = (width - p.width_side) / (p.width_front - p.width_side)

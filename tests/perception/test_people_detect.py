@@ -234,18 +234,6 @@ def test_body_offset_interpolates_between_front_and_side():
     assert body_offset(p, math.nan) == pytest.approx(0.06)  # cut: near, seen from behind
 
 
-def test_body_offset_from_the_walking_direction():
-    """Walking away shows the back, towards the camera the front, across it the side; in
-    between cos² and sin² weigh them (an ellipse's radius is not needed: a few mm)."""
-    p = PeopleDetectorParams(offset_front=0.10, offset_back=0.06, offset_side=0.16)
-    assert body_offset(p, 0.60, 1.0) == pytest.approx(0.06)  # the width is not used
-    assert body_offset(p, math.nan, -1.0) == pytest.approx(0.10)
-    assert body_offset(p, 0.60, 0.0) == pytest.approx(0.16)
-    c = math.cos(math.radians(60))
-    assert body_offset(p, 0.3, c) == pytest.approx(0.06 * 0.25 + 0.16 * 0.75)
-    assert body_offset(p, 0.3, -c) == pytest.approx(0.10 * 0.25 + 0.16 * 0.75)
-
-
 def test_two_sided_correlation_rejects_fattened_pixels():
     """A textured square at 12 px of disparity over a textured background at 4 px: inside
     the square its disparity correlates on both sides; a background pixel beside it given
@@ -303,3 +291,19 @@ def test_pipeline_refuses_bad_input():
     with pytest.raises(ValueError, match="predictions"):
         pipe.process(img, img, predictions=[(math.nan, 0.0)])
     assert pipe.process(img, img) == []  # a blank pair: no one, no error
+
+
+def test_body_offset_of_a_walker_is_the_radius_of_an_elliptic_section():
+    """Told the walking direction, the offset is the radius of an ellipse with the back (or
+    front) offset along the walk and the side offset across it: the ends are the measured
+    offsets, and in between it lies below the blend linear in cos²."""
+    p = PeopleDetectorParams(offset_front=0.08, offset_back=0.05, offset_side=0.14)
+    assert body_offset(p, 0.5, 1.0) == pytest.approx(0.05)  # the width is not used
+    assert body_offset(p, math.nan, -1.0) == pytest.approx(0.08)
+    assert body_offset(p, 0.5, 0.0) == pytest.approx(0.14)
+    c = math.cos(math.radians(30))
+    x = 0.05 * 0.14 / math.hypot(0.14 * c, 0.05 * 0.5)  # the polar radius at 30°
+    assert body_offset(p, 0.5, c) == pytest.approx(x)
+    assert body_offset(p, 0.5, c) < 0.05 * c * c + 0.14 * (1 - c * c)
+    offsets = [body_offset(p, 0.5, math.cos(a)) for a in np.linspace(0, math.pi / 2, 20)]
+    assert np.all(np.diff(offsets) > 0)
