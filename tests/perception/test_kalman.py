@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from stereotrack.perception.kalman import ConstantVelocityKF, KalmanParams, make_filter
+from stereotrack.perception.kalman import (
+    ConstantVelocityKF,
+    KalmanParams,
+    make_filter,
+    turn_motion,
+)
 
 
 def test_tracks_a_walker_better_than_raw_measurements():
@@ -71,7 +76,6 @@ def test_the_turn_model_follows_an_arc_without_the_constant_velocity_lag():
 
 
 def test_turn_motion_jacobian_against_finite_differences():
-    from stereotrack.perception.kalman import turn_motion
 
     for w in (0.0, 1e-6, 0.4, -2.0):
         state = np.array([0.3, -1.0, 0.8, -0.5, w])
@@ -80,12 +84,12 @@ def test_turn_motion_jacobian_against_finite_differences():
         for j in range(5):
             h = np.zeros(5)
             h[j] = 1e-6
-            num[:, j] = (turn_motion(state + h, 1 / 30)[0] - turn_motion(state - h, 1 / 30)[0]) / 2e-6
+            up, down = turn_motion(state + h, 1 / 30)[0], turn_motion(state - h, 1 / 30)[0]
+            num[:, j] = (up - down) / 2e-6
         assert np.allclose(F, num, atol=1e-8), w
 
 
 def test_turn_motion_is_the_exact_arc():
-    from stereotrack.perception.kalman import turn_motion
 
     (x0, y0), (vx, vy) = _circle(0.0)
     moved, _ = turn_motion(np.array([x0, y0, vx, vy, 1 / 3]), 2.0)
