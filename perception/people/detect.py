@@ -99,6 +99,12 @@ class GateParams:
         4.0, ge=0, description="[px] added to min_width at the range: the matcher's spill"
     )
     max_width: StrictFloat = Field(1.0, gt=0, description="[m] widest person (arms out)")
+    max_bottom: StrictFloat = Field(
+        0.4, gt=0,
+        description="[m] a person the image's top cuts stands on the floor: their lowest "
+        "visible points lie this low at most, unless the image's bottom cuts them or something "
+        "nearer hides them",
+    )  # fmt: skip
     max_cut_top: StrictFloat = Field(
         1.95, gt=0,
         description="[m] cut off by the image top above this height, a person's head would show",
@@ -1051,6 +1057,32 @@ def _beyond(
     )
 
 
+def _height_at_row(part: Cloud, row: int) -> float:
+    """[m] the height above the floor that image row ``row`` (full resolution) sees at the
+    part's depth: the straight line of its points' heights over their rows, extended (a near
+    body is nearly at one depth). −inf when the part spans too few rows to tell."""
+    if np.ptp(part.v) < 8.0:
+        return -math.inf
+    slope, at0 = np.polyfit(part.v, part.h, 1)
+    return float(at0 + slope * row)
+
+
+def _hidden_below(cloud: Cloud, part: Cloud, nearer_than: float, share: float = 0.25) -> bool:
+    """Whether something nearer than disparity ``nearer_than`` [px] stands below ``part`` in
+    the image (a table before a person's legs): in at least ``share`` of the part's columns,
+    a point of ``cloud`` below the part's lowest point in that column, with a larger
+    disparity."""
+    c0 = int(part.col.min())
+    lowest = np.full(int(part.col.max()) - c0 + 1, -1, np.int64)
+    np.maximum.at(lowest, part.col.astype(np.int64) - c0, part.row.astype(np.int64))
+    k = cloud.col.astype(np.int64) - c0
+    inside = (k >= 0) & (k < lowest.size)
+    k = k[inside]
+    hides = (cloud.row[inside] > lowest[k]) & (cloud.d[inside] > nearer_than) & (lowest[k] >= 0)
+    n_cols = np.count_nonzero(lowest >= 0)
+    return bool(np.unique(k[hides]).size >= share * n_cols)
+
+
 def _masks_at(shape: tuple[int, int], cloud: Cloud, sel: np.ndarray, scale: int) -> np.ndarray:
     """A full-resolution H×W mask of the points ``sel`` of ``cloud`` (each a ``scale``×``scale``
     block of the full image when matched down-scaled)."""
@@ -1250,6 +1282,16 @@ class PeopleDetector:
             reason = "wall" if wall else gate_cluster(stats, p, geometry, scale, gates)
             if reason is None and region is not None and _beyond(part, region, bounds, scale):
                 reason = "beyond the region"
+            g = gates or p.gates
+            # cut by the image's top (near), a cluster has no height or head to be judged by:
+            # what it stands on tells a body from a limb that reaches into the view
+            if (
+                reason is None
+                and stats.cut_top
+                and stats.bottom > max(g.max_bottom, _height_at_row(part, bounds[3])) + 0.08
+                and not _hidden_below(cloud, part, stats.d_high + 2.0 * sigma_d)
+            ):
+                reason = "floating"  # an arm swinging out beside a near person
             if reason is not None:
                 x_med, y_med = quantiles(part.x, (0.5,))[0], quantiles(part.y, (0.5,))[0]
                 self.last_rejected.append(Rejection(reason, x_med, y_med, stats))

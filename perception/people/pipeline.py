@@ -72,7 +72,7 @@ def _coarse_gates() -> GateParams:
     return GateParams(
         min_points=120, min_height=0.9, max_height=2.6, min_upright=0.5, min_width=0.08,
         max_width=2.0, max_depth=2.0, max_head_ratio=100.0, min_fill=0.0, min_shape=0.0,
-        min_compact=0.0, max_cut_top=2.6,
+        min_compact=0.0, max_cut_top=2.6, max_bottom=2.6,
     )  # fmt: skip
 
 
@@ -153,6 +153,11 @@ class PeoplePipelineParams:
     dedupe: StrictFloat = Field(
         0.3, gt=0, description="[m] two fine detections this near are one person"
     )
+    dedupe_overlap: StrictFloat = Field(
+        0.3, gt=0, le=1,
+        description="[-] two fine detections sharing this share of the smaller one's pixels "
+        "are one person (each pixel sees one surface)",
+    )  # fmt: skip
     validity: RangeChecks = Field(default_factory=RangeChecks)
 
 
@@ -492,11 +497,19 @@ class PeoplePipeline:
         return d[np.isfinite(d)], int(np.count_nonzero(mask))
 
     def _dedupe(self, found: list[PersonDetection]) -> list[PersonDetection]:
-        """One detection per person: of two within ``dedupe`` metres, the one with more
-        points (overlapping jobs find the same person)."""
+        """One detection per person: of two within ``dedupe`` metres, or sharing at least
+        ``dedupe_overlap`` of the smaller one's pixels, the one with more points. Overlapping
+        jobs find the same person, and a job whose disparity band holds only part of a near
+        person (a leg, matched in another band) finds that part as a person of its own, at
+        another range; two people never share a pixel (each pixel sees one surface)."""
         keep: list[PersonDetection] = []
+        p = self.params
         for det in sorted(found, key=lambda d: -d.n_points * d.scale**2):
-            if all(math.hypot(det.x - k.x, det.y - k.y) > self.params.dedupe for k in keep):
+            if all(
+                math.hypot(det.x - k.x, det.y - k.y) > p.dedupe
+                and _shared(det, k) < p.dedupe_overlap
+                for k in keep
+            ):
                 keep.append(det)
         return keep
 
@@ -646,6 +659,18 @@ def _downscale(img: np.ndarray, s: int) -> np.ndarray:
     h, w = img.shape[:2]
     return cv2.resize(img[: h // s * s, : w // s * s], (w // s, h // s),
                       interpolation=cv2.INTER_AREA)  # fmt: skip
+
+
+def _shared(a: PersonDetection, b: PersonDetection) -> float:
+    """The share of the smaller detection's pixels that the other one claims too."""
+    ax0, ay0, ax1, ay1 = a.box
+    bx0, by0, bx1, by1 = b.box
+    x0, y0, x1, y1 = max(ax0, bx0), max(ay0, by0), min(ax1, bx1), min(ay1, by1)
+    if x0 > x1 or y0 > y1:
+        return 0.0
+    both = np.count_nonzero(a.mask[y0 : y1 + 1, x0 : x1 + 1] & b.mask[y0 : y1 + 1, x0 : x1 + 1])
+    smaller = min(np.count_nonzero(a.mask), np.count_nonzero(b.mask))
+    return both / smaller if smaller else 0.0
 
 
 def _area(box: tuple[int, int, int, int]) -> int:

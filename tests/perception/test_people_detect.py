@@ -307,3 +307,19 @@ def test_body_offset_of_a_walker_is_the_radius_of_an_elliptic_section():
     assert body_offset(p, 0.5, c) < 0.05 * c * c + 0.14 * (1 - c * c)
     offsets = [body_offset(p, 0.5, math.cos(a)) for a in np.linspace(0, math.pi / 2, 20)]
     assert np.all(np.diff(offsets) > 0)
+
+
+def test_a_limb_reaching_into_a_near_view_is_no_one():
+    """Near the camera the image's top cuts everyone, so height and head tell nothing: a
+    cluster that stops in mid-air (an arm swinging out beside the person followed, 0.4 m
+    to the side) is refused as floating; a person whose legs a nearer box hides is not."""
+    arm = [Box(1.2, 0.45, 0.06, 0.12, 0.7, 1.5)]  # 24 cm across (a sleeve, spread), 0.7 m up
+    people, det, _ = detect([*floor(), *person(1.1, -0.1), *arm], sigma_d=0.0)
+    assert len(people) == 1 and abs(people[0].y + 0.1) < 0.1
+    floating = [r for r in det.last_rejected if r.reason == "floating"]
+    assert floating and abs(floating[0].y - 0.45) < 0.15
+    assert all(r.stats.cut_top for r in floating)
+    # the same mid-air cluster, with a box before it up to its lower end: something hides it
+    crate = [Box(0.9, 0.45, 0.1, 0.25, 0.0, 0.75)]
+    _, det, _ = detect([*floor(), *arm, *crate], sigma_d=0.0)
+    assert not [r for r in det.last_rejected if r.reason == "floating"]
