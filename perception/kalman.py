@@ -40,19 +40,35 @@ class KalmanParams:
     meas_sigma: StrictFloat = Field(0.05, gt=0, description="[m] measurement noise")
     gate: StrictFloat = Field(9.21, gt=0, description="[-] squared Mahalanobis gate (χ², 2 dof)")
     max_coast: StrictFloat = Field(0.5, ge=0, description="[s] prediction through a dropout")
-    model: Literal["cv", "turn"] = Field(
-        "cv", description="constant velocity, or a coordinated turn of unknown rate"
+    model: Literal["cv", "turn", "walker"] = Field(
+        "cv",
+        description="constant velocity, a coordinated turn of unknown rate, or the walker's "
+        "two turn models (steady and manoeuvring) interacting",
     )
     turn_sigma: StrictFloat = Field(
         1.0, gt=0, description="[rad/s²] how fast a walker's turn rate changes (model turn)"
     )
     max_turn: StrictFloat = Field(
-        3.0, gt=0, description="[rad/s] the turn rate's bound (model turn)"
+        3.0, gt=0, description="[rad/s] the turn rate's bound (models turn, walker)"
+    )
+    manoeuvre_accel_sigma: StrictFloat = Field(
+        2.0, gt=0, description="[m/s²] the walker's manoeuvring model: stopping, starting"
+    )
+    manoeuvre_turn_sigma: StrictFloat = Field(
+        3.0, gt=0, description="[rad/s²] the walker's manoeuvring model: rounding a corner"
+    )
+    steady_time: StrictFloat = Field(
+        4.0, gt=0, description="[s] how long a walker keeps a steady walk, on average"
+    )
+    manoeuvre_time: StrictFloat = Field(
+        1.0, gt=0, description="[s] how long a stop, a start or a corner takes, on average"
     )
 
 
 def make_filter(params: KalmanParams) -> ConstantVelocityKF:
     """The filter of ``params.model``."""
+    if params.model == "walker":
+        return WalkerKF(params)
     return CoordinatedTurnKF(params) if params.model == "turn" else ConstantVelocityKF(params)
 
 
@@ -154,11 +170,7 @@ class CoordinatedTurnKF(ConstantVelocityKF):
         T = t - self.t
         if T <= 0:
             return
-        self.x, F = turn_motion(self.x, T)
-        h = 0.5 * T * T
-        g = np.array([[h, 0.0, 0.0], [0.0, h, 0.0], [T, 0.0, 0.0], [0.0, T, 0.0], [0.0, 0.0, T]])
-        Q = g @ np.diag([self.q, self.q, self.q_turn]) @ g.T
-        self.P = F @ self.P @ F.T + Q
+        self.x, self.P = turn_predict(self.x, self.P, T, self.q, self.q_turn)
         self.t = t
 
     def _bound(self) -> None:
@@ -190,3 +202,101 @@ def turn_motion(state: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
         [0.0, 0.0, 0.0, 0.0, 1.0],
     ])  # fmt: skip
     return moved, F
+
+
+def turn_predict(
+    x: np.ndarray, P: np.ndarray, T: float, q: float, q_turn: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinated turn's prediction over T [s]: state and covariance, with white
+    acceleration of variance q [m²/s⁴] and a turn-rate random walk of variance q_turn
+    [rad²/s⁴] per unit time squared."""
+    moved, F = turn_motion(x, T)
+    h = 0.5 * T * T
+    g = np.array([[h, 0.0, 0.0], [0.0, h, 0.0], [T, 0.0, 0.0], [0.0, T, 0.0], [0.0, 0.0, T]])
+    return moved, F @ P @ F.T + g @ np.diag([q, q, q_turn]) @ g.T
+
+
+class WalkerKF(CoordinatedTurnKF):
+    """Two coordinated-turn models interacting (IMM, Blom and Bar-Shalom): a *steady* walk
+    (``accel_sigma``, ``turn_sigma``: it passes little of the stride's sway) and a
+    *manoeuvre* (``manoeuvre_accel_sigma``, ``manoeuvre_turn_sigma``: stopping, starting,
+    rounding a corner), switching as a Markov chain whose mean sojourns are ``steady_time``
+    and ``manoeuvre_time``. Each frame the models are mixed by their probabilities, predicted,
+    corrected and weighed by how well each predicted the measurement; the output is their
+    combination. One smooth filter lags a person who stops (the robot closes in) and one quick
+    filter follows the sway: the mixture does neither."""
+
+    def __init__(self, params: KalmanParams) -> None:
+        super().__init__(params)
+        self.noise = (
+            (self.q, self.q_turn),
+            (params.manoeuvre_accel_sigma**2, params.manoeuvre_turn_sigma**2),
+        )
+        self.sojourn = (params.steady_time, params.manoeuvre_time)
+        self.models: list[tuple[np.ndarray, np.ndarray]] = []
+        self.mu = np.array([0.5, 0.5])
+
+    def step(self, t: float, z: tuple[float, float] | None) -> tuple[float, float, bool]:
+        if self.x is None:
+            if z is None:
+                return math.nan, math.nan, False
+            self.x, self.P = self._start(z)
+            self.models = [(self.x.copy(), self.P.copy()) for _ in self.noise]
+            self.mu = np.array([0.5, 0.5])
+            self.t = self.t_update = t
+            return float(z[0]), float(z[1]), True
+        T = t - self.t
+        if T > 0:
+            stay = np.exp(-T / np.array(self.sojourn))
+            Pi = np.array([[stay[0], 1.0 - stay[0]], [1.0 - stay[1], stay[1]]])
+            c = Pi.T @ self.mu  # predicted model probabilities
+            mixed = []
+            for j, (q, q_turn) in enumerate(self.noise):
+                w = Pi[:, j] * self.mu / c[j]
+                x0 = sum(w[i] * self.models[i][0] for i in range(2))
+                P0 = sum(
+                    w[i] * (self.models[i][1] + np.outer(self.models[i][0] - x0,
+                                                         self.models[i][0] - x0))
+                    for i in range(2)
+                )  # fmt: skip
+                mixed.append(turn_predict(x0, P0, T, q, q_turn))
+            self.models, self.mu = mixed, c
+            self.t = t
+            self._combine()
+        if z is not None:
+            zz = np.asarray(z, dtype=float)
+            S = self.P[:2, :2] + self.r2 * np.eye(2)
+            nu = zz - self.x[:2]
+            if nu @ np.linalg.solve(S, nu) <= self.gate:
+                updated, like = [], np.empty(2)
+                for j, (x, P) in enumerate(self.models):
+                    Sj = P[:2, :2] + self.r2 * np.eye(2)
+                    nj = zz - x[:2]
+                    K = P[:, :2] @ np.linalg.inv(Sj)
+                    xj = x + K @ nj
+                    Pj = (np.eye(5) - K @ np.eye(2, 5)) @ P
+                    xj[4] = min(max(xj[4], -self.max_turn), self.max_turn)
+                    updated.append((xj, 0.5 * (Pj + Pj.T)))
+                    like[j] = math.exp(-0.5 * nj @ np.linalg.solve(Sj, nj)) / (
+                        2.0 * math.pi * math.sqrt(max(np.linalg.det(Sj), 1e-300))
+                    )
+                mu = self.mu * like
+                total = mu.sum()
+                self.mu = mu / total if total > 0 and math.isfinite(total) else self.mu
+                self.models = updated
+                self._combine()
+                self.t_update = t
+        if t - self.t_update > self.max_coast:
+            self.x = None
+            return math.nan, math.nan, False
+        return float(self.x[0]), float(self.x[1]), True
+
+    def _combine(self) -> None:
+        """The output: the models' states weighed by their probabilities (and the spread)."""
+        self.mu = np.clip(self.mu, 1e-6, None)
+        self.mu /= self.mu.sum()
+        self.x = sum(m * x for m, (x, _) in zip(self.mu, self.models, strict=True))
+        self.P = sum(
+            m * (P + np.outer(x - self.x, x - self.x))
+            for m, (x, P) in zip(self.mu, self.models, strict=True)
+        )

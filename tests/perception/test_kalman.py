@@ -106,3 +106,52 @@ def test_the_turn_model_at_rest_and_after_a_stop_stays_finite_and_bounded():
     assert abs(f.x[4]) <= 3.0 and np.all(np.isfinite(f.P))
     assert math.hypot(x, y) < 0.1
     assert f.velocity_in((0.0, 0.0, math.pi / 2)) == pytest.approx((f.x[3], -f.x[2]))
+
+
+def _stop_and_go(t):
+    """A walker at 1 m/s along x who brakes at 1 m/s² from t = 5.5 s, stands 3 s, walks on."""
+    if t < 5.5:
+        return t, 1.0
+    if t < 6.5:
+        return 5.5 + (t - 5.5) - 0.5 * (t - 5.5) ** 2, 6.5 - t
+    if t < 9.5:
+        return 6.0, 0.0
+    if t < 10.5:
+        return 6.0 + 0.5 * (t - 9.5) ** 2, t - 9.5
+    return 6.5 + (t - 10.5), 1.0
+
+
+def test_the_walker_filter_is_smooth_while_walking_and_quick_to_stop():
+    """The walker's two models interacting: while the person walks steadily (the stride's
+    sway on the measurements) the steady model carries the estimate, and smooths it nearly
+    as well as that model alone; when they stop the manoeuvring model takes over, and the
+    estimate runs on past the stopped person by less than the steady model alone lets it."""
+    steady = dict(accel_sigma=0.3, meas_sigma=0.1, turn_sigma=0.2)
+    quick = dict(accel_sigma=4.0, meas_sigma=0.1, turn_sigma=3.0)
+    out = {}
+    models = {
+        "steady": dict(model="turn", **steady),
+        "quick": dict(model="turn", **quick),
+        "walker": dict(model="walker", manoeuvre_accel_sigma=4.0, **steady),
+    }
+    for name, kw in models.items():
+        rng = np.random.default_rng(0)
+        f = make_filter(KalmanParams(gate=1e9, **kw))
+        walk, over, mu_walk, mu_stop = [], [], [], []
+        for k in range(450):
+            t = k / 30
+            s, v = _stop_and_go(t)
+            sway = 0.025 * math.sin(2 * math.pi * 0.8 * t) if v > 0.3 else 0.0
+            x, y, _ = f.step(t, (s + rng.normal(0, 0.01), sway + rng.normal(0, 0.01)))
+            if 2 < t < 5.5 or t > 12:
+                walk.append(math.hypot(x - s, y))
+                mu_walk.append(getattr(f, "mu", [1.0])[0])
+            if 5.5 <= t < 8:
+                over.append(x - s)
+                mu_stop.append(getattr(f, "mu", [1.0, 0.0])[-1])
+        out[name] = (np.sqrt(np.mean(np.square(walk))), max(over))
+        if name == "walker":
+            assert np.mean(mu_walk) > 0.7 and max(mu_stop) > 0.5
+    assert out["walker"][0] < 0.8 * out["quick"][0]
+    assert out["walker"][0] < 1.3 * out["steady"][0]
+    assert out["walker"][1] < 0.7 * out["steady"][1]
