@@ -99,24 +99,34 @@ class ConstantVelocityKF:
         t: float,
         z: tuple[float, float] | None,
         pose: tuple[float, float, float],
+        velocity: tuple[float, float] | None = None,
     ) -> tuple[float, float, bool]:
-        """:meth:`step` with z and the result in the frame of a robot at ``pose`` (x, y, θ) in
-        the filter's fixed frame (odometry), REP-103."""
+        """:meth:`step` with z, ``velocity`` and the result in the frame of a robot at ``pose``
+        (x, y, θ) in the filter's fixed frame (odometry), REP-103."""
         px, py, th = pose
         c, s = math.cos(th), math.sin(th)
         if z is not None:
             z = (px + c * z[0] - s * z[1], py + s * z[0] + c * z[1])
-        x, y, valid = self.step(t, z)
+        if velocity is not None:
+            velocity = (c * velocity[0] - s * velocity[1], s * velocity[0] + c * velocity[1])
+        x, y, valid = self.step(t, z, velocity)
         dx, dy = x - px, y - py
         return c * dx + s * dy, -s * dx + c * dy, valid
 
-    def step(self, t: float, z: tuple[float, float] | None) -> tuple[float, float, bool]:
+    def step(
+        self,
+        t: float,
+        z: tuple[float, float] | None,
+        velocity: tuple[float, float] | None = None,
+    ) -> tuple[float, float, bool]:
         """Advance to time t [s] with a measurement (x, y) [m] or None; returns the filtered
-        position and whether it is valid (measured, or coasting within ``max_coast``)."""
+        position and whether it is valid (measured, or coasting within ``max_coast``). A new
+        track starts at ``velocity`` [m/s] (another filter's, e.g. the people tracker's, with
+        σ_v = 0.5 m/s) where one is given, else at rest."""
         if self.x is None:
             if z is None:
                 return math.nan, math.nan, False
-            self.x, self.P = self._start(z)
+            self.x, self.P = self._start(z, velocity)
             self.t = self.t_update = t
             return float(z[0]), float(z[1]), True
         self._predict(t)
@@ -144,9 +154,13 @@ class ConstantVelocityKF:
         vx, vy = float(self.x[2]), float(self.x[3])
         return c * vx + s * vy, -s * vx + c * vy
 
-    def _start(self, z: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-        """A new track at z, at rest with σ_v = 2 m/s (a walking speed is ~1–2 m/s)."""
-        return np.array([z[0], z[1], 0.0, 0.0]), np.diag([self.r2, self.r2, 4.0, 4.0])
+    def _start(
+        self, z: tuple[float, float], velocity: tuple[float, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A new track at z: at ``velocity`` with σ_v = 0.5 m/s, or at rest with σ_v = 2 m/s
+        (a walking speed is ~1–2 m/s)."""
+        vx, vy, pv = (0.0, 0.0, 4.0) if velocity is None else (*velocity, 0.25)
+        return np.array([z[0], z[1], vx, vy]), np.diag([self.r2, self.r2, pv, pv])
 
     def _bound(self) -> None:
         """Keep the state physical after a correction (nothing to keep for constant velocity)."""
@@ -163,8 +177,11 @@ class CoordinatedTurnKF(ConstantVelocityKF):
         super().__init__(params)
         self.q_turn, self.max_turn = params.turn_sigma**2, params.max_turn
 
-    def _start(self, z: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-        return np.array([z[0], z[1], 0.0, 0.0, 0.0]), np.diag([self.r2, self.r2, 4.0, 4.0, 1.0])
+    def _start(
+        self, z: tuple[float, float], velocity: tuple[float, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        x, P = super()._start(z, velocity)
+        return np.append(x, 0.0), np.diag([*np.diag(P), 1.0])
 
     def _predict(self, t: float) -> None:
         T = t - self.t
@@ -236,11 +253,16 @@ class WalkerKF(CoordinatedTurnKF):
         self.models: list[tuple[np.ndarray, np.ndarray]] = []
         self.mu = np.array([0.5, 0.5])
 
-    def step(self, t: float, z: tuple[float, float] | None) -> tuple[float, float, bool]:
+    def step(
+        self,
+        t: float,
+        z: tuple[float, float] | None,
+        velocity: tuple[float, float] | None = None,
+    ) -> tuple[float, float, bool]:
         if self.x is None:
             if z is None:
                 return math.nan, math.nan, False
-            self.x, self.P = self._start(z)
+            self.x, self.P = self._start(z, velocity)
             self.models = [(self.x.copy(), self.P.copy()) for _ in self.noise]
             self.mu = np.array([0.5, 0.5])
             self.t = self.t_update = t

@@ -236,8 +236,11 @@ def loop(
                     est_x, est_y, valid = perceive(xr, yr)
                     if faults is not None:
                         est_x, est_y, valid = faults(t, (est_x, est_y, valid))
-                    if kf is not None:
-                        est_x, est_y, valid = kf.step_in(t, (est_x, est_y) if valid else None, odom)
+                    if kf is not None:  # a new track starts at the tracker's velocity, if any
+                        seen = _target_velocity(perceive.last_people.tracks) if tracked else None
+                        est_x, est_y, valid = kf.step_in(
+                            t, (est_x, est_y) if valid else None, odom, seen
+                        )
                     for observe in observers:
                         observe(t, (xr, yr), (est_x, est_y, valid))
                     if tracked:  # and the safety stop's free distance ahead

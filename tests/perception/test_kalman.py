@@ -155,3 +155,20 @@ def test_the_walker_filter_is_smooth_while_walking_and_quick_to_stop():
     assert out["walker"][0] < 0.8 * out["quick"][0]
     assert out["walker"][0] < 1.3 * out["steady"][0]
     assert out["walker"][1] < 0.7 * out["steady"][1]
+
+
+@pytest.mark.parametrize("model", ["cv", "turn", "walker"])
+def test_a_new_track_starts_at_a_given_velocity(model):
+    """Given the people tracker's velocity (robot axes), a new track starts at it in the
+    filter's ground frame, with σ_v = 0.5 m/s, and learns a walker's velocity sooner than
+    from rest."""
+    f = make_filter(KalmanParams(model=model))
+    f.step_in(0.0, (1.0, 0.0), (0.0, 0.0, math.pi / 2), velocity=(1.0, 0.0))
+    assert f.x[2:4] == pytest.approx([0.0, 1.0]) and f.P[2, 2] == pytest.approx(0.25)
+    errors = {}
+    for given in (None, (1.0, 0.0)):
+        f = make_filter(KalmanParams(model=model, accel_sigma=0.5, meas_sigma=0.1))
+        for k in range(16):  # half a second of a walker at 1 m/s along x
+            f.step(k / 30, (k / 30, 0.0), given)
+        errors[given] = abs(f.x[2] - 1.0)
+    assert errors[(1.0, 0.0)] < 0.5 * errors[None]
