@@ -31,6 +31,9 @@ from pydantic.dataclasses import dataclass
 
 from stereotrack.perception.params import PARAMS
 
+Velocity = tuple[float, float] | None
+"""A ground velocity (vx, vy) [m/s], or None: unknown."""
+
 
 @dataclass(frozen=True, config=PARAMS)
 class KalmanParams:
@@ -99,7 +102,7 @@ class ConstantVelocityKF:
         t: float,
         z: tuple[float, float] | None,
         pose: tuple[float, float, float],
-        velocity: tuple[float, float] | None = None,
+        velocity: Velocity = None,
     ) -> tuple[float, float, bool]:
         """:meth:`step` with z, ``velocity`` and the result in the frame of a robot at ``pose``
         (x, y, θ) in the filter's fixed frame (odometry), REP-103."""
@@ -117,7 +120,7 @@ class ConstantVelocityKF:
         self,
         t: float,
         z: tuple[float, float] | None,
-        velocity: tuple[float, float] | None = None,
+        velocity: Velocity = None,
     ) -> tuple[float, float, bool]:
         """Advance to time t [s] with a measurement (x, y) [m] or None; returns the filtered
         position and whether it is valid (measured, or coasting within ``max_coast``). A new
@@ -126,9 +129,21 @@ class ConstantVelocityKF:
         if self.x is None:
             if z is None:
                 return math.nan, math.nan, False
-            self.x, self.P = self._start(z, velocity)
-            self.t = self.t_update = t
+            self._begin(t, z, velocity)
             return float(z[0]), float(z[1]), True
+        self._advance(t, z)
+        if t - self.t_update > self.max_coast:
+            self.x = None  # lost: the next measurement starts a new track
+            return math.nan, math.nan, False
+        return float(self.x[0]), float(self.x[1]), True
+
+    def _begin(self, t: float, z: tuple[float, float], velocity: Velocity) -> None:
+        """Start a new track at z (and ``velocity``) at time t."""
+        self.x, self.P = self._start(z, velocity)
+        self.t = self.t_update = t
+
+    def _advance(self, t: float, z: tuple[float, float] | None) -> None:
+        """Predict to t and fold in z unless the gate refuses it (then ``t_update`` stays)."""
         self._predict(t)
         if z is not None:
             innovation = np.asarray(z, dtype=float) - self.x[:2]
@@ -140,10 +155,6 @@ class ConstantVelocityKF:
                 self.P = (np.eye(n) - K @ np.eye(2, n)) @ self.P
                 self._bound()
                 self.t_update = t
-        if t - self.t_update > self.max_coast:
-            self.x = None  # lost: the next measurement starts a new track
-            return math.nan, math.nan, False
-        return float(self.x[0]), float(self.x[1]), True
 
     def velocity_in(self, pose: tuple[float, float, float]) -> tuple[float, float] | None:
         """The target's ground velocity (vx, vy) [m/s] in the axes of a robot at ``pose``
@@ -155,7 +166,7 @@ class ConstantVelocityKF:
         return c * vx + s * vy, -s * vx + c * vy
 
     def _start(
-        self, z: tuple[float, float], velocity: tuple[float, float] | None = None
+        self, z: tuple[float, float], velocity: Velocity = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """A new track at z: at ``velocity`` with σ_v = 0.5 m/s, or at rest with σ_v = 2 m/s
         (a walking speed is ~1–2 m/s)."""
@@ -178,7 +189,7 @@ class CoordinatedTurnKF(ConstantVelocityKF):
         self.q_turn, self.max_turn = params.turn_sigma**2, params.max_turn
 
     def _start(
-        self, z: tuple[float, float], velocity: tuple[float, float] | None = None
+        self, z: tuple[float, float], velocity: Velocity = None
     ) -> tuple[np.ndarray, np.ndarray]:
         x, P = super()._start(z, velocity)
         return np.append(x, 0.0), np.diag([*np.diag(P), 1.0])
@@ -253,20 +264,12 @@ class WalkerKF(CoordinatedTurnKF):
         self.models: list[tuple[np.ndarray, np.ndarray]] = []
         self.mu = np.array([0.5, 0.5])
 
-    def step(
-        self,
-        t: float,
-        z: tuple[float, float] | None,
-        velocity: tuple[float, float] | None = None,
-    ) -> tuple[float, float, bool]:
-        if self.x is None:
-            if z is None:
-                return math.nan, math.nan, False
-            self.x, self.P = self._start(z, velocity)
-            self.models = [(self.x.copy(), self.P.copy()) for _ in self.noise]
-            self.mu = np.array([0.5, 0.5])
-            self.t = self.t_update = t
-            return float(z[0]), float(z[1]), True
+    def _begin(self, t: float, z: tuple[float, float], velocity: Velocity) -> None:
+        super()._begin(t, z, velocity)
+        self.models = [(self.x.copy(), self.P.copy()) for _ in self.noise]
+        self.mu = np.array([0.5, 0.5])
+
+    def _advance(self, t: float, z: tuple[float, float] | None) -> None:
         T = t - self.t
         if T > 0:
             stay = np.exp(-T / np.array(self.sojourn))
@@ -308,10 +311,6 @@ class WalkerKF(CoordinatedTurnKF):
                 self.models = updated
                 self._combine()
                 self.t_update = t
-        if t - self.t_update > self.max_coast:
-            self.x = None
-            return math.nan, math.nan, False
-        return float(self.x[0]), float(self.x[1]), True
 
     def _combine(self) -> None:
         """The output: the models' states weighed by their probabilities (and the spread)."""
