@@ -38,6 +38,7 @@ from stereotrack.perception.dataset import (
     process_frames,
 )
 from stereotrack.perception.params import PARAMS
+from stereotrack.perception.people.pipeline import PeoplePipelineParams
 from stereotrack.perception.stereo.pipeline import PipelineConfig
 
 __all__ = [
@@ -524,13 +525,15 @@ def process_bag(
     *,
     strict: bool = False,
     progress: Callable[[Iterator], Iterator] | None = None,
+    people: PeoplePipelineParams | None = None,
 ) -> dict[str, int]:
-    """Estimate the target in every matched pair of ``bag``; one row per pair (the module
+    """Estimate the target (with ``people``: the person followed among everyone) in every
+    matched pair of ``bag``; one row per pair (the module
     doc; columns as :func:`~stereotrack.perception.dataset.process_frames` plus
     :data:`BAG_COLUMNS`): every left image is a row, one without a right partner within the
     slop a bad row (valid 0, as a dataset frame without its right image). Counts as
     ``process_frames`` plus ``unmatched`` (left and right images without a partner)."""
-    if cfg.detector == "oracle":
+    if people is None and cfg.detector == "oracle":
         raise BagError(f"{bag.path}: detector 'oracle' needs ground-truth masks; a bag has none")
     frames = bag.frames()
     first = next(frames, None)
@@ -555,8 +558,9 @@ def process_bag(
             )
 
     counts = process_frames(
-        jobs(), bag.calib, cfg, out_csv, has_gt=False, extra_columns=BAG_COLUMNS, strict=strict
-    )
+        jobs(), bag.calib, cfg, out_csv, has_gt=False, extra_columns=BAG_COLUMNS, strict=strict,
+        people=people,
+    )  # fmt: skip
     counts["unmatched"] = bag.unmatched_left + bag.unmatched_right
     return counts
 

@@ -40,7 +40,11 @@ from stereotrack.perception.calib import (
     check_image_size,
     load_calibration,
 )
-from stereotrack.perception.stereo.pipeline import PipelineConfig, StereoPipeline
+from stereotrack.perception.people.appearance import AppearanceParams
+from stereotrack.perception.people.frames import PeopleFrames
+from stereotrack.perception.people.pipeline import PeoplePipelineParams
+from stereotrack.perception.people.track import IdentityParams, PeopleTracker, TrackerParams
+from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp"}
 OUTPUT_COLUMNS = (
@@ -226,9 +230,62 @@ CAMERA_AT_ORIGIN = np.array(
 looking along x (its X axis to the robot's right, Y down)."""
 
 
-def pipeline_for(rectifier: Rectifier, calib: StereoCalibration, cfg: PipelineConfig):
+FRAME_RATE = 30.0
+"""[Hz] the frame rate assumed where a dataset gives no time for a frame (people tracking)."""
+
+
+class PeopleTarget:
+    """Offline people perception behind the single-target pipeline's interface
+    (``process --detector people``): everyone found from geometry, tracked and the person
+    followed chosen and kept as in the loop (:class:`~.people.frames.PeopleFrames`, the
+    loop's default tracker); each frame's :class:`Estimate` is the followed person's, its
+    ``reason`` the tracker's state. A recording has no odometry here, so the camera is taken
+    as standing still: a camera that moved makes the tracks' velocities the people's motion
+    plus its own, and the tracker's gates may then lose people who walk steadily."""
+
+    def __init__(
+        self, K: np.ndarray, baseline: float, T_robot_cam: np.ndarray, params: PeoplePipelineParams
+    ) -> None:
+        self.frames = PeopleFrames(
+            K, baseline, T_robot_cam, params,
+            PeopleTracker(TrackerParams(), IdentityParams(), AppearanceParams()),
+            AppearanceParams(),
+        )  # fmt: skip
+        self._t = -math.inf
+        self._n = 0
+
+    def reset(self) -> None:
+        """A frame could not be read: the tracks coast over it."""
+
+    def process(self, left, right, mask=None, t: float | None = None) -> Estimate:
+        """One rectified pair at time t [s] (None: the frame's number over :data:`FRAME_RATE`;
+        a time before the previous frame's is taken as the previous)."""
+        t = self._n / FRAME_RATE if t is None else t
+        self._n += 1
+        self._t = max(self._t, t)
+        people = self.frames.step(left, right, self._t)
+        target = people.target
+        if not target.valid:
+            return Estimate(False, people.state, detector="people")
+        det = self.frames.target_detection()
+        if det is None:  # coasting: the track's prediction, no pixels of its own
+            return Estimate(True, people.state, target.x, target.y, detector="people")
+        return Estimate(
+            True, people.state, target.x, target.y, det.surface_x, det.surface_y,
+            det.disparity, det.sigma_range, int(np.count_nonzero(det.detection.mask)),
+            "people", det.box,
+        )  # fmt: skip
+
+
+def pipeline_for(
+    rectifier: Rectifier,
+    calib: StereoCalibration,
+    cfg: PipelineConfig,
+    people: PeoplePipelineParams | None = None,
+):
     """A pipeline on a calibration's rectified geometry, through its recorded mount pose
-    (``T_robot_cam``, footprint frame) or :data:`CAMERA_AT_ORIGIN`.
+    (``T_robot_cam``, footprint frame) or :data:`CAMERA_AT_ORIGIN`; with ``people``, the
+    people pipeline and tracker (:class:`PeopleTarget`) instead of ``cfg``'s detector.
 
     The pipeline triangulates in the *rectified* left frame, which ``stereoRectify`` turned by
     R1 from the left camera's own (``X_rect = R1·X_cam``): the mount pose is composed with
@@ -240,6 +297,13 @@ def pipeline_for(rectifier: Rectifier, calib: StereoCalibration, cfg: PipelineCo
         T = T @ unrotate
     K = np.array([[rectifier.focal_px, 0, rectifier.cx], [0, rectifier.focal_px, rectifier.cy],
                   [0, 0, 1.0]])  # fmt: skip
+    if people is not None:
+        if rectifier.doffs != 0:
+            raise DatasetError(
+                f"detector 'people': needs a zero-disparity rectification (doffs = 0), the "
+                f"calibration has doffs = {rectifier.doffs:g} px"
+            )
+        return PeopleTarget(K, rectifier.baseline, T, people)
     return StereoPipeline(K, rectifier.baseline, T, cfg, doffs=rectifier.doffs)
 
 
@@ -266,8 +330,10 @@ def process_frames(
     has_gt: bool,
     extra_columns: tuple[str, ...] = (),
     strict: bool = False,
+    people: PeoplePipelineParams | None = None,
 ) -> dict[str, int]:
-    """Estimate the target in every frame pair (rectified with ``calib``); stream one row per
+    """Estimate the target in every frame pair (rectified with ``calib``; with ``people``, the
+    person followed among everyone: :class:`PeopleTarget`); stream one row per
     job to ``out_csv``: :data:`OUTPUT_COLUMNS`, then ``err_x, err_y`` when ``has_gt``, then
     ``extra_columns``. Returns counts: ``frames``, ``valid``, ``bad``, and with ground truth
     ``accuracy`` (:func:`accuracy`, or None without a valid frame that has truth).
@@ -276,7 +342,7 @@ def process_frames(
     job is done: an output that stopped early (``--strict``'s bad frame, Ctrl-C) says so by its
     name, and an earlier ``out_csv`` is kept until the new one is whole."""
     rectifier = Rectifier(calib)
-    pipeline = pipeline_for(rectifier, calib, cfg)
+    pipeline = pipeline_for(rectifier, calib, cfg, people)
     columns = OUTPUT_COLUMNS + (("err_x", "err_y") if has_gt else ()) + extra_columns
     partial = out_csv.with_name(f"{out_csv.stem}.partial{out_csv.suffix}")
     try:
@@ -373,13 +439,15 @@ def process_dataset(
     *,
     strict: bool = False,
     progress: Callable[[Iterator], Iterator] | None = None,
+    people: PeoplePipelineParams | None = None,
 ) -> dict[str, int]:
-    """Estimate the target in every frame pair; stream rows to ``out_csv``.
+    """Estimate the target in every frame pair (with ``people``: the person followed among
+    everyone, :class:`PeopleTarget`); stream rows to ``out_csv``.
 
     Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read), and
     ``accuracy`` when the dataset has ground truth (see :func:`process_frames`).
     """
-    if cfg.detector == "oracle" and not dataset.masks:
+    if people is None and cfg.detector == "oracle" and not dataset.masks:
         raise DatasetError(
             f"{dataset.root}: detector 'oracle' needs ground-truth masks in mask/ (datasets "
             "written by run --dump-images have them)"
@@ -400,8 +468,9 @@ def process_dataset(
             )
 
     return process_frames(
-        jobs(), dataset.calib, cfg, out_csv, has_gt=bool(dataset.ground_truth), strict=strict
-    )
+        jobs(), dataset.calib, cfg, out_csv, has_gt=bool(dataset.ground_truth), strict=strict,
+        people=people,
+    )  # fmt: skip
 
 
 def _check_calibration_size(dataset: Dataset) -> None:

@@ -233,7 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"calibration (default: DATASET/calib.yaml): {CALIBRATION_FORMATS}",
     )
     p.add_argument("--matcher", choices=get_args(MatcherKind), default="sgbm")
-    p.add_argument("--detector", choices=get_args(DetectorName), default="color")
+    p.add_argument(
+        "--detector",
+        choices=(*get_args(DetectorName), "people"),
+        default="color",
+        help="color (an orange target), depth, oracle (a dataset's masks), or people: everyone "
+        "found from geometry and tracked, the estimate the person followed (default: color)",
+    )
     p.add_argument("--out", type=_path, help="output CSV (default: DATASET/estimates.csv)")
     p.add_argument("--strict", action="store_true", help="the first bad frame is an error")
     p.add_argument(

@@ -11,18 +11,14 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from stereotrack.control.errors import to_robot_frame
 from stereotrack.control.follower import SafetyParams
 from stereotrack.control.robot import Odometry
 from stereotrack.perception.model import DisparityNoise
 from stereotrack.perception.noise import ImageNoise
-from stereotrack.perception.people.appearance import AppearanceParams, describe
-from stereotrack.perception.people.pipeline import (
-    PeoplePipeline,
-    PeoplePipelineParams,
-    PersonEstimate,
-)
-from stereotrack.perception.people.track import Observation, PeopleFrame, PeopleTracker
+from stereotrack.perception.people.appearance import AppearanceParams
+from stereotrack.perception.people.frames import PeopleFrames
+from stereotrack.perception.people.pipeline import PeoplePipelineParams, PersonEstimate
+from stereotrack.perception.people.track import PeopleFrame, PeopleTracker
 from stereotrack.perception.stage import Est
 from stereotrack.perception.stereo.pipeline import Estimate, PipelineConfig, StereoPipeline
 from stereotrack.sim.people_stage import Seen
@@ -133,14 +129,16 @@ class StereoPeopleStage:
         self.world, self.tracker, self.odometry = world, tracker, odometry
         self.safety, self.appearance, self.image_noise = safety, appearance, image_noise
         rig = world.rig
-        self.pipeline = PeoplePipeline(rig.K, rig.baseline, rig.mount_pose_robot(0.0), params)
+        self.frames = PeopleFrames(
+            rig.K, rig.baseline, rig.mount_pose_robot(0.0), params, tracker, appearance
+        )
+        self.pipeline = self.frames.pipeline
         self.last_pair = None
         self.last_estimates: list[PersonEstimate] = []
         self.last_people: PeopleFrame | None = None
         self.last_detections: list[Seen] = []
         self.clearance = math.inf
         self.perception_seconds = 0.0
-        self._pose0: tuple[float, float, float] | None = None  # odometry at the last frame
 
     def __call__(self, x: float, y: float) -> Est:
         """(x, y): the true target, unused — stereo sees for itself."""
@@ -151,42 +149,13 @@ class StereoPeopleStage:
         odo = self.odometry
         pose = (odo.x, odo.y, odo.theta)
         t0 = time.perf_counter()
-        found = self.pipeline.process(frame.left, frame.right, self._predictions(pose))
-        observations = []
-        for est in found:
-            det = est.detection
-            look = describe(frame.left, det.upper, det.lower, self.appearance)
-            (xx, xy), (_, yy) = est.covariance
-            observations.append(Observation(est.x, est.y, (xx, xy, yy), look))
-        people = self.tracker.update(self.world.time, observations, pose)
+        people = self.frames.step(frame.left, frame.right, self.world.time, pose)
         self.perception_seconds += time.perf_counter() - t0
+        found = self.frames.last_estimates
         self.last_pair, self.last_estimates, self.last_people = frame, found, people
         self.last_detections = [Seen(e.x, e.y, e.box) for e in found]
-        self._pose0 = pose
         self.clearance = self._clearance(people)
         return people.target.est()
-
-    def _predictions(
-        self, pose: tuple[float, float, float]
-    ) -> list[tuple[float, float, float, float]]:
-        """Where the tracks should be now and how they walk, in the robot frame: the last
-        frame's tracks moved on at their velocity and seen from the robot's new odometry pose,
-        (x, y, vx, vy)."""
-        last, pose0 = self.last_people, self._pose0
-        if last is None or pose0 is None:
-            return []
-        dt = self.world.time - last.t
-        x0, y0, th0 = pose0
-        c0, s0 = math.cos(th0), math.sin(th0)
-        out = []
-        for tr in last.tracks:
-            gx = x0 + c0 * (tr.x + tr.vx * dt) - s0 * (tr.y + tr.vy * dt)
-            gy = y0 + s0 * (tr.x + tr.vx * dt) + c0 * (tr.y + tr.vy * dt)
-            px, py = to_robot_frame(gx, gy, *pose)
-            if px > 0.0:  # the velocity turned from the last frame's axes into these
-                c, s = math.cos(th0 - pose[2]), math.sin(th0 - pose[2])
-                out.append((px, py, c * tr.vx - s * tr.vy, s * tr.vx + c * tr.vy))
-        return out
 
     def _clearance(self, people: PeopleFrame) -> float:
         """The free distance [m] ahead from the depth (see the class docstring)."""

@@ -4,6 +4,7 @@ recorded dataset → target estimates)."""
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from stereotrack.perception.bag import BagParams, StereoBag, is_bag, process_bag
 from stereotrack.perception.calib import Rectifier, check_image_size, load_calibration
 from stereotrack.perception.dataset import Dataset, DatasetError, process_dataset, read_pair
 from stereotrack.perception.dispio import SUPPORTED_SUFFIXES, write_disparity, write_preview
+from stereotrack.perception.people.pipeline import PeoplePipelineParams
 from stereotrack.perception.stereo.matcher import (
     DisparityMatcher,
     MatcherConfig,
@@ -69,17 +71,31 @@ def main_process(args: argparse.Namespace) -> int:
     check_output_file(out)
     matcher = matcher_for(args.matcher, dataset.calib.ndisp, args.num_disparities)
     check_matchable(dataset.calib.image_size, matcher, dataset.root)
-    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
+    cfg, people = _pipeline_config(args, matcher)
 
     def bar(items):
         return progress(items, "process", "frame")
 
-    counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=bar)
+    counts = process_dataset(dataset, cfg, out, strict=args.strict, progress=bar, people=people)
     print(f"{counts['frames']} frames: {counts['valid']} valid estimates, "
           f"{counts['bad']} bad frames skipped; wrote {out}")  # fmt: skip
     if "accuracy" in counts:
         print(accuracy_line(counts["accuracy"]))
     return 0
+
+
+def _pipeline_config(
+    args: argparse.Namespace, matcher: MatcherConfig
+) -> tuple[PipelineConfig, PeoplePipelineParams | None]:
+    """The single-target pipeline's configuration, and with ``--detector people`` the people
+    pipeline's: its own matcher settings (96 px of disparity: people down to ~0.4 m) with the
+    chosen kind and, if given, the disparity range."""
+    if args.detector != "people":
+        return PipelineConfig(matcher=matcher, detector=args.detector), None
+    own = PeoplePipelineParams().matcher
+    n = own.num_disparities if args.num_disparities is None else matcher.num_disparities
+    people = PeoplePipelineParams(matcher=replace(own, kind=matcher.kind, num_disparities=n))
+    return PipelineConfig(matcher=matcher), people
 
 
 def accuracy_line(acc: dict[str, float] | None) -> str:
@@ -109,13 +125,13 @@ def main_process_bag(args: argparse.Namespace) -> int:
     check_output_file(out)
     matcher = matcher_for(args.matcher, bag.calib.ndisp, args.num_disparities)
     check_matchable(bag.calib.image_size, matcher, args.dataset)
-    cfg = PipelineConfig(matcher=matcher, detector=args.detector)
+    cfg, people = _pipeline_config(args, matcher)
 
     def bar(items):
         return progress(items, "process", "pair")
 
     print(bag.describe())
-    counts = process_bag(bag, cfg, out, strict=args.strict, progress=bar)
+    counts = process_bag(bag, cfg, out, strict=args.strict, progress=bar, people=people)
     print(f"{counts['frames']} frames: {counts['valid']} valid estimates, {counts['bad']} bad "
           f"frames skipped, {counts['unmatched']} unmatched images; wrote {out}")  # fmt: skip
     return 0

@@ -277,3 +277,32 @@ def test_match_stamps():
     assert match_stamps(left, right, 10) == [(0, 0), (1, 1), (3, 3)]
     assert match_stamps(left, right, 0) == []
     assert match_stamps([0, 1], [1], 5) == [(1, 0)]  # the closer one wins
+
+
+@pytest.mark.slow
+def test_people_detector_offline_follows_the_walking_humanoid(frames, tmp_path, capsys):
+    """``--detector people`` on a run's dumped frames of the walking humanoid (no colour to go
+    by): everyone found from geometry, tracked, the person followed chosen as in the loop.
+    Against the run's ground truth its estimates are centimetres off, where the colour
+    detector's are metres; through an MCAP bag of the same frames the estimates are the
+    folder's."""
+    frames_dir, colour = frames
+    out = tmp_path / "people.csv"
+    assert main(["process", str(frames_dir), "--detector", "people", "--out", str(out)]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    got = rows(out)
+    valid = [r for r in got if r["valid"] == "1"]
+    assert len(valid) >= 0.8 * len(got) and {r["detector"] for r in got} == {"people"}
+    assert {r["reason"] for r in valid} <= {"tracking", "coasting"}
+    err = np.array([math.hypot(float(r["err_x"]), float(r["err_y"])) for r in valid])
+    assert np.sqrt(np.mean(err**2)) < 0.1, line
+    colour_err = [math.hypot(float(r["err_x"]), float(r["err_y"])) for r in colour
+                  if r["valid"] == "1"]  # fmt: skip
+    assert not colour_err or np.sqrt(np.mean(np.square(colour_err))) > 5 * np.sqrt(np.mean(err**2))
+    bag = tmp_path / "bag2"
+    write_ros2(bag, _frames_messages(frames_dir, Messages(ROS2, False), compressed=False),
+               StoragePlugin.MCAP)  # fmt: skip
+    assert (
+        main(["process", str(bag), "--detector", "people", "--out", str(tmp_path / "b.csv")]) == 0
+    )
+    _same_estimates(rows(tmp_path / "b.csv"), got)
