@@ -533,7 +533,7 @@ def process_bag(
     :data:`BAG_COLUMNS`): every left image is a row, one without a right partner within the
     slop a bad row (valid 0, as a dataset frame without its right image). Counts as
     ``process_frames`` plus ``unmatched`` (left and right images without a partner)."""
-    if people is None and cfg.detector == "oracle":
+    if cfg.detector == "oracle":
         raise BagError(f"{bag.path}: detector 'oracle' needs ground-truth masks; a bag has none")
     frames = bag.frames()
     first = next(frames, None)

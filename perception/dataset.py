@@ -447,7 +447,7 @@ def process_dataset(
     Returns counts: ``frames``, ``valid``, ``bad`` (frames that could not be read), and
     ``accuracy`` when the dataset has ground truth (see :func:`process_frames`).
     """
-    if people is None and cfg.detector == "oracle" and not dataset.masks:
+    if cfg.detector == "oracle" and not dataset.masks:
         raise DatasetError(
             f"{dataset.root}: detector 'oracle' needs ground-truth masks in mask/ (datasets "
             "written by run --dump-images have them)"

@@ -146,14 +146,9 @@ class ConstantVelocityKF:
         """Predict to t and fold in z unless the gate refuses it (then ``t_update`` stays)."""
         self._predict(t)
         if z is not None:
-            innovation = np.asarray(z, dtype=float) - self.x[:2]
-            S = self.P[:2, :2] + self.r2 * np.eye(2)
-            if innovation @ np.linalg.solve(S, innovation) <= self.gate:
-                n = len(self.x)
-                K = self.P[:, :2] @ np.linalg.inv(S)
-                self.x = self.x + K @ innovation
-                self.P = (np.eye(n) - K @ np.eye(2, n)) @ self.P
-                self._bound()
+            nu, S = _innovation(self.x, self.P, z, self.r2)
+            if nu @ np.linalg.solve(S, nu) <= self.gate:
+                self.x, self.P = self._bounded(*_correct(self.x, self.P, nu, S))
                 self.t_update = t
 
     def velocity_in(self, pose: tuple[float, float, float]) -> tuple[float, float] | None:
@@ -173,8 +168,26 @@ class ConstantVelocityKF:
         vx, vy, pv = (0.0, 0.0, 4.0) if velocity is None else (*velocity, 0.25)
         return np.array([z[0], z[1], vx, vy]), np.diag([self.r2, self.r2, pv, pv])
 
-    def _bound(self) -> None:
-        """Keep the state physical after a correction (nothing to keep for constant velocity)."""
+    def _bounded(self, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A corrected state kept physical (nothing to keep for constant velocity)."""
+        return x, P
+
+
+def _innovation(
+    x: np.ndarray, P: np.ndarray, z: tuple[float, float], r2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The measurement z's innovation against the state (x, P) and its covariance S (H = [I 0],
+    isotropic measurement variance r2)."""
+    return np.asarray(z, dtype=float) - x[:2], P[:2, :2] + r2 * np.eye(2)
+
+
+def _correct(
+    x: np.ndarray, P: np.ndarray, nu: np.ndarray, S: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Kalman correction of (x, P) by the innovation nu of covariance S (H = [I 0])."""
+    n = len(x)
+    K = P[:, :2] @ np.linalg.inv(S)
+    return x + K @ nu, (np.eye(n) - K @ np.eye(2, n)) @ P
 
 
 class CoordinatedTurnKF(ConstantVelocityKF):
@@ -201,9 +214,9 @@ class CoordinatedTurnKF(ConstantVelocityKF):
         self.x, self.P = turn_predict(self.x, self.P, T, self.q, self.q_turn)
         self.t = t
 
-    def _bound(self) -> None:
-        self.x[4] = min(max(self.x[4], -self.max_turn), self.max_turn)
-        self.P = 0.5 * (self.P + self.P.T)
+    def _bounded(self, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x[4] = min(max(x[4], -self.max_turn), self.max_turn)
+        return x, 0.5 * (P + P.T)
 
 
 def turn_motion(state: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -289,19 +302,12 @@ class WalkerKF(CoordinatedTurnKF):
             self.t = t
             self._combine()
         if z is not None:
-            zz = np.asarray(z, dtype=float)
-            S = self.P[:2, :2] + self.r2 * np.eye(2)
-            nu = zz - self.x[:2]
+            nu, S = _innovation(self.x, self.P, z, self.r2)
             if nu @ np.linalg.solve(S, nu) <= self.gate:
                 updated, like = [], np.empty(2)
                 for j, (x, P) in enumerate(self.models):
-                    Sj = P[:2, :2] + self.r2 * np.eye(2)
-                    nj = zz - x[:2]
-                    K = P[:, :2] @ np.linalg.inv(Sj)
-                    xj = x + K @ nj
-                    Pj = (np.eye(5) - K @ np.eye(2, 5)) @ P
-                    xj[4] = min(max(xj[4], -self.max_turn), self.max_turn)
-                    updated.append((xj, 0.5 * (Pj + Pj.T)))
+                    nj, Sj = _innovation(x, P, z, self.r2)
+                    updated.append(self._bounded(*_correct(x, P, nj, Sj)))
                     like[j] = math.exp(-0.5 * nj @ np.linalg.solve(Sj, nj)) / (
                         2.0 * math.pi * math.sqrt(max(np.linalg.det(Sj), 1e-300))
                     )

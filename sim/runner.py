@@ -236,10 +236,10 @@ def loop(
                     est_x, est_y, valid = perceive(xr, yr)
                     if faults is not None:
                         est_x, est_y, valid = faults(t, (est_x, est_y, valid))
+                    velocity = _target_velocity(perceive.last_people.tracks) if tracked else None
                     if kf is not None:  # a new track starts at the tracker's velocity, if any
-                        seen = _target_velocity(perceive.last_people.tracks) if tracked else None
                         est_x, est_y, valid = kf.step_in(
-                            t, (est_x, est_y) if valid else None, odom, seen
+                            t, (est_x, est_y) if valid else None, odom, velocity
                         )
                     for observe in observers:
                         observe(t, (xr, yr), (est_x, est_y, valid))
@@ -247,7 +247,6 @@ def loop(
                         frame = perceive.last_people
                         track_id = frame.target.track_id if valid else -1
                         people.record_tracks(t, frame.tracks)
-                        velocity = _target_velocity(frame.tracks)
                         if kf is not None and valid:  # the filter's model of the walker
                             velocity = kf.velocity_in(odom)
                         obs = Observation(

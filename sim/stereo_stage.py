@@ -126,8 +126,8 @@ class StereoPeopleStage:
         appearance: AppearanceParams,
         image_noise: ImageNoise | None = None,
     ) -> None:
-        self.world, self.tracker, self.odometry = world, tracker, odometry
-        self.safety, self.appearance, self.image_noise = safety, appearance, image_noise
+        self.world, self.odometry = world, odometry
+        self.safety, self.image_noise = safety, image_noise
         rig = world.rig
         self.frames = PeopleFrames(
             rig.K, rig.baseline, rig.mount_pose_robot(0.0), params, tracker, appearance

@@ -1272,7 +1272,8 @@ class PeopleDetector:
         """
         p = self.params
         bounds = (0, 0, shape[1] - 1, shape[0] - 1)
-        min_pts = max(1, math.ceil((gates or p.gates).min_points / (scale * scale)))
+        g = gates or p.gates
+        min_pts = max(1, math.ceil(g.min_points / (scale * scale)))
         origin = geometry.origin
         sigma_d = p.pixel_sigma_d * scale
         people, self.last_rejected = [], []
@@ -1282,7 +1283,6 @@ class PeopleDetector:
             reason = "wall" if wall else gate_cluster(stats, p, geometry, scale, gates)
             if reason is None and region is not None and _beyond(part, region, bounds, scale):
                 reason = "beyond the region"
-            g = gates or p.gates
             # cut by the image's top (near), a cluster has no height or head to be judged by:
             # what it stands on tells a body from a limb that reaches into the view
             if (

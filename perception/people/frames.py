@@ -88,13 +88,12 @@ class PeopleFrames:
         x0, y0, th0 = pose0
         c0, s0 = math.cos(th0), math.sin(th0)
         cn, sn = math.cos(pose[2]), math.sin(pose[2])
+        c, s = math.cos(th0 - pose[2]), math.sin(th0 - pose[2])  # last frame's axes → these
         out = []
         for tr in last.tracks:
-            gx = x0 + c0 * (tr.x + tr.vx * dt) - s0 * (tr.y + tr.vy * dt)
-            gy = y0 + s0 * (tr.x + tr.vx * dt) + c0 * (tr.y + tr.vy * dt)
-            dx, dy = gx - pose[0], gy - pose[1]
+            ax, ay = tr.x + tr.vx * dt, tr.y + tr.vy * dt
+            dx, dy = x0 + c0 * ax - s0 * ay - pose[0], y0 + s0 * ax + c0 * ay - pose[1]
             px, py = cn * dx + sn * dy, -sn * dx + cn * dy
-            if px > 0.0:  # the velocity turned from the last frame's axes into these
-                c, s = math.cos(th0 - pose[2]), math.sin(th0 - pose[2])
+            if px > 0.0:
                 out.append((px, py, c * tr.vx - s * tr.vy, s * tr.vx + c * tr.vy))
         return out
