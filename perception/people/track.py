@@ -118,6 +118,16 @@ class TrackerParams:
         "confirmed track left without one is its (the gate missed), and no new track is born",
     )  # fmt: skip
 
+    merge_gap: StrictFloat = Field(
+        0.3, ge=0,
+        description="[m] two tracks both seen lately whose centres stay this near are one "
+        "person seen twice (a split detection grew a second track): the younger is merged "
+        "into the older",
+    )  # fmt: skip
+    merge_time: StrictFloat = Field(
+        0.1, ge=0, description="[s] how long two tracks must stay that near to be merged"
+    )
+
     @model_validator(mode="after")
     def _ages(self) -> TrackerParams:
         if self.tentative_coast > self.max_coast:
@@ -262,6 +272,8 @@ class PeopleFrame:
 # --------------------------------------------------------------------------- tracks
 Cov2 = tuple[float, float, float]
 """A 2×2 covariance as (σ_xx, σ_xy, σ_yy) [m²]."""
+_Det = tuple[tuple[float, float], Cov2, "Descriptor | None"]
+"""A detection in the odometry frame: (x, y) [m], its covariance, its appearance."""
 
 
 def _maha(dx: float, dy: float, a: float, b: float, d: float) -> float:
@@ -388,6 +400,8 @@ class MultiTracker:
         self.tracks: list[Track] = []
         self._next_id = 0
         self._q = params.accel_sigma**2
+        self._near: dict[tuple[int, int], float] = {}  # (older, younger) id → near since [s]
+        self.merged: dict[int, int] = {}  # the last step's {merged track id: kept track id}
 
     def get(self, track_id: int) -> Track | None:
         for tr in self.tracks:
@@ -465,6 +479,7 @@ class MultiTracker:
             matches[i], inflate[i] = j, d * d
             taken.add(j)
         free = [j for j in range(m) if j not in taken]
+        seen: dict[int, _Det] = {}  # track id → its detection of this frame
         for i, j in matches.items():
             tr = tracks[i]
             z, R, desc = dets[j]
@@ -472,12 +487,18 @@ class MultiTracker:
                 ra, rb, rc = dets[j][1]
                 R = (ra + inflate[i], rb, rc + inflate[i])
             tr.correct(t, z, R, desc)
+            seen[tr.id] = (z, R, desc)
             if tr.hits >= p.min_hits:
                 tr.confirmed = True
         out = {tracks[i].id: j for i, j in matches.items()}
+        self.merged = self._merge(t, seen)
+        for gone, kept in self.merged.items():
+            j = out.pop(gone, None)
+            if j is not None and kept not in out:
+                out[kept] = j
         self.tracks = [
             tr
-            for tr in tracks
+            for tr in self.tracks
             if t - tr.last_seen <= (p.max_coast if tr.confirmed else p.tentative_coast)
         ]
         confirmed = [tr.pos for tr in self.tracks if tr.confirmed]
@@ -491,6 +512,40 @@ class MultiTracker:
             out[self._next_id] = j
             self._next_id += 1
         return out
+
+    def _merge(self, t: float, seen: dict[int, _Det]) -> dict[int, int]:
+        """Merge each track that has stayed within ``merge_gap`` of an older confirmed one,
+        both seen lately, for ``merge_time``: two people's centres are never that near, so it
+        is one person seen twice (a body split into two detections grows a second track,
+        which then takes the person's detections in turn with the first and starves it).
+        The older track keeps its id, history and appearance and takes the younger one's
+        detection of this frame if it had none. Returns {merged id: kept id}."""
+        p = self.params
+        recent = sorted(
+            (tr for tr in self.tracks if t - tr.last_seen <= p.motion_trust_time),
+            key=lambda tr: (tr.born, tr.id),
+        )
+        near: dict[tuple[int, int], float] = {}
+        merged: dict[int, int] = {}
+        for k, old in enumerate(recent):
+            if not old.confirmed or old.id in merged:
+                continue
+            for young in recent[k + 1 :]:
+                if young.id in merged or math.dist(old.pos, young.pos) >= p.merge_gap:
+                    continue
+                key = (old.id, young.id)
+                near[key] = since = self._near.get(key, t)
+                if t - since < p.merge_time:
+                    continue
+                merged[young.id] = old.id
+                if young.id in seen and old.id not in seen:
+                    z, R, desc = seen[young.id]
+                    old.correct(t, z, R, desc)
+                    seen[old.id] = seen[young.id]
+        self._near = near
+        if merged:
+            self.tracks = [tr for tr in self.tracks if tr.id not in merged]
+        return merged
 
 
 def _cv_predict(x: list[float], P: list[list[float]], dt: float, q: float) -> list[list[float]]:
@@ -625,6 +680,7 @@ class PeopleTracker:
             )
             dets.append((z, R, ob.appearance))
         self.tracker.step(t, dets)
+        self._merged(self.tracker.merged)
         state = self._identify(t, (px, py, c, s))
         target = NOT_SEEN
         if state in ("tracking", "coasting"):
@@ -643,6 +699,19 @@ class PeopleTracker:
                 TrackReport(k.id, x, y, float(vx), float(vy), age, k.id == target.track_id)
             )
         return PeopleFrame(t, target, tuple(reports), state, self._ambiguous)
+
+    def _merged(self, merged: dict[int, int]) -> None:
+        """Tracks merged as one person seen twice: the target goes on in the kept track, and
+        neither is a look-alike of the target (it was the target itself)."""
+        if not merged:
+            return
+        tr = self._target
+        if tr is not None and tr.id in merged:
+            self._target = self.tracker.get(merged[tr.id])
+        for gone, kept in merged.items():
+            self._lookalikes.pop(gone, None)
+            if self._target is not None and kept == self._target.id:
+                self._lookalikes.pop(kept, None)
 
     # ----------------------------------------------------------------- the state machine
     def _identify(self, t: float, frame: tuple[float, float, float, float]) -> TargetState:

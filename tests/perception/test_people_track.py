@@ -279,6 +279,62 @@ def test_a_fresh_track_keeps_the_detection_it_predicts_best():
     assert got == {b.id: 0}
 
 
+def _split_body(merge_gap: float) -> tuple[list[str], list[int], float]:
+    """One person walking at 0.5 m/s, 2 m ahead; at 1 s the detector splits the body for four
+    frames (an arm 0.5 m aside, drawn back in), which grows a second track; from then on each
+    detection lies 0.2 m to the side, where the second track predicts it better. Returns each
+    frame's state, target id, and the largest error of the target's estimate [m]."""
+    pt = PeopleTracker(TrackerParams(merge_gap=merge_gap))
+    rng = np.random.default_rng(3)
+    states, ids, worst = [], [], 0.0
+    for k in range(150):
+        t = k / RATE
+        x, y = 2.0, -0.5 + 0.5 * t
+        obs = [Observation.isotropic(x + rng.normal(0, 0.03), y + rng.normal(0, 0.03), 0.05)]
+        if 30 <= k < 34:
+            obs.append(Observation.isotropic(x, y + (0.5, 0.35, 0.25, 0.2)[k - 30], 0.05))
+        elif k >= 34:
+            obs = [Observation.isotropic(x, y + 0.2, 0.05)]
+        f = pt.update(t, obs)
+        states.append(f.state)
+        ids.append(f.target.track_id)
+        if f.target.valid:
+            worst = max(worst, math.hypot(f.target.x - x, f.target.y - y))
+    return states, ids, worst
+
+
+def test_a_person_seen_twice_is_merged_and_stays_the_target():
+    # without merging, the second track takes every detection, the target's track starves
+    # and is lost, and the second cannot be it (seen at the same time): the person is lost
+    states, ids, _ = _split_body(merge_gap=0.0)
+    assert states[-1] == "lost" and ids[-1] == -1
+    states, ids, worst = _split_body(merge_gap=TrackerParams().merge_gap)
+    assert "lost" not in states and set(ids[3:]) == {0}
+    assert worst < 0.3  # the detections themselves lie 0.2 m aside
+
+
+def test_people_side_by_side_are_never_merged():
+    # two people walking abreast, centres 0.45 m apart (shoulder to shoulder), with 3 cm of
+    # detection noise: two tracks, the same two ids, all along
+    mt = _tracker()
+    rng = np.random.default_rng(4)
+    ids = set()
+    for k in range(300):
+        t = k / RATE
+        dets = [
+            (
+                (2.0 + 0.8 * t + rng.normal(0, 0.03), y + rng.normal(0, 0.03)),
+                (0.0025, 0.0, 0.0025),
+                None,
+            )
+            for y in (0.0, 0.45)
+        ]
+        mt.step(t, dets)
+        assert not mt.merged
+        ids |= {tr.id for tr in mt.tracks}
+    assert ids == {0, 1} and len(mt.tracks) == 2
+
+
 def test_without_appearance_motion_bridges_occlusions_but_nobody_is_taken_after_a_loss():
     walks = {
         0: Walk([(0, 2.3, 0.0), (2, 2.3, 2.4), (5, 2.3, 2.4), (7, 2.3, 0.2), (12, 2.3, 0.2)]),
