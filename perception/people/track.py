@@ -32,15 +32,18 @@ Two layers:
   holds and searches instead of following someone else. Someone who looks like the target
   and was seen at the same time as it (within ``lookalike_memory``) may come back as a new
   track too: a candidate is then taken only once it has been seen at the same time as each
-  such look-alike, or if the target's own motion, carried on for a short while, explains it
-  (born within ``lookalike_window`` of the loss, inside the prediction's gate). Nobody is
-  taken for being near.
+  such look-alike person, or if the target's own motion, carried on for a short while,
+  explains it (born within ``lookalike_window`` of the loss, inside the prediction's gate).
+  Look-alike tracks that can be one person coming back (one ended before the next began,
+  within walking reach) count as one person. Nobody is taken for being near.
 
 Where this fails: a look-alike never seen next to the target who appears where the target
 could be while the target stays away is taken for it (nothing in the data tells them apart);
 with look-alikes about, a target away for longer than ``lookalike_window`` is found again only
 once it has been seen at the same time as every one of them, which never happens for one
-that left the view (it comes back as a new track): the robot holds and searches. A person
+that left the view (it comes back as a new track): the robot holds and searches. Two
+look-alikes who take turns in view, never seen together, are counted as one: a target seen
+beside one of them is taken though the other could be it. A person
 whose clothes change while out of view is not recognised. A detector that misses the target
 for longer than ``max_coast`` while another person stands where it was hands the decision to
 appearance.
@@ -338,6 +341,7 @@ class Track:
         self.appearance = AppearanceModel(appearance)
         self.appearance.update(t, descriptor)
         self.seen_state = (self.t, self._x[:], [row[:] for row in self._P])  # last corrected
+        self.first_seen = (self.pos, self.pos_cov)  # where it was born
 
     @property
     def x(self) -> np.ndarray:
@@ -584,9 +588,12 @@ def _max_eig(a: float, b: float, c: float) -> float:
 class _Lost:
     """What is remembered of a lost target: its state when last seen and its appearance."""
 
-    def __init__(self, tr: Track, lookalikes: list[Track], q: float) -> None:
+    def __init__(
+        self, tr: Track, lookalikes: list[Track], q: float, identity: IdentityParams
+    ) -> None:
         self.t0 = tr.last_seen
         self.lookalikes = lookalikes  # seen with the target lately, looking like it
+        self.chains = _chains(lookalikes, identity)  # the fewest look-alike people they can be
         self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
         t, x, P = tr.seen_state
         self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])
@@ -727,7 +734,7 @@ class PeopleTracker:
         if self._lost is None:  # first frame unseen: remember the target as last seen
             memory = self.identity.lookalike_memory
             recent = [k for k, seen in self._lookalikes.values() if tr.last_seen - seen <= memory]
-            self._lost = _Lost(tr, recent, self.tracker_params.accel_sigma**2)
+            self._lost = _Lost(tr, recent, self.tracker_params.accel_sigma**2, self.identity)
         if alive and t - tr.last_seen <= self.identity.coast_valid:
             return "coasting"
         return "tracking" if self._reidentify(t, frame[:2]) else "lost"
@@ -770,7 +777,7 @@ class PeopleTracker:
         distinct = lost.distinct.setdefault(tr.id, set())
         if tr.last_seen == t:
             distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
-        if all(k.id in distinct for k in lost.lookalikes):
+        if all(chain & distinct for chain in lost.chains):
             return False
         (mx, my, *_), P = lost.x, lost.P
         (zx, zy), (ta, tb, tc) = tr.pos, tr.pos_cov
@@ -830,6 +837,37 @@ class PeopleTracker:
         self.tracker.remove(old.id)
         self._target, self._lost, self._ambiguous = new, None, False
         return True
+
+
+def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[set[int]]:
+    """The look-alike tracks grouped into as few people as can explain them: a track may be
+    the same person as an earlier one that was last seen before it was born, if that person
+    could have walked (at ``reid_speed``, with ``reid_gate`` slack) from where the earlier
+    was last seen to where it was born. A look-alike who crosses again and again comes back as
+    a new track each time: these are one person, not one more to tell the target from each
+    time. Grouped greedily (each track continues the latest-ended group it can), which never
+    gives fewer groups than the truth allows, so no look-alike is forgotten."""
+    chains: list[tuple[set[int], Track]] = []  # the ids of a group, its latest track
+    for tr in sorted(tracks, key=lambda k: (k.born, k.id)):
+        (bx, by), (ba, bb, bc) = tr.first_seen
+        best = None
+        for k, (_, last) in enumerate(chains):
+            if last.last_seen >= tr.born:
+                continue  # seen at the same time: two people
+            _, x, P = last.seen_state
+            gap = math.hypot(bx - x[0], by - x[1])
+            sigma2 = _max_eig(P[0][0] + ba, P[0][1] + bb, P[1][1] + bc)
+            reach = identity.reid_speed * (tr.born - last.last_seen)
+            if gap <= reach + math.sqrt(identity.reid_gate * sigma2) and (
+                best is None or last.last_seen > chains[best][1].last_seen
+            ):
+                best = k
+        if best is None:
+            chains.append(({tr.id}, tr))
+        else:
+            chains[best][0].add(tr.id)
+            chains[best] = (chains[best][0], tr)
+    return [ids for ids, _ in chains]
 
 
 def _hides(

@@ -217,6 +217,64 @@ def test_look_alike_crossing_is_not_followed():
     assert m["followed_time"] >= 0.9 * m["visible_time"]
 
 
+def test_a_look_alike_crossing_again_and_again_is_one_person_not_one_more_each_time():
+    # a look-alike crosses in front of the standing target three times, out of view between
+    # (a new track each time); the third time it stops in front of it for 2 s, while the
+    # target steps 0.8 m to the left, and comes back into view beside the look-alike. Seen at
+    # the same time as the one look-alike there has ever been, the target is the target
+    x = 1.3
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (13.5, 2.3, 0.0), (14.5, 2.3, 0.8), (20, 2.3, 0.8)]),
+        1: Walk(
+            [
+                (1, x, -2.0),
+                (5, x, 2.0),
+                (6, x, 2.0),
+                (10, x, -2.0),
+                (11, x, -2.0),
+                (13, x, 0.0),
+                (15, x, 0.0),
+                (17, x, -2.0),
+            ]
+        ),
+    }
+    people = AnalyticPeopleParams(appearance_confusion=1.0)
+    s = simulate(walks, 20.0, seed=16, people=people)
+    lookalike_tracks = {
+        tr.id
+        for f, here in zip(s.frames, s.truth, strict=True)
+        for tr in f.tracks
+        if 1 in here and math.dist((tr.x, tr.y), here[1]) < 0.3
+    }
+    assert len(lookalike_tracks) >= 3  # a new track at each crossing
+    assert (~s.visible & s.after(13.0) & ~s.after(14.0)).sum() >= 0.9 * RATE  # lost
+    m = assert_kept(s)
+    assert len(m["reacquire_times"]) >= 3
+    assert s.est[s.after(16), 2].all()
+
+
+def test_look_alike_tracks_are_grouped_into_the_fewest_people_who_can_explain_them():
+    from stereotrack.perception.people.track import _chains
+
+    p, ap = TrackerParams(), AppearanceParams()
+    R = (0.01, 0.0, 0.01)
+
+    def seen(tid, born, end, start, stop):  # a track from `start` [m] at `born` to `stop`
+        tr = Track(tid, born, start, R, None, p, ap)
+        tr.predict(end, 0.0)
+        tr.correct(end, stop, R, None)
+        return tr
+
+    ident = IdentityParams(reid_speed=1.5, reid_gate=9.21)
+    a = seen(1, 0.0, 2.0, (1.0, -1.0), (1.0, 1.0))
+    b = seen(2, 4.0, 6.0, (1.0, 1.2), (1.0, -1.0))  # 0.2 m from a's end, 2 s later: a again
+    c = seen(3, 5.0, 7.0, (3.0, 0.0), (3.0, 0.5))  # in view with b: someone else
+    far = seen(4, 6.5, 8.0, (9.0, 0.0), (9.0, 1.0))  # 6 m from b's end 0.5 s later: not b
+    assert _chains([a, b], ident) == [{1, 2}]
+    assert sorted(map(sorted, _chains([a, b, c], ident))) == [[1, 2], [3]]
+    assert sorted(map(sorted, _chains([b, far], ident))) == [[2], [4]]
+
+
 def test_look_alike_where_the_target_could_not_be_is_never_taken():
     # the target leaves on the left; a look-alike walks in on the right while it is away
     walks = {
