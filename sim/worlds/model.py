@@ -13,6 +13,7 @@ from stereotrack.sim.engine.pack import pack_robot
 from stereotrack.sim.worlds.people import (
     Person,
     PersonState,
+    advance_people,
     footprint_distance,
     person_motions,
 )
@@ -144,8 +145,8 @@ class PeopleModelWorld(ModelWorld):
         for _ in range(n):
             super().step(1)
             t, pose = self.time, self.robot_pose()
+            advance_people(self._motions, t, pose)
             for i, (motion, person) in enumerate(zip(self._motions, self.people, strict=True)):
-                motion.update(t, pose)
                 touching = footprint_distance(motion.x, motion.y, pose) < person.params.radius
                 if touching and not self._touching[i]:
                     self._contacts[i] += 1

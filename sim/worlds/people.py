@@ -1,13 +1,18 @@
 """People on scripted paths: the target (id 0) and any number of distractors.
 
 Everyone walks their own path (any path of :mod:`.targets`: an object with ``position(t)``
-and ``heading(t)``); there is no crowd simulation, so people walk through each other's paths
-as scripted. One rule couples them to the robot: a person who *yields* never walks into it.
-If their next position would bring their body within ``clearance`` of the robot's footprint
-(and closer to it than they are now), they wait: their own path clock stops until the step is
-free. So a person's state is (path clock, walked distance, moving, facing), advanced per
-physics step given the robot's pose, by :class:`PersonMotion` — plain Python, no simulator, so
-the model world can move its point people with the same class.
+and ``heading(t)``). Two rules couple them to the robot and to each other. A person who
+*yields* never walks into the robot: if their next position would bring their body within
+``clearance`` of the robot's footprint (and closer to it than they are now), they wait: their
+own path clock stops until the step is free. Nor into another person: people yield in turn
+(the target to nobody, distractor k to the target and to distractors 1…k−1), waiting while
+their next step would bring the two bodies within ``PERSON_GAP`` of each other, walking round
+someone who stands in the way for ``PATIENCE``, and stepping out of the way of someone who
+walks into them — bodies do not pass through each other, so neither do the people a tracker
+has to tell apart. So a person's state is (path clock, walked distance, moving, facing),
+advanced per physics step given the robot's pose and the others', by :class:`PersonMotion`
+(all of them in turn by :func:`advance_people`) — plain Python, no simulator, so the model
+world moves its point people with the same code as the PyBullet world its bodies.
 
 The target does not yield (:func:`person_motions`): a person being followed does not wait for
 the follower, keeping the distance is the follower's job, and a robot that runs into the target
@@ -37,13 +42,14 @@ ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
 STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
-ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
-# steering corrections swing them by less than STILL_MARGIN)
+ROBOT_TURNING = 0.3  # rad/s: a robot turning faster than this sweeps its corners' circle (a
+# search turns at 0.5 rad/s; slower steering corrections swing them by less than STILL_MARGIN)
 STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
 RETURN_SPEED = 0.3  # m/s: and how fast they drift back onto their path afterwards
 PATIENCE = 2.0  # s: waiting this long for a robot that stands in the way, a person walks round it
 DETOUR_SPEED = 0.8  # m/s: walking round it
 DETOUR_LOOKAHEAD = 15.0  # s: of their path ahead, to where it leaves the robot's way
+PERSON_GAP = 0.05  # m: kept between two bodies walking past each other (a squeeze)
 
 
 @params_dataclass(frozen=True, config=PARAMS)
@@ -150,15 +156,23 @@ class PersonMotion:
         self._stuck = 0.0  # [s] waited for a robot that stands still
         self._rejoin: float | None = None  # walking round a robot: the path time to rejoin at
         self._side = 0.0  # and which way round (+1 counter-clockwise; 0 not chosen yet)
+        self._around: int | None = None  # walking round: None the robot, k the k-th other
+        self._stuck_person = 0.0  # [s] waited for a person who stands still
 
     @property
     def clock(self) -> float:
         """The path's own time [s]: the world's time less the time spent waiting."""
         return self.time - self.delay
 
-    def update(self, t: float, robot_pose: tuple[float, float, float] | None = None) -> None:
+    def update(
+        self,
+        t: float,
+        robot_pose: tuple[float, float, float] | None = None,
+        others: Sequence[tuple[float, float, float, bool]] = (),
+    ) -> None:
         """Advance to world time ``t`` [s] (≥ the last one), the robot at ``robot_pose``
-        (x, y, θ) — needed only by a person who yields.
+        (x, y, θ) — needed only by a person who yields — and ``others`` the people they
+        yield to, (x, y, radius, moving) each, already at time ``t``.
 
         A yielding person waits while their next step would come within ``radius +
         clearance`` of the robot's footprint, closer than they are, and the robot is moving;
@@ -168,7 +182,9 @@ class PersonMotion:
         clear), so that the two never wait for each other. A robot
         turning on the spot is kept ``STILL_MARGIN`` from the circle its corners sweep, and
         someone caught inside that circle steps back out (then drifts back onto their
-        path)."""
+        path). Another person is waited for the same way, ``PERSON_GAP`` clear of their body,
+        and walked round (``STILL_MARGIN`` clear) after ``PATIENCE`` of waiting for one who
+        stands; someone who walks into them they step out of the way of."""
         dt = t - self.time
         self.time = t
         ox, oy = self._off
@@ -179,10 +195,16 @@ class PersonMotion:
         px, py = self.path.position(t - self.delay)
         nx, ny = px + ox, py + oy
         self.waiting = False
-        if self._rejoin is not None and robot_pose is not None:  # walking round the robot
-            self._last_pose = robot_pose
-            self._detour(t, dt, robot_pose)
-            return
+        if self._rejoin is not None:  # walking round the robot, or a person
+            if self._around is None and robot_pose is not None:
+                self._last_pose = robot_pose
+                self._detour(t, dt, robot_pose[:2], self._ring())
+                return
+            if self._around is not None and self._around < len(others):
+                x, y, r, _ = others[self._around]
+                self._detour(t, dt, (x, y), self.radius + r + STILL_MARGIN)
+                return
+            self._rejoin = None  # what they went round is gone: on along the path
         if self.yields and robot_pose is not None:
             last, self._last_pose = self._last_pose, robot_pose
             moving = turning = False
@@ -203,15 +225,18 @@ class PersonMotion:
             if ahead < near and ahead < gap(self.x, self.y, robot_pose):
                 self._stuck = 0.0 if moving else self._stuck + dt
                 if self._stuck >= PATIENCE:  # walk round a robot that waits for them
-                    self._rejoin = self._rejoin_time(robot_pose)
+                    self._rejoin = self._rejoin_time(robot_pose[:2], self._ring())
+                    self._around = None
                 if self._rejoin is not None:
                     self._off, self._side = (0.0, 0.0), 0.0
-                    self._detour(t, dt, robot_pose)
+                    self._detour(t, dt, robot_pose[:2], self._ring())
                     return
                 self.delay += dt
                 self.waiting, self.moving = True, False
                 return
             self._stuck = 0.0
+        if self.yields and others and self._yield_to_people(t, dt, nx, ny, others, robot_pose):
+            return
         self._off = (ox, oy)
         step = math.hypot(nx - self.x, ny - self.y)
         self.walked += step
@@ -224,14 +249,61 @@ class PersonMotion:
     def state(self, pid: int) -> PersonState:
         return PersonState(pid, self.x, self.y, self.yaw, self.moving)
 
-    def _rejoin_time(self, pose: tuple[float, float, float]) -> float | None:
+    def _yield_to_people(
+        self,
+        t: float,
+        dt: float,
+        nx: float,
+        ny: float,
+        others: Sequence[tuple[float, float, float, bool]],
+        robot_pose: tuple[float, float, float] | None,
+    ) -> bool:
+        """Whether this step goes to someone they yield to (the step is then taken here):
+        back out of the way of one who comes within ``PERSON_GAP`` of them (at once, as one
+        steps back from someone walking at them); waiting for one their next step (nx, ny)
+        would come that near, and nearer than now; round one who has stood in the way for
+        ``PATIENCE``."""
+        for k, (x, y, r, moving) in enumerate(others):
+            now = math.hypot(self.x - x, self.y - y)
+            touch = self.radius + r
+            if now < touch + PERSON_GAP - 1e-9:  # they came at them: back out of the way
+                step = touch + PERSON_GAP - now
+                if robot_pose is not None:  # not into the robot: then they stand their ground
+                    d = max(now, 1e-9)
+                    bx, by = self.x + (self.x - x) / d * step, self.y + (self.y - y) / d * step
+                    if self._footprint_gap(bx, by, robot_pose) < self.radius + STILL_MARGIN:
+                        self.delay += dt
+                        self.waiting, self.moving = True, False
+                        return True
+                self._step_back(step, (x, y), dt)
+                self._stuck_person = 0.0
+                return True
+            ahead = math.hypot(nx - x, ny - y)
+            if ahead < touch + PERSON_GAP and ahead < now:
+                self._stuck_person = 0.0 if moving else self._stuck_person + dt
+                if self._stuck_person >= PATIENCE:
+                    ring = touch + STILL_MARGIN
+                    self._rejoin = self._rejoin_time((x, y), ring)
+                    if self._rejoin is not None:
+                        self._around, self._off, self._side = k, (0.0, 0.0), 0.0
+                        self._stuck_person = 0.0
+                        self._detour(t, dt, (x, y), ring)
+                        return True
+                self.delay += dt
+                self.waiting, self.moving = True, False
+                return True
+        self._stuck_person = 0.0
+        return False
+
+    def _rejoin_time(self, centre: tuple[float, float], ring: float) -> float | None:
         """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path
-        is out of the detour circle round the robot (None if it never is)."""
-        ring = self._ring() + 0.05
+        is out of the detour circle of radius ``ring`` round ``centre`` (None if it never
+        is)."""
+        ring += 0.05
         clock = self.clock
         for k in range(1, round(DETOUR_LOOKAHEAD / 0.1) + 1):
             x, y = self.path.position(clock + 0.1 * k)
-            if math.hypot(x - pose[0], y - pose[1]) >= ring:
+            if math.hypot(x - centre[0], y - centre[1]) >= ring:
                 return clock + 0.1 * k
         return None
 
@@ -241,13 +313,17 @@ class PersonMotion:
         ahead, behind, side = self.footprint
         return math.hypot(max(ahead, behind), side) + self.radius + STILL_MARGIN
 
-    def _detour(self, t: float, dt: float, pose: tuple[float, float, float]) -> None:
-        """One step (``DETOUR_SPEED``·dt) round the robot towards where the path leaves the
-        detour circle: straight where that keeps out of the circle, else along it; the path
-        clock waits, and jumps to the rejoin time on arrival."""
+    def _detour(
+        self, t: float, dt: float, centre: tuple[float, float] | Sequence[float], ring: float
+    ) -> None:
+        """One step (``DETOUR_SPEED``·dt) round the circle of radius ``ring`` about
+        ``centre`` (the robot's, or a person's) towards where the path leaves it: straight
+        where that keeps out of the circle, else along it; the path clock waits, and jumps to
+        the rejoin time on arrival."""
+        assert self._rejoin is not None
         tx, ty = self.path.position(self._rejoin)
-        cx, cy = pose[0], pose[1]
-        ring, limit = self._ring(), DETOUR_SPEED * dt
+        cx, cy = float(centre[0]), float(centre[1])
+        limit = DETOUR_SPEED * dt
         x0, y0 = self.x, self.y
         a, r = math.atan2(y0 - cy, x0 - cx), math.hypot(x0 - cx, y0 - cy)
         dx, dy = tx - x0, ty - y0
@@ -280,11 +356,13 @@ class PersonMotion:
         self.walked += step
         self.waiting, self.moving = False, dt > 0 and step > MOVING_SPEED * dt
 
-    def _step_back(self, step: float, pose: tuple[float, float, float], dt: float) -> None:
-        """Step ``step`` [m] straight away from the robot's centre; the path waits."""
+    def _step_back(self, step: float, pose: Sequence[float], dt: float) -> None:
+        """Step ``step`` [m] straight away from ``pose``'s (x, y) — the robot's centre, or a
+        person's; the path waits."""
         dx, dy = self.x - pose[0], self.y - pose[1]
         d = math.hypot(dx, dy)
-        ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(pose[2]), math.cos(pose[2]))
+        sideways = pose[2] if len(pose) > 2 else self.yaw - 0.5 * math.pi
+        ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(sideways), math.cos(sideways))
         self.x, self.y = self.x + ux * step, self.y + uy * step
         ox, oy = self._off
         self._off = (ox + ux * step, oy + uy * step)
@@ -299,6 +377,19 @@ class PersonMotion:
         ahead, behind, side = self.footprint
         reach = math.hypot(max(ahead, behind), side)
         return max(0.0, math.hypot(x - pose[0], y - pose[1]) - reach)
+
+
+def advance_people(
+    motions: Sequence[PersonMotion],
+    t: float,
+    robot_pose: tuple[float, float, float] | None,
+) -> None:
+    """Advance everyone to time ``t`` [s] in turn: each person yields to the robot and to the
+    people before them (the target first), at their new positions."""
+    done: list[tuple[float, float, float, bool]] = []
+    for motion in motions:
+        motion.update(t, robot_pose, done)
+        done.append((motion.x, motion.y, motion.radius, motion.moving))
 
 
 def person_motions(people: Sequence[Person]) -> list[PersonMotion]:

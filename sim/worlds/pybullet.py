@@ -85,6 +85,7 @@ from stereotrack.sim.worlds.people import (
     PersonMotion,
     PersonParams,
     PersonState,
+    advance_people,
     person_motions,
 )
 from stereotrack.sim.worlds.protocol import TargetPath
@@ -839,8 +840,8 @@ class PyBulletWorld:
             return
         pose = self.robot_pose() if self._any_yield else None
         dt = self.physics_dt
+        advance_people(self._motions, t, pose)
         for motion, body in zip(self._motions, self._bodies, strict=True):
-            motion.update(t, pose)
             if body is not None:
                 body.advance(motion.x, motion.y, motion.yaw, motion.walked, motion.moving, dt)
         if self._target_body is not None:

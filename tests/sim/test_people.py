@@ -12,11 +12,13 @@ import pytest
 from stereotrack.sim.worlds.people import (
     DETOUR_SPEED,
     PATIENCE,
+    PERSON_GAP,
     ROBOT_FOOTPRINT,
     STILL_MARGIN,
     Person,
     PersonMotion,
     PersonParams,
+    advance_people,
     footprint_distance,
     person_motions,
 )
@@ -234,3 +236,57 @@ def test_crowd_routes_are_drawn_from_the_seed_inside_the_area():
     # the crowd leaves the other people, and the run's other random streams, as they were
     _, none = crowd(3, 0)
     assert none == []
+
+
+# --------------------------------------------------------------------------- people and people
+def _walk_all(motions, seconds: float, robot=lambda t: None):
+    """Advance everyone at 240 Hz (advance_people); per step the (x, y) of each."""
+    out = []
+    for k in range(1, round(seconds / DT) + 1):
+        t = k * DT
+        advance_people(motions, t, robot(t))
+        out.append([(m.x, m.y) for m in motions])
+    return np.array(out)
+
+
+def test_a_distractor_waits_for_the_target_where_their_paths_cross():
+    # the target walks along y = 0, a distractor along x = 0 to reach the crossing at the
+    # same time: the distractor waits, the target walks on exactly on its path, and the two
+    # bodies (0.22 m each) never come within PERSON_GAP of each other
+    cross = PolylinePath(waypoints=[(0.0, -4.0), (0.0, 4.0)], speed=1.0, loop=False)
+    motions = person_motions([Person(LINE), Person(cross)])
+    xy = _walk_all(motions, 8.0)
+    gap = np.hypot(*(xy[:, 0] - xy[:, 1]).T)
+    assert gap.min() >= 0.44 + PERSON_GAP - 0.01
+    for k in range(0, len(xy), 101):
+        assert tuple(xy[k, 0]) == LINE.position((k + 1) * DT)
+    assert motions[1].delay > 0.2 and xy[-1, 1, 1] > 3.0  # waited, then walked on
+
+
+def test_someone_walked_into_steps_out_of_the_way():
+    # a distractor stands on the target's line: the target walks on (it yields to nobody)
+    # and the distractor steps out of its way rather than being walked through
+    stand = PolylinePath(
+        waypoints=[(0.0, 0.1), (0.0, 0.1 + 1e-3)], speed=1.0, loop=False, pauses=[20.0, 0.0]
+    )
+    motions = person_motions([Person(LINE), Person(stand)])
+    xy = _walk_all(motions, 8.0)
+    gap = np.hypot(*(xy[:, 0] - xy[:, 1]).T)
+    assert gap.min() >= 0.44 + PERSON_GAP - 0.01  # out of the way as it comes
+    assert np.abs(xy[:, 1, 1]).max() > 0.4  # it moved off the line
+
+
+def test_a_person_who_stands_in_the_way_is_walked_round():
+    # distractor 1 stands for 20 s on distractor 2's line: 2 waits PATIENCE, then walks round
+    # it (STILL_MARGIN clear) and on to the end of its line
+    far = PolylinePath(waypoints=[(-9.0, 9.0), (-9.0, 9.5)], speed=1.0, loop=False)
+    stand = PolylinePath(
+        waypoints=[(0.0, 0.0), (0.0, 1e-3)], speed=1.0, loop=False, pauses=[20.0, 0.0]
+    )
+    line = PolylinePath(waypoints=[(-3.0, 0.0), (3.0, 0.0)], speed=1.0, loop=False)
+    motions = person_motions([Person(far), Person(stand), Person(line)])
+    xy = _walk_all(motions, 14.0)
+    gap = np.hypot(*(xy[:, 1] - xy[:, 2]).T)
+    assert gap.min() >= 0.44 + min(PERSON_GAP, STILL_MARGIN) - 0.01
+    assert motions[2].delay >= PATIENCE
+    assert xy[-1, 2, 0] == pytest.approx(3.0)  # got past and on to the end
