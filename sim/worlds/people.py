@@ -6,7 +6,7 @@ and ``heading(t)``). Two rules couple them to the robot and to each other. A per
 ``clearance`` of the robot's footprint (and closer to it than they are now), they wait: their
 own path clock stops until the step is free. Nor into another person: people yield in turn
 (the target to nobody, distractor k to the target and to distractors 1…k−1), waiting while
-their next step would bring the two bodies within ``PERSON_GAP`` of each other, walking round
+their next step would bring the two bodies into contact (``PERSON_GAP`` apart), walking round
 someone who stands in the way for ``PATIENCE``, and stepping out of the way of someone who
 walks into them — bodies do not pass through each other, so neither do the people a tracker
 has to tell apart. So a person's state is (path clock, walked distance, moving, facing),
@@ -42,14 +42,14 @@ ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
 STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
-ROBOT_TURNING = 0.3  # rad/s: a robot turning faster than this sweeps its corners' circle (a
-# search turns at 0.5 rad/s; slower steering corrections swing them by less than STILL_MARGIN)
+ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
+# steering corrections swing them by less than STILL_MARGIN)
 STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
 RETURN_SPEED = 0.3  # m/s: and how fast they drift back onto their path afterwards
 PATIENCE = 2.0  # s: waiting this long for a robot that stands in the way, a person walks round it
 DETOUR_SPEED = 0.8  # m/s: walking round it
 DETOUR_LOOKAHEAD = 15.0  # s: of their path ahead, to where it leaves the robot's way
-PERSON_GAP = 0.05  # m: kept between two bodies walking past each other (a squeeze)
+PERSON_GAP = 0.0  # m: kept between two bodies walking past each other (they may brush)
 
 
 @params_dataclass(frozen=True, config=PARAMS)
