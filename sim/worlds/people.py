@@ -40,7 +40,8 @@ from stereotrack.sim.worlds.protocol import TargetPath
 # the robot's footprint about its base frame (REP-103): chassis ±0.18 m long, wheels to ±0.22 m
 ROBOT_FOOTPRINT = (0.18, 0.18, 0.22)  # m: ahead, behind, to each side
 MOVING_SPEED = 0.05  # m/s: slower than this is standing
-ROBOT_STILL = 0.02  # m/s: a robot slower than this has stopped
+ROBOT_STILL = 0.2  # m/s: a robot slower than this has stopped, or is stopping, for them: they
+# walk on past it (waiting for a robot that brakes for them would hold both for PATIENCE)
 STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
 ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
 # steering corrections swing them by less than STILL_MARGIN)
@@ -266,17 +267,9 @@ class PersonMotion:
         for k, (x, y, r, moving) in enumerate(others):
             now = math.hypot(self.x - x, self.y - y)
             touch = self.radius + r
-            if now < touch + PERSON_GAP - 1e-9:  # they came at them: back out of the way
-                step = touch + PERSON_GAP - now
-                if robot_pose is not None:  # not into the robot: then they stand their ground
-                    d = max(now, 1e-9)
-                    bx, by = self.x + (self.x - x) / d * step, self.y + (self.y - y) / d * step
-                    if self._footprint_gap(bx, by, robot_pose) < self.radius + STILL_MARGIN:
-                        self.delay += dt
-                        self.waiting, self.moving = True, False
-                        return True
-                self._step_back(step, (x, y), dt)
-                self._stuck_person = 0.0
+            if now < touch + PERSON_GAP - 1e-9:  # they came at them: back out of the way,
+                self._stuck_person = 0.0  # or aside if the robot stands behind them
+                self._make_way(touch + PERSON_GAP - now, (x, y), robot_pose, dt)
                 return True
             ahead = math.hypot(nx - x, ny - y)
             if ahead < touch + PERSON_GAP and ahead < now:
@@ -294,6 +287,33 @@ class PersonMotion:
                 return True
         self._stuck_person = 0.0
         return False
+
+    def _make_way(
+        self,
+        step: float,
+        other: tuple[float, float],
+        robot_pose: tuple[float, float, float] | None,
+        dt: float,
+    ) -> None:
+        """Step ``step`` [m] away from someone at ``other``: straight back, else to one side
+        or the other, whichever keeps ``STILL_MARGIN`` from the robot (the path waits); if
+        none does, they stand their ground."""
+        dx, dy = self.x - other[0], self.y - other[1]
+        d = math.hypot(dx, dy)
+        ux, uy = (dx / d, dy / d) if d > 1e-9 else (math.cos(self.yaw), math.sin(self.yaw))
+        moved = False
+        for vx, vy in ((ux, uy), (-uy, ux), (uy, -ux)):
+            bx, by = self.x + vx * step, self.y + vy * step
+            if robot_pose is None or (
+                self._footprint_gap(bx, by, robot_pose) >= self.radius + STILL_MARGIN
+            ):
+                ox, oy = self._off
+                self._off = (ox + bx - self.x, oy + by - self.y)
+                self.walked += step
+                self.x, self.y, moved = bx, by, True
+                break
+        self.delay += dt
+        self.waiting, self.moving = True, moved and step > MOVING_SPEED * dt
 
     def _rejoin_time(self, centre: tuple[float, float], ring: float) -> float | None:
         """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path
@@ -356,13 +376,11 @@ class PersonMotion:
         self.walked += step
         self.waiting, self.moving = False, dt > 0 and step > MOVING_SPEED * dt
 
-    def _step_back(self, step: float, pose: Sequence[float], dt: float) -> None:
-        """Step ``step`` [m] straight away from ``pose``'s (x, y) — the robot's centre, or a
-        person's; the path waits."""
+    def _step_back(self, step: float, pose: tuple[float, float, float], dt: float) -> None:
+        """Step ``step`` [m] straight away from the robot's centre; the path waits."""
         dx, dy = self.x - pose[0], self.y - pose[1]
         d = math.hypot(dx, dy)
-        sideways = pose[2] if len(pose) > 2 else self.yaw - 0.5 * math.pi
-        ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(sideways), math.cos(sideways))
+        ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(pose[2]), math.cos(pose[2]))
         self.x, self.y = self.x + ux * step, self.y + uy * step
         ox, oy = self._off
         self._off = (ox + ux * step, oy + uy * step)
