@@ -126,6 +126,26 @@ def test_a_distractor_keeps_its_clearance_from_a_moving_robot():
     assert not (stepped & closer & (np.array(gap[1:]) < who.keep - 0.02)).any()
 
 
+def test_a_robot_braking_for_a_person_does_not_hold_them_up():
+    """A robot beside the path, its front 0.35 m from it (more than STILL_MARGIN, less than
+    the clearance from a moving robot), edging to and fro at 0.1 m/s (braking, below
+    ROBOT_STILL = 0.2 m/s): the person walks on past it without waiting; at 0.5 m/s it counts as
+    moving and they wait for it."""
+    waits = {}
+    for speed in (0.1, 0.5):
+        who = person_motions([Person(LINE), Person(LINE, PersonParams())])[1]
+        w = speed / 0.01  # 1 cm to and fro at `speed`
+
+        def robot(t, w=w):
+            return (0.0, -0.53 + 0.01 * math.sin(w * t), math.pi / 2)
+
+        rows = run(who, 8.0, robot)
+        gap = [footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]]
+        assert min(gap) >= who.radius + STILL_MARGIN - 0.02  # never nearer than that
+        waits[speed] = rows[:, 6].sum() * DT
+    assert waits[0.1] == 0.0 and waits[0.5] > 0.1
+
+
 def test_a_waiting_distractor_may_step_away_from_an_approaching_robot():
     """A yielding person only refuses steps that bring them closer than the clearance: a
     robot driving at them does not freeze them."""
