@@ -768,16 +768,17 @@ class PeopleTracker:
             self._target = ranked[0][2]
 
     def _maybe_lookalike(self, t: float, tr: Track) -> bool:
-        """Whether a candidate could be one of the look-alikes seen with the target: it was
-        never seen at the same time as each of them, and it is not explained by the target's
-        own motion carried on for a short while (born within ``lookalike_window`` of the
-        loss, inside the gate of the target's prediction)."""
+        """Whether a candidate could be one of the look-alike people seen with the target: for
+        one of them it was never seen at the same time as any of their tracks, and it was born
+        after their last track was last seen, within walking reach of it; and it is not
+        explained by the target's own motion carried on for a short while (born within
+        ``lookalike_window`` of the loss, inside the gate of the target's prediction)."""
         lost, ip = self._lost, self.identity
         assert lost is not None
         distinct = lost.distinct.setdefault(tr.id, set())
         if tr.last_seen == t:
             distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
-        if all(chain & distinct for chain in lost.chains):
+        if all(ids & distinct or not _could_become(last, tr, ip) for ids, last in lost.chains):
             return False
         (mx, my, *_), P = lost.x, lost.P
         (zx, zy), (ta, tb, tc) = tr.pos, tr.pos_cov
@@ -839,26 +840,33 @@ class PeopleTracker:
         return True
 
 
-def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[set[int]]:
+def _could_become(earlier: Track, later: Track, identity: IdentityParams) -> bool:
+    """Whether the person of ``earlier`` could have come back as ``later``: it was born after
+    ``earlier`` was last seen (tracks seen at the same time are two people), within walking
+    reach (``reid_speed``, with ``reid_gate`` slack) of where ``earlier`` was last seen."""
+    if earlier.last_seen >= later.born:
+        return False
+    (bx, by), (ba, bb, bc) = later.first_seen
+    _, x, P = earlier.seen_state
+    sigma2 = _max_eig(P[0][0] + ba, P[0][1] + bb, P[1][1] + bc)
+    reach = identity.reid_speed * (later.born - earlier.last_seen)
+    return math.hypot(bx - x[0], by - x[1]) <= reach + math.sqrt(identity.reid_gate * sigma2)
+
+
+def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[tuple[set[int], Track]]:
     """The look-alike tracks grouped into as few people as can explain them: a track may be
     the same person as an earlier one that was last seen before it was born, if that person
     could have walked (at ``reid_speed``, with ``reid_gate`` slack) from where the earlier
     was last seen to where it was born. A look-alike who crosses again and again comes back as
     a new track each time: these are one person, not one more to tell the target from each
     time. Grouped greedily (each track continues the latest-ended group it can), which never
-    gives fewer groups than the truth allows, so no look-alike is forgotten."""
+    gives fewer groups than the truth allows, so no look-alike is forgotten. Returns each
+    group's track ids and its latest track."""
     chains: list[tuple[set[int], Track]] = []  # the ids of a group, its latest track
     for tr in sorted(tracks, key=lambda k: (k.born, k.id)):
-        (bx, by), (ba, bb, bc) = tr.first_seen
         best = None
         for k, (_, last) in enumerate(chains):
-            if last.last_seen >= tr.born:
-                continue  # seen at the same time: two people
-            _, x, P = last.seen_state
-            gap = math.hypot(bx - x[0], by - x[1])
-            sigma2 = _max_eig(P[0][0] + ba, P[0][1] + bb, P[1][1] + bc)
-            reach = identity.reid_speed * (tr.born - last.last_seen)
-            if gap <= reach + math.sqrt(identity.reid_gate * sigma2) and (
+            if _could_become(last, tr, identity) and (
                 best is None or last.last_seen > chains[best][1].last_seen
             ):
                 best = k
@@ -867,7 +875,7 @@ def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[set[int]]
         else:
             chains[best][0].add(tr.id)
             chains[best] = (chains[best][0], tr)
-    return [ids for ids, _ in chains]
+    return chains
 
 
 def _hides(

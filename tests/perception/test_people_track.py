@@ -253,6 +253,24 @@ def test_a_look_alike_crossing_again_and_again_is_one_person_not_one_more_each_t
     assert s.est[s.after(16), 2].all()
 
 
+def test_a_target_back_where_the_look_alike_could_not_have_walked_is_taken():
+    # a look-alike stands beside the target, then leaves the view on the left (last seen at
+    # t ≈ 7.0 s, y ≈ 1.1 m); meanwhile someone else walks in front of the target and hides
+    # it while it steps 0.9 m to the right, where it is seen again at t ≈ 7.4 s: 2 m from
+    # where the look-alike was last seen 0.4 s before, farther than anyone walks, so it is
+    # the target (without that, held for good: the look-alike is never seen with it again)
+    walks = {
+        0: Walk([(0, 2.3, 0.0), (6, 2.3, 0.0), (7, 2.3, -0.9), (14, 2.3, -0.9)]),
+        1: Walk([(0, 2.0, 1.6), (1.5, 2.0, 0.6), (6.5, 2.0, 0.6), (7.3, 2.0, 1.6), (14, 2.0, 1.6)]),
+        2: Walk([(5.0, 1.3, 0.9), (5.5, 1.3, 0.3), (7.0, 1.3, -0.55), (9.0, 1.3, -2.5)]),
+    }
+    s = simulate(walks, 14.0, seed=21, clothes={0: RED, 1: RED, 2: GREEN})
+    assert (~s.visible & s.after(5.6) & ~s.after(7.3)).sum() >= 1.5 * RATE  # lost a while
+    m = assert_kept(s, max_reacquire=0.5)
+    assert len(m["reacquire_times"]) == 1
+    assert s.est[s.after(8), 2].all()
+
+
 def test_look_alike_tracks_are_grouped_into_the_fewest_people_who_can_explain_them():
     from stereotrack.perception.people.track import _chains
 
@@ -270,9 +288,9 @@ def test_look_alike_tracks_are_grouped_into_the_fewest_people_who_can_explain_th
     b = seen(2, 4.0, 6.0, (1.0, 1.2), (1.0, -1.0))  # 0.2 m from a's end, 2 s later: a again
     c = seen(3, 5.0, 7.0, (3.0, 0.0), (3.0, 0.5))  # in view with b: someone else
     far = seen(4, 6.5, 8.0, (9.0, 0.0), (9.0, 1.0))  # 6 m from b's end 0.5 s later: not b
-    assert _chains([a, b], ident) == [{1, 2}]
-    assert sorted(map(sorted, _chains([a, b, c], ident))) == [[1, 2], [3]]
-    assert sorted(map(sorted, _chains([b, far], ident))) == [[2], [4]]
+    assert [ids for ids, _ in _chains([a, b], ident)] == [{1, 2}]
+    assert sorted(sorted(ids) for ids, _ in _chains([a, b, c], ident)) == [[1, 2], [3]]
+    assert sorted(sorted(ids) for ids, _ in _chains([b, far], ident)) == [[2], [4]]
 
 
 def test_look_alike_where_the_target_could_not_be_is_never_taken():
