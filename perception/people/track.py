@@ -19,7 +19,9 @@ Two layers:
   different (turned around, other light, a jacket taken off) keeps their track, while a
   passer-by who steps into the gate of a track hidden behind them does not take it over.
   Unmatched detections start tentative tracks, confirmed after ``min_hits`` hits; a track
-  unseen for longer than its coast time is deleted.
+  unseen for longer than its coast time is deleted. Two tracks that stay within
+  ``merge_gap`` of each other, both seen lately, are one person seen twice (a body split into
+  two detections grows a second track) and are merged into the older.
 * **Identity** (:class:`PeopleTracker`): at start the target is the confirmed person most
   nearly on the optical axis within ``select_range``. It is followed through its track. Once
   the track has not been seen for ``coast_valid`` the target is lost: only tracks born after
