@@ -46,6 +46,7 @@ STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
 ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
 # steering corrections swing them by less than STILL_MARGIN)
 STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
+DODGE_SPEED = 1.0  # m/s: and out of the way of one driving at them (a quick step back and aside)
 RETURN_SPEED = 0.3  # m/s: and how fast they drift back onto their path afterwards
 PATIENCE = 2.0  # s: waiting this long for a robot that stands in the way, a person walks round it
 DETOUR_SPEED = 0.8  # m/s: walking round it
@@ -218,6 +219,21 @@ class PersonMotion:
                 if inside > 0.0:
                     self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
                     return
+            dodge = (0.0, 0.0)
+            if moving and not turning and last is not None:  # a robot driving at them,
+                now = self._footprint_gap(self.x, self.y, robot_pose)  # which may not see them
+                inside = self.radius + STILL_MARGIN - now
+                if inside > 0.0 and now < self._footprint_gap(self.x, self.y, last):
+                    ux, uy = _aside(self.x, self.y, robot_pose)  # step back and aside,
+                    rx, ry = self.x - robot_pose[0], self.y - robot_pose[1]  # walking on
+                    r = math.hypot(rx, ry)
+                    if r > 1e-9:
+                        ux, uy = ux + rx / r, uy + ry / r
+                        norm = math.hypot(ux, uy)
+                        ux, uy = ux / norm, uy / norm
+                    d = min(inside, DODGE_SPEED * dt)
+                    dodge = (ux * d, uy * d)
+                    ox, oy, nx, ny = ox + dodge[0], oy + dodge[1], nx + dodge[0], ny + dodge[1]
             # a robot turning on the spot: the disc its corners sweep; else its footprint
             gap = self._swept_gap if not moving and turning else self._footprint_gap
 
@@ -234,6 +250,9 @@ class PersonMotion:
                     return
                 self.delay += dt
                 self.waiting, self.moving = True, False
+                if dodge != (0.0, 0.0):  # waiting, but out of its way
+                    self.x, self.y = self.x + dodge[0], self.y + dodge[1]
+                    self._off = (self._off[0] + dodge[0], self._off[1] + dodge[1])
                 return
             self._stuck = 0.0
         if self.yields and others and self._yield_to_people(t, dt, nx, ny, others, robot_pose):
@@ -395,6 +414,14 @@ class PersonMotion:
         ahead, behind, side = self.footprint
         reach = math.hypot(max(ahead, behind), side)
         return max(0.0, math.hypot(x - pose[0], y - pose[1]) - reach)
+
+
+def _aside(x: float, y: float, pose: tuple[float, float, float]) -> tuple[float, float]:
+    """The unit vector across the robot's heading away from its centre line, at (x, y) (to
+    its left on the line itself)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    k = 1.0 if -s * (x - pose[0]) + c * (y - pose[1]) >= 0.0 else -1.0  # (−s, c): its left
+    return -s * k, c * k
 
 
 def advance_people(

@@ -146,6 +146,23 @@ def test_a_robot_braking_for_a_person_does_not_hold_them_up():
     assert waits[0.1] == 0.0 and waits[0.5] > 0.1
 
 
+def test_a_person_steps_out_of_the_way_of_a_robot_that_drives_at_them():
+    """A robot driving at 0.6 m/s straight at someone standing on its line (a robot that
+    does not see them, beside the camera's view): they step back and aside, never touched."""
+    stand = PolylinePath(
+        waypoints=[(0.0, 0.0), (0.0, 1e-3)], speed=1.0, loop=False, pauses=[20.0, 0.0]
+    )
+    who = person_motions([Person(LINE), Person(stand)])[1]
+
+    def robot(t):  # from 2 m away along x, through where they stand
+        return (-2.0 + 0.6 * t, 0.0, 0.0)
+
+    rows = run(who, 6.0, robot)
+    gap = [footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]]
+    assert min(gap) >= who.radius  # never touched
+    assert np.abs(rows[:, 2]).max() > 0.4  # they got out of its way, to a side
+
+
 def test_a_waiting_distractor_may_step_away_from_an_approaching_robot():
     """A yielding person only refuses steps that bring them closer than the clearance: a
     robot driving at them does not freeze them."""
