@@ -24,8 +24,10 @@ Two layers:
   two detections grows a second track) and are merged into the older.
 * **Identity** (:class:`PeopleTracker`): at start the target is the confirmed person most
   nearly on the optical axis within ``select_range``. It is followed through its track. Once
-  the track has not been seen for ``coast_valid`` the target is lost: only tracks born after
-  the target was last seen can be it (anyone seen at the same time as the target is someone
+  the track has not been seen for ``coast_valid`` the target is lost and its track ended
+  (its gate, grown with the time unseen, would take whoever steps out where it was): only
+  tracks born after the target was last seen can be it (anyone seen at the same time as the
+  target is someone
   else), only if they were never outside the region the target could have reached since (a
   disk about its last position growing at walking speed) and only if their appearance
   matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
@@ -739,6 +741,8 @@ class PeopleTracker:
             self._lost = _Lost(tr, recent, self.tracker_params.accel_sigma**2, self.identity)
         if alive and t - tr.last_seen <= self.identity.coast_valid:
             return "coasting"
+        if alive:  # lost: its track is no more, so that nothing its gate, grown with the
+            self.tracker.remove(tr.id)  # time unseen, catches can take the target's place
         return "tracking" if self._reidentify(t, frame[:2]) else "lost"
 
     def _watch_lookalikes(self, t: float, target: Track) -> None:
@@ -886,8 +890,9 @@ def _hides(
     camera: tuple[float, float],
     body_radius: float,
 ) -> bool:
-    """Whether a person at ``front`` is nearer the camera than one at ``back`` and their
-    bodies (half width ``body_radius``) overlap in the image."""
+    """Whether a person at ``front`` stands before one at ``back`` (nearer the camera by more
+    than ``body_radius``: one at about the same range stands beside them, or is them) and
+    their bodies (half width ``body_radius``) overlap in the image."""
     fx, fy, bx, by = (
         front[0] - camera[0],
         front[1] - camera[1],
@@ -895,7 +900,7 @@ def _hides(
         back[1] - camera[1],
     )
     rf, rb = math.hypot(fx, fy), math.hypot(bx, by)
-    if not (0 < rf < rb):
+    if not (0 < rf < rb - body_radius):
         return False
     gap = abs(math.remainder(math.atan2(fy, fx) - math.atan2(by, bx), math.tau))
     return gap < math.atan(body_radius / rf) + math.atan(body_radius / rb)

@@ -271,6 +271,21 @@ def test_a_target_back_where_the_look_alike_could_not_have_walked_is_taken():
     assert s.est[s.after(8), 2].all()
 
 
+def test_who_hides_whom_by_hand():
+    from stereotrack.perception.people.track import _hides
+
+    cam, r = (0.0, 0.0), 0.25
+    # 1 m in front, on the same line of sight: hides; 0.1 m nearer (beside, or the same
+    # person measured a little nearer): does not; behind: does not
+    assert _hides((1.5, 0.0), (2.5, 0.0), cam, r)
+    assert not _hides((2.4, 0.0), (2.5, 0.0), cam, r)
+    assert not _hides((3.0, 0.0), (2.5, 0.0), cam, r)
+    # bodies overlap in the image while the bearings differ by less than
+    # atan(r/1.5) + atan(r/2.5) = 0.264 rad
+    assert _hides((1.5 * math.cos(0.25), 1.5 * math.sin(0.25)), (2.5, 0.0), cam, r)
+    assert not _hides((1.5 * math.cos(0.28), 1.5 * math.sin(0.28)), (2.5, 0.0), cam, r)
+
+
 def test_look_alike_tracks_are_grouped_into_the_fewest_people_who_can_explain_them():
     from stereotrack.perception.people.track import _chains
 
