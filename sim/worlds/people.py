@@ -184,8 +184,10 @@ class PersonMotion:
         clear), so that the two never wait for each other. A robot
         turning on the spot is kept ``STILL_MARGIN`` from the circle its corners sweep, and
         someone caught inside that circle steps back out (then drifts back onto their
-        path). Another person is waited for the same way, ``PERSON_GAP`` clear of their body,
-        and walked round (``STILL_MARGIN`` clear) after ``PATIENCE`` of waiting for one who
+        path). Someone a moving robot drives at (nearer than ``STILL_MARGIN``, and nearer than
+        a step ago: it may not see them) steps back and aside at ``DODGE_SPEED``, walking on.
+        Another person is waited for the same way, ``PERSON_GAP`` clear of their body, and
+        walked round (``STILL_MARGIN`` clear) after ``PATIENCE`` of waiting for one who
         stands; someone who walks into them they step out of the way of."""
         dt = t - self.time
         self.time = t
