@@ -27,30 +27,30 @@ Two layers:
   the track has not been seen for ``coast_valid`` the target is lost and its track ended
   (its gate, grown with the time unseen, would take whoever steps out where it was): only
   tracks born after the target was last seen can be it (anyone seen at the same time as the
-  target is someone
-  else), only if they were never outside the region the target could have reached since (a
-  disk about its last position growing at walking speed) and only if their appearance
-  matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
+  target is someone else), only if they were never outside the region the target could have
+  reached since (a disk about its last position growing at walking speed) and only if their
+  appearance matches the target's model. A candidate that has matched, alone, for ``reid_dwell`` is
   taken and inherits the target's appearance model; two that cannot be told apart are both
   marked contested and never taken, and the target is reported as not seen, so the follower
   holds and searches instead of following someone else. Someone who looks like the target
   and was seen at the same time as it (within ``lookalike_memory``) may come back as a new
-  track too: a candidate is then taken only once it has been seen at the same time as each
-  such look-alike person, or if the target's own motion, carried on for a short while,
-  explains it (born within ``lookalike_window`` of the loss, inside the prediction's gate).
-  Look-alike tracks that can be one person coming back (one ended before the next began,
-  within walking reach) count as one person. Nobody is taken for being near.
+  track too: a candidate is then taken only once, for each such look-alike person, it has
+  been seen at the same time as them or was born where they could not have walked to since
+  they were last seen, or if the target's own motion, carried on for a short while, explains
+  it (born within ``lookalike_window`` of the loss, inside the prediction's gate). Look-alike
+  tracks that can be one person coming back (one ended before the next began, within walking
+  reach) count as one person. Nobody is taken for being near.
 
 Where this fails: a look-alike never seen next to the target who appears where the target
 could be while the target stays away is taken for it (nothing in the data tells them apart);
 with look-alikes about, a target away for longer than ``lookalike_window`` is found again only
-once it has been seen at the same time as every one of them, which never happens for one
-that left the view (it comes back as a new track): the robot holds and searches. Two
-look-alikes who take turns in view, never seen together, are counted as one: a target seen
-beside one of them is taken though the other could be it. A person
-whose clothes change while out of view is not recognised. A detector that misses the target
-for longer than ``max_coast`` while another person stands where it was hands the decision to
-appearance.
+once it has been seen at the same time as every one of them or far from where they were last
+seen, which may never happen for one that left the view a while ago (it could be anywhere):
+the robot holds and searches. Two look-alikes who take turns in view, never seen together, are
+counted as one: a target seen beside one of them is taken though the other could be it. A
+person whose clothes change while out of view is not recognised. A detector that misses the
+target for longer than ``coast_valid`` while another person stands where it was hands the
+decision to appearance.
 """
 
 from __future__ import annotations
