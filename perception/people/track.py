@@ -798,7 +798,6 @@ class PeopleTracker:
         lost, ip, old = self._lost, self.identity, self._target
         assert lost is not None and old is not None
         lost.forget({tr.id for tr in self.tracker.tracks})
-        reach = ip.reid_speed * (t - lost.t0)
         lost.predict(t)
         soon = t - lost.t0 <= ip.occlusion_window
         plausible: list[tuple[float, int, Track]] = []
@@ -812,10 +811,7 @@ class PeopleTracker:
             if soon and _hides(tr.pos, (lost.x[0], lost.x[1]), camera, ip.body_radius):
                 lost.excluded.add(tr.id)  # stands in front of where the target went on
                 continue
-            (a, b, c), (ta, tb, tc) = lost.P0, tr.pos_cov
-            sigma2 = _max_eig(a + ta, b + tb, c + tc)
-            gap = math.dist(tr.pos, lost.p0)
-            if gap > reach + math.sqrt(ip.reid_gate * sigma2):
+            if not _within_reach(lost.p0, lost.P0, tr.pos, tr.pos_cov, t - lost.t0, ip):
                 lost.excluded.add(tr.id)  # seen where the target could not have been
                 continue
             if not tr.confirmed or tr.appearance.samples < ip.reid_min_samples:
@@ -852,11 +848,26 @@ def _could_become(earlier: Track, later: Track, identity: IdentityParams) -> boo
     reach (``reid_speed``, with ``reid_gate`` slack) of where ``earlier`` was last seen."""
     if earlier.last_seen >= later.born:
         return False
-    (bx, by), (ba, bb, bc) = later.first_seen
     _, x, P = earlier.seen_state
-    sigma2 = _max_eig(P[0][0] + ba, P[0][1] + bb, P[1][1] + bc)
-    reach = identity.reid_speed * (later.born - earlier.last_seen)
-    return math.hypot(bx - x[0], by - x[1]) <= reach + math.sqrt(identity.reid_gate * sigma2)
+    return _within_reach(
+        (x[0], x[1]), (P[0][0], P[0][1], P[1][1]), *later.first_seen,
+        later.born - earlier.last_seen, identity,
+    )  # fmt: skip
+
+
+def _within_reach(
+    p0: tuple[float, float],
+    cov0: Cov2,
+    p1: tuple[float, float],
+    cov1: Cov2,
+    dt: float,
+    identity: IdentityParams,
+) -> bool:
+    """Whether someone seen at ``p0`` can be seen at ``p1`` ``dt`` seconds later [m, s],
+    walking at ``reid_speed`` at most, with √``reid_gate`` standard deviations of the two
+    positions' covariances (the larger eigenvalue of their sum) as slack."""
+    sigma2 = _max_eig(cov0[0] + cov1[0], cov0[1] + cov1[1], cov0[2] + cov1[2])
+    return math.dist(p0, p1) <= identity.reid_speed * dt + math.sqrt(identity.reid_gate * sigma2)
 
 
 def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[tuple[set[int], Track]]:

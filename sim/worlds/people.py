@@ -226,13 +226,7 @@ class PersonMotion:
                 now = self._footprint_gap(self.x, self.y, robot_pose)  # which may not see them
                 inside = self.radius + STILL_MARGIN - now
                 if inside > 0.0 and now < self._footprint_gap(self.x, self.y, last):
-                    ux, uy = _aside(self.x, self.y, robot_pose)  # step back and aside,
-                    rx, ry = self.x - robot_pose[0], self.y - robot_pose[1]  # walking on
-                    r = math.hypot(rx, ry)
-                    if r > 1e-9:
-                        ux, uy = ux + rx / r, uy + ry / r
-                        norm = math.hypot(ux, uy)
-                        ux, uy = ux / norm, uy / norm
+                    ux, uy = _out_of_its_way(self.x, self.y, robot_pose)  # walking on
                     d = min(inside, DODGE_SPEED * dt)
                     dodge = (ux * d, uy * d)
                     ox, oy, nx, ny = ox + dodge[0], oy + dodge[1], nx + dodge[0], ny + dodge[1]
@@ -322,19 +316,15 @@ class PersonMotion:
         dx, dy = self.x - other[0], self.y - other[1]
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-9 else (math.cos(self.yaw), math.sin(self.yaw))
-        moved = False
         for vx, vy in ((ux, uy), (-uy, ux), (uy, -ux)):
             bx, by = self.x + vx * step, self.y + vy * step
             if robot_pose is None or (
                 self._footprint_gap(bx, by, robot_pose) >= self.radius + STILL_MARGIN
             ):
-                ox, oy = self._off
-                self._off = (ox + bx - self.x, oy + by - self.y)
-                self.walked += step
-                self.x, self.y, moved = bx, by, True
-                break
+                self._shift(vx, vy, step, dt)
+                return
         self.delay += dt
-        self.waiting, self.moving = True, moved and step > MOVING_SPEED * dt
+        self.waiting, self.moving = True, False
 
     def _rejoin_time(self, centre: tuple[float, float], ring: float) -> float | None:
         """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path
@@ -354,9 +344,7 @@ class PersonMotion:
         ahead, behind, side = self.footprint
         return math.hypot(max(ahead, behind), side) + self.radius + STILL_MARGIN
 
-    def _detour(
-        self, t: float, dt: float, centre: tuple[float, float] | Sequence[float], ring: float
-    ) -> None:
+    def _detour(self, t: float, dt: float, centre: Sequence[float], ring: float) -> None:
         """One step (``DETOUR_SPEED``·dt) round the circle of radius ``ring`` about
         ``centre`` (the robot's, or a person's) towards where the path leaves it: straight
         where that keeps out of the circle, else along it; the path clock waits, and jumps to
@@ -402,6 +390,11 @@ class PersonMotion:
         dx, dy = self.x - pose[0], self.y - pose[1]
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-9 else (-math.sin(pose[2]), math.cos(pose[2]))
+        self._shift(ux, uy, step, dt)
+
+    def _shift(self, ux: float, uy: float, step: float, dt: float) -> None:
+        """Step ``step`` [m] along the unit vector (ux, uy), off their path (they drift back
+        onto it later); the path waits."""
         self.x, self.y = self.x + ux * step, self.y + uy * step
         ox, oy = self._off
         self._off = (ox + ux * step, oy + uy * step)
@@ -418,12 +411,19 @@ class PersonMotion:
         return max(0.0, math.hypot(x - pose[0], y - pose[1]) - reach)
 
 
-def _aside(x: float, y: float, pose: tuple[float, float, float]) -> tuple[float, float]:
-    """The unit vector across the robot's heading away from its centre line, at (x, y) (to
-    its left on the line itself)."""
+def _out_of_its_way(x: float, y: float, pose: tuple[float, float, float]) -> tuple[float, float]:
+    """The unit vector at (x, y) half away from the robot's centre and half across its
+    heading away from its centre line (to its left on the line itself): back and aside."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     k = 1.0 if -s * (x - pose[0]) + c * (y - pose[1]) >= 0.0 else -1.0  # (−s, c): its left
-    return -s * k, c * k
+    ux, uy = -s * k, c * k
+    rx, ry = x - pose[0], y - pose[1]
+    r = math.hypot(rx, ry)
+    if r > 1e-9:
+        ux, uy = ux + rx / r, uy + ry / r
+        norm = math.hypot(ux, uy)
+        ux, uy = ux / norm, uy / norm
+    return ux, uy
 
 
 def advance_people(
