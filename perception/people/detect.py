@@ -222,6 +222,11 @@ class PeopleDetectorParams:
     offset_side: StrictFloat = Field(
         0.14, ge=0, description="[m] torso surface to the body's centre, seen from the side"
     )
+    offset_lean: StrictFloat = Field(
+        0.07, ge=0,
+        description="[m] a walker's torso band leads their centre on the floor by this much "
+        "across the line of sight, times sin α, seen from behind or the side (see walk_lean)",
+    )  # fmt: skip
     width_front: StrictFloat = Field(
         0.50, gt=0, description="[m] the torso band's visible width seen from front or back"
     )
@@ -764,8 +769,10 @@ def gate_cluster(
     max_head = g.max_head_ratio_cut if (stats.cut_left or stats.cut_right) else g.max_head_ratio
     if not stats.cut_top and math.isfinite(stats.head_ratio) and stats.head_ratio > max_head:
         return "no head"
-    overflows = stats.cut_top and (stats.cut_left or stats.cut_right)  # near: fills the image
-    if not overflows and (stats.fill < g.min_fill or stats.compact < g.min_compact):
+    # near, a body that overflows the image may fall apart into pieces (untextured cloth), but
+    # its pieces are dense: a wall's stray matches beside a near person are not
+    overflows = stats.cut_top and (stats.cut_left or stats.cut_right)
+    if stats.fill < g.min_fill or (not overflows and stats.compact < g.min_compact):
         return "scattered"
     if math.isfinite(stats.shape) and stats.shape < g.min_shape:
         return "uniform"
@@ -968,6 +975,23 @@ def body_offset(
     t = (width - p.width_side) / (p.width_front - p.width_side)
     t = min(1.0, max(0.0, t))
     return p.offset_side + t * (0.5 * (p.offset_front + p.offset_back) - p.offset_side)
+
+
+def walk_lean(params: PeopleDetectorParams, walking_cos: float, walking_sin: float) -> float:
+    """[m] how far the torso band's centre lies beside the body's centre on the floor, across
+    the line of sight (positive: to the left of the ray), for a person walking at the angle α
+    to it (``walking_cos``, ``walking_sin`` = cos α, sin α; sin α > 0 heading to the left).
+
+    A walker leans into the walk and swings the arms ahead of the hips: the torso band's
+    visible middle leads the floor centre, by ``offset_lean``·sin α across the ray seen from
+    behind or the side (cos α ≥ 0; the part along the ray is in :func:`body_offset`).
+    Seen from the front the chest and the arms before it balance that out, and nothing is
+    added. The default is the simulated walking humanoid's, fitted to its detected centres
+    against its true one at 1–2.5 m with α from −1.35 to 1.35 rad; a real walker leans too
+    (a few degrees at walking pace): set it for the people a real camera sees."""
+    if walking_cos < 0.0:
+        return 0.0
+    return params.offset_lean * walking_sin
 
 
 @dataclass(frozen=True)
@@ -1284,11 +1308,13 @@ class PeopleDetector:
             if reason is None and region is not None and _beyond(part, region, bounds, scale):
                 reason = "beyond the region"
             # cut by the image's top (near), a cluster has no height or head to be judged by:
-            # what it stands on tells a body from a limb that reaches into the view
+            # what it stands on tells a body from a limb that reaches into the view (by its
+            # lowest points: a body cut by the side border too may show a sliver of leg only)
             if (
                 reason is None
                 and stats.cut_top
-                and stats.bottom > max(g.max_bottom, _height_at_row(part, bounds[3])) + 0.08
+                and quantiles(part.h, (0.005,))[0]
+                > max(g.max_bottom, _height_at_row(part, bounds[3])) + 0.08
                 and not _hidden_below(cloud, part, stats.d_high + 2.0 * sigma_d)
             ):
                 reason = "floating"  # an arm swinging out beside a near person

@@ -7,7 +7,9 @@
    a candidate of its own (the person's box at the predicted range).
 2. Fine pass, per candidate: its box, widened by ``roi_margin``, matched at full resolution
    (coarser for a near person, see ``match_disparity``) in a band of disparities around the
-   candidate's own; detection again with the full gates.
+   candidate's own; a value that the full-range coarse map, smooth around its pixel, puts
+   elsewhere is a band alias of a repetitive texture and dropped (``coarse_check``); detection
+   again with the full gates.
 3. Range: the torso's points (a band of the height above the floor, 45–75 % by default), the
    median of their horizontal distances — their disparities first corrected to sub-pixel on
    the images themselves (:func:`refine_disparity`) when the torso is nearly one disparity
@@ -16,7 +18,8 @@
    surface point is pushed a body offset further along the horizontal viewing ray
    (:func:`.detect.body_offset`: larger seen from the side; the view told apart by the
    walking direction of the tracker's prediction nearest the person when they walk at least
-   ``walking_speed``, else by the torso's width).
+   ``walking_speed``, else by the torso's width); a walker's torso leads their centre, and the
+   part of that across the ray is taken off (:func:`.detect.walk_lean`).
 4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
    ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` both ways
@@ -56,6 +59,7 @@ from stereotrack.perception.people.detect import (
     det_cut,
     quantiles,
     stats_width,
+    walk_lean,
 )
 from stereotrack.perception.stereo.matcher import DisparityMatcher, MatcherConfig, to_gray
 from stereotrack.perception.stereo.refine import refine_disparity
@@ -112,6 +116,14 @@ class PeoplePipelineParams:
     )
     band_margin: StrictFloat = Field(
         3.0, ge=0, description="[px] the fine band reaches this far beyond a candidate's"
+    )
+    coarse_check: StrictFloat = Field(
+        3.0, ge=0,
+        description="[px] a fine disparity farther than this (plus coarse_check_share of it) "
+        "from every full-range coarse one around its pixel is a band alias and dropped (0: off)",
+    )  # fmt: skip
+    coarse_check_share: StrictFloat = Field(
+        0.1, ge=0, description="[-] the part of the disparity added to coarse_check"
     )
     match_disparity: StrictFloat = Field(
         16.0, gt=0, description="[px] fine scale: the coarsest keeping the disparity above this"
@@ -262,6 +274,7 @@ class PeoplePipeline:
         self.last_rois: list[tuple[int, int, int, int]] = []
         self.last_refused: list[tuple[PersonDetection, str]] = []  # and why (step 5)
         self.coarse_ran = False  # whether the last frame ran the coarse pass
+        self._support: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ public
     def process(
@@ -291,6 +304,7 @@ class PeoplePipeline:
         self.frame += 1
         self.coarse_ran = run_coarse
         rois: list[_Roi] = []
+        self._support = None  # the coarse pass's (lo, hi) for coarse_check, made when needed
         if run_coarse:
             self.last_coarse = self._coarse(left, right)
             rois = [self._roi_of(det, shape) for det in self.last_coarse]
@@ -451,12 +465,50 @@ class PeoplePipeline:
                 disp[disp < lo + 1] = np.nan
             if lo + n < math.ceil(m.max_disparity / s):
                 disp[disp > lo + n - 2] = np.nan
+        if p.coarse_check > 0 and self.coarse_ran and self.last_coarse_disparity is not None:
+            disp = self._coarse_consistent(disp, s, box_s)
         cloud, _ = self.detector.candidates(
             disp, ls, rs, self.geometry, scale=s, box=box_s, floor=self.floor
         )
         bx0, by0, bx1, by1 = box_s
         region = (bx0 * s, by0 * s, bx1 * s + s - 1, by1 * s + s - 1)
         return self.detector.detect(cloud, self.geometry, shape, scale=s, region=region)
+
+    def _coarse_consistent(
+        self, disp: np.ndarray, s: int, box: tuple[int, int, int, int]
+    ) -> np.ndarray:
+        """``disp`` (matched at scale ``s`` in a band, in ``box`` at that scale) without the
+        values that no full-range coarse disparity in the 3×3 coarse pixels around theirs
+        supports (see ``coarse_check``). A band holds only some disparities: where the true
+        one lies outside it, a repetitive texture (wood grain, brick, a bookshelf) finds its
+        best match at a wrong one inside, and those aliases group into a person-sized cloud
+        at the person's range. The coarse pass searched every disparity, so it knows better
+        where its own surface is smooth (its 3×3 values within the tolerance of each other: a
+        coarse alias is speckle); where it has no value nothing is dropped, and the 3×3 range
+        keeps silhouettes, where the coarse map blurs near and far."""
+        p, cs = self.params, self.params.coarse.scale
+        if self._support is None:
+            c = self.last_coarse_disparity * cs  # full-resolution pixels
+            valid = np.isfinite(c)
+            k = np.ones((3, 3), np.uint8)
+            edge = cv2.BORDER_REPLICATE  # the default border value is finite (FLT_MAX)
+            lo = cv2.erode(np.where(valid, c, np.inf).astype(np.float32), k, borderType=edge)
+            hi = cv2.dilate(np.where(valid, c, -np.inf).astype(np.float32), k, borderType=edge)
+            with np.errstate(invalid="ignore"):
+                smooth = np.isfinite(lo) & (hi - lo <= p.coarse_check + p.coarse_check_share * hi)
+            self._support = (np.where(smooth, lo, np.nan), np.where(smooth, hi, np.nan))
+        lo, hi = self._support
+        x0, y0, x1, y1 = box
+        rows = np.minimum(np.arange(y0, y1 + 1) * s // cs, lo.shape[0] - 1)
+        cols = np.minimum(np.arange(x0, x1 + 1) * s // cs, lo.shape[1] - 1)
+        ix = np.ix_(rows, cols)
+        out = disp.copy()
+        d = out[y0 : y1 + 1, x0 : x1 + 1] * s  # a copy
+        tol = p.coarse_check + p.coarse_check_share * d
+        with np.errstate(invalid="ignore"):
+            alias = (d < lo[ix] - tol) | (d > hi[ix] + tol)  # False where NaN
+        out[y0 : y1 + 1, x0 : x1 + 1][alias] = np.nan
+        return out
 
     def _trusted(
         self, left: np.ndarray, right: np.ndarray, found: list[PersonDetection]
@@ -556,15 +608,19 @@ class PeoplePipeline:
         z = g.fb / (d_med + g.doffs)
         bearing = self._bearing(det, phi, z)
         sx, sy = o[0] + rng_s * math.cos(bearing), o[1] + rng_s * math.sin(bearing)
-        if velocity is not None:  # cos of the angle between the walk and the line of sight
-            walking_cos = (velocity[0] * math.cos(bearing) + velocity[1] * math.sin(bearing)) / (
-                math.hypot(*velocity)
-            )
+        lean = 0.0
+        if velocity is not None:  # the angle α between the walk and the line of sight
+            speed = math.hypot(*velocity)
+            c, s_ = math.cos(bearing), math.sin(bearing)
+            walking_cos = (velocity[0] * c + velocity[1] * s_) / speed
+            walking_sin = (velocity[1] * c - velocity[0] * s_) / speed
             off = body_offset(p.detector, math.nan, walking_cos)
+            lean = walk_lean(p.detector, walking_cos, walking_sin)
         else:
             width = math.nan if det_cut(det.stats) else stats_width(pts, torso, o)
             off = body_offset(p.detector, width)
-        ex, ey = sx + off * math.cos(bearing), sy + off * math.sin(bearing)
+        ex = sx + off * math.cos(bearing) + lean * math.sin(bearing)
+        ey = sy + off * math.sin(bearing) - lean * math.cos(bearing)
         sig_r = float(self.error_model.depth_sigma(rng_s))
         sig_b = p.sigma_u / g.f
         rng = math.hypot(ex - o[0], ey - o[1])

@@ -90,6 +90,28 @@ def sigma_z(rng, K, baseline):
     return rng**2 * SIGMA_D / (K[0, 0] * baseline)
 
 
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize(
+    "person, wall_x",
+    [(Person(0.9, 0.2, P, phase=1.0), 2.4), (Person(0.8, 0.25, P / 2, phase=1.0), 2.3)],
+    ids=["from behind", "side-on"],
+)
+def test_a_near_person_before_a_wood_grain_wall(person, wall_x, seed, body):
+    """A person under a metre away, cut by the image top, before a wall of wood grain 1.5 m
+    behind them: the fine pass searches only the person's disparities, where the grain finds
+    wrong matches (aliases) spread over the whole image at the person's range; unchecked,
+    they pulled the centre 0.15–0.2 m towards the middle of the image. Checked against the
+    full-range coarse pass: the centre within 0.1 m, the mask on the person, nothing else."""
+    wall = Furniture("wall", wall_x, 0.0, yaw=P / 2, surface="wood", size=(5.0, 0.1, 2.5))
+    params = PeoplePipelineParams(detector=body)
+    _, estimates, _, (mask,), _ = run([person], [wall], seed, params)
+    assert len(estimates) == 1, [(e.x, e.y) for e in estimates]
+    (est,) = estimates
+    assert math.hypot(est.x - person.x, est.y - person.y) <= 0.1, (est.x, est.y)
+    m = est.detection.mask
+    assert np.count_nonzero(m & mask) >= 0.9 * np.count_nonzero(m)
+
+
 @pytest.mark.parametrize("name", list(SCENES))
 def test_every_person_is_found_and_nothing_else(name, body):
     """Each person with at least 200 pixels in view is found once, its centre within
@@ -105,7 +127,7 @@ def test_every_person_is_found_and_nothing_else(name, body):
     o = pipe.geometry.origin
     for person, mask in visible:
         est = min(free, key=lambda e: math.hypot(e.x - person.x, e.y - person.y))
-        free.remove(est)
+        free = [e for e in free if e is not est]
         error = math.hypot(est.x - person.x, est.y - person.y)
         r = math.hypot(person.x - o[0], person.y - o[1])
         bound = 0.1 + 0.02 * r + sigma_z(r, pipe.geometry.K, pipe.geometry.baseline)
@@ -232,3 +254,41 @@ def test_walking_humanoid_range_and_bearing(body):
         print(f"range {r:.1f} m {name:8s} n={n:2d} bias {bias:+.4f} m scatter {scatter:.4f} m "
               f"sigma_Z {sz:.4f} m bearing {bearing:.2f}°")  # fmt: skip
     assert not failures
+
+
+@pytest.mark.slow
+def test_a_walker_seen_obliquely_is_centred(tmp_path):
+    """The simulated walking humanoid (the one the ``follow_*`` scenarios play) seen from
+    behind, walking at α = ±0.4 and ±1.0 rad to the line of sight, 1.5 and 2.5 m away, at four
+    phases of the stride, with the walking velocity a tracker would predict: the centre's
+    mean error across the line of sight within 2 cm at every α (its torso leads its centre
+    on the floor: 2.7–6 cm without the lean correction, towards the walk)."""
+    from stereotrack.sim.worlds.clothing import ClothingParams, draw_clothing
+    from stereotrack.sim.worlds.humanoid import HumanoidBody
+
+    lateral: dict[float, list[float]] = {}
+    for rng_x in (1.5, 2.5):
+        for alpha in (0.4, -0.4, 1.0, -1.0):
+            for k in range(4):
+                rng = np.random.default_rng(300 + 10 * k + int(10 * rng_x))
+                with Scene(rng) as sc:
+                    o = sc.T_robot_cam[:3, 3]
+                    b = 0.15 * (k % 3 - 1)
+                    x, y = o[0] + rng_x * math.cos(b), o[1] + rng_x * math.sin(b)
+                    yaw = b + alpha
+                    clothes = draw_clothing(ClothingParams(), rng)
+                    body = HumanoidBody(sc.client, 1.6 + 0.08 * k, 1.0, clothes, tmp_path, f"p{k}")
+                    body.place(x, y, yaw, 0.12 + 0.31 * k, True, 1 / 240)
+                    frame, _ = sc.render()
+                    pipe = PeoplePipeline(sc.K, sc.rig.baseline, sc.T_robot_cam)
+                pred = [(x, y, math.cos(yaw), math.sin(yaw))]
+                est = min(
+                    pipe.process(frame.left, frame.right, pred),
+                    key=lambda e, x=x, y=y: math.hypot(e.x - x, e.y - y),
+                )
+                assert math.hypot(est.x - x, est.y - y) < 0.3
+                ray = math.atan2(y - o[1], x - o[0])
+                dx, dy = est.x - x, est.y - y
+                lateral.setdefault(alpha, []).append(-math.sin(ray) * dx + math.cos(ray) * dy)
+    means = {a: float(np.mean(v)) for a, v in lateral.items()}
+    assert all(abs(m) <= 0.02 for m in means.values()), means
