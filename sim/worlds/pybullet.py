@@ -704,7 +704,8 @@ class PyBulletWorld:
         return -vx * math.sin(th) + vy * math.cos(th)
 
     def target_position(self) -> tuple[float, float]:
-        """The human's centre (the torso's vertical axis) in the world frame [m]."""
+        """The person's centre on the floor in the world frame [m]: their path point (a
+        humanoid's pelvis sways about it with the stride, by about ±2 cm)."""
         return self._last_target
 
     def apply_torques(self, tau_r: float, tau_l: float) -> None:
