@@ -22,8 +22,9 @@
    part of that across the ray is taken off (:func:`.detect.walk_lean`).
 4. σ: the stereo error model (:class:`~stereotrack.perception.model.StereoErrorModel`):
    σ_range = Z²σ_d/(f·B), σ_bearing = σ_u/f; the covariance adds ``offset_sigma`` along the
-   ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` both ways
-   for a person the image's side cuts (the part left in view pulls the centre inwards).
+   ray for the body offset's spread (orientation, pose, build), and ``cut_sigma`` across it
+   for a person the image's side cuts (the part left in view pulls the centre inwards; its
+   range, from the torso points in view, is as good as anyone's).
 5. Trust: a detection nearer than the disparity range can measure (its torso's disparities
    piled at the range's end, or its box matching beyond the range in the quarter-resolution
    probe; :mod:`stereotrack.perception.validity`) is refused, with its reason, into
@@ -145,7 +146,10 @@ class PeoplePipelineParams:
     sigma_d: StrictFloat = Field(0.25, gt=0, description="[px] the error model's disparity noise")
     sigma_u: StrictFloat = Field(0.25, gt=0, description="[px] the error model's column noise")
     cut_sigma: StrictFloat = Field(
-        0.25, ge=0, description="[m] added σ of a person cut by the image's side (half a body)"
+        0.25,
+        ge=0,
+        description="[m] added σ across the line of sight of a person cut by the image's side "
+        "(half a body)",
     )
     offset_sigma: StrictFloat = Field(
         0.04, ge=0, description="[m] spread of the body offset, in the covariance along the ray"
@@ -628,7 +632,6 @@ class PeoplePipeline:
         var_along = sig_r**2 + p.offset_sigma**2
         var_across = (rng * sig_b) ** 2
         if det_cut(det.stats):  # what the border leaves pulls the centre into the image
-            var_along += p.cut_sigma**2
             var_across += p.cut_sigma**2
         cov = (
             (c * c * var_along + s_ * s_ * var_across, c * s_ * (var_along - var_across)),

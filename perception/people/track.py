@@ -18,6 +18,9 @@ Two layers:
   only one in its gate and no other track's gate holds it. So a person whose clothes look
   different (turned around, other light, a jacket taken off) keeps their track, while a
   passer-by who steps into the gate of a track hidden behind them does not take it over.
+  A detection nearer the camera than a track's prediction by more than ``front_gap`` plus
+  2 σ along the line of sight is someone stepping in front of that person (who is hidden
+  behind them: no one walks that far towards the camera in a frame) and is never theirs.
   Unmatched detections start tentative tracks, confirmed after ``min_hits`` hits; a track
   unseen for longer than its coast time is deleted. Two tracks that stay within
   ``merge_gap`` of each other, both seen lately, are one person seen twice (a body split into
@@ -125,6 +128,12 @@ class TrackerParams:
         "confirmed track left without one is its (the gate missed), and no new track is born",
     )  # fmt: skip
 
+    front_gap: StrictFloat = Field(
+        0.15, ge=0,
+        description="[m] a detection nearer the camera than a track's prediction by this plus "
+        "2 σ of both along the line of sight is someone in front of that person (who is hidden "
+        "behind them), not that person",
+    )  # fmt: skip
     merge_gap: StrictFloat = Field(
         0.3, ge=0,
         description="[m] two tracks both seen lately whose centres stay this near are one "
@@ -421,17 +430,26 @@ class MultiTracker:
         self.tracks = [tr for tr in self.tracks if tr.id != track_id]
 
     def step(
-        self, t: float, detections: Sequence[tuple[Sequence[float], Any, Descriptor | None]]
+        self,
+        t: float,
+        detections: Sequence[tuple[Sequence[float], Any, Descriptor | None]],
+        viewpoint: tuple[float, float] | None = None,
     ) -> dict[int, int]:
         """Advance to time t [s] with this frame's detections (z, R, descriptor) in the
-        odometry frame (z = (x, y) [m]; R a 2×2 array or (σ_xx, σ_xy, σ_yy) [m²]); returns
-        {track id: detection index} of the matches made, new tracks included."""
+        odometry frame (z = (x, y) [m]; R a 2×2 array or (σ_xx, σ_xy, σ_yy) [m²]) seen from
+        ``viewpoint`` (the camera's (x, y) in that frame; None: no occlusion reasoning);
+        returns {track id: detection index} of the matches made, new tracks included."""
         p = self.params
         dets = [(_xy(z), _cov2(R), desc) for z, R, desc in detections]
         tracks = self.tracks
         for tr in tracks:
             tr.predict(t, self._q)
         n, m = len(tracks), len(dets)
+        front = [[False] * m for _ in range(n)]  # detection j stands before track i's person
+        if viewpoint is not None:
+            for i, tr in enumerate(tracks):
+                for j, det in enumerate(dets):
+                    front[i][j] = _in_front(tr, det, viewpoint, p.front_gap)
         cost = [[math.inf] * m for _ in range(n)]
         app = [[math.nan] * m for _ in range(n)]
         gated: list[list[int]] = [[] for _ in range(n)]
@@ -439,6 +457,8 @@ class MultiTracker:
         for i, tr in enumerate(tracks):
             (mx, my), (a, b, c) = tr.pos, tr.pos_cov
             for j, ((zx, zy), (ra, rb, rc), desc) in enumerate(dets):
+                if front[i][j]:
+                    continue
                 g = _maha(zx - mx, zy - my, a + ra, b + rb, c + rc)
                 if g <= p.gate:
                     gated[i].append(j)
@@ -479,7 +499,7 @@ class MultiTracker:
             for j in range(m) if j not in taken
         )  # fmt: skip
         for d, i, j in near:
-            if d > p.body_gap or i in matches or j in taken:
+            if d > p.body_gap or i in matches or j in taken or front[i][j]:
                 continue
             a = app[i][j] if app[i][j] == app[i][j] else tracks[i].appearance.distance(dets[j][2])
             if tracks[i].appearance.samples >= p.appearance_min_samples and a > p.appearance_gate:
@@ -509,11 +529,15 @@ class MultiTracker:
             for tr in self.tracks
             if t - tr.last_seen <= (p.max_coast if tr.confirmed else p.tentative_coast)
         ]
-        confirmed = [tr.pos for tr in self.tracks if tr.confirmed]
+        confirmed = [tr for tr in self.tracks if tr.confirmed]
         for j in free:
             z, R, desc = dets[j]
-            if any(math.hypot(z[0] - x, z[1] - y) < p.body_gap for x, y in confirmed):
-                continue  # someone's second detection: no new person there
+            if any(
+                math.hypot(z[0] - tr.pos[0], z[1] - tr.pos[1]) < p.body_gap
+                and not (viewpoint is not None and _in_front(tr, dets[j], viewpoint, p.front_gap))
+                for tr in confirmed
+            ):
+                continue  # someone's second detection: no new person there (unless in front)
             self.tracks.append(
                 Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
             )
@@ -554,6 +578,27 @@ class MultiTracker:
         if merged:
             self.tracks = [tr for tr in self.tracks if tr.id not in merged]
         return merged
+
+
+def _in_front(tr: Track, det: _Det, o: tuple[float, float], front_gap: float) -> bool:
+    """Whether detection ``det`` stands before track ``tr``'s predicted person, seen from
+    ``o``: nearer along the prediction's line of sight by more than ``front_gap`` plus 2 σ of
+    the prediction and of the detection along it. A person does not jump that far towards
+    the camera between two frames; someone stepping between the camera and them does (a
+    passer-by, a look-alike crossing close in front), and hides them."""
+    (px, py), (zx, zy) = tr.pos, det[0]
+    dx, dy = px - o[0], py - o[1]
+    r = math.hypot(dx, dy)
+    if r < 1e-9:
+        return False
+    ux, uy = dx / r, dy / r
+    gap = r - ((zx - o[0]) * ux + (zy - o[1]) * uy)  # along the line of sight
+    if gap <= front_gap:
+        return False
+    a, b, c = tr.pos_cov
+    ra, rb, rc = det[1]
+    var = (a + ra) * ux * ux + 2.0 * (b + rb) * ux * uy + (c + rc) * uy * uy
+    return gap > front_gap + 2.0 * math.sqrt(max(var, 0.0))
 
 
 def _cv_predict(x: list[float], P: list[list[float]], dt: float, q: float) -> list[list[float]]:
@@ -690,7 +735,7 @@ class PeopleTracker:
                 s * s * xx + 2 * c * s * xy + c * c * yy + floor,
             )
             dets.append((z, R, ob.appearance))
-        self.tracker.step(t, dets)
+        self.tracker.step(t, dets, (px, py))
         self._merged(self.tracker.merged)
         state = self._identify(t, (px, py, c, s))
         target = NOT_SEEN

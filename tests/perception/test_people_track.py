@@ -394,6 +394,47 @@ def _split_body(merge_gap: float) -> tuple[list[str], list[int], float]:
     return states, ids, worst
 
 
+def _passer_in_front(front_gap: float) -> tuple[float, float, set[int]]:
+    """The target walks away 1.1–1.4 m ahead of a robot standing still; someone crosses 0.32 m
+    in front of them, right to left at 1 m/s, hiding them while less than 0.25 m from the
+    line of sight, and so near the camera that they come into view already hiding them, within
+    body_gap of the target's track; nothing tells the two apart by appearance (no descriptors).
+    Returns the target estimate's nearest approach to the passer-by and largest error [m],
+    and the ids the target had."""
+    pt = PeopleTracker(TrackerParams(front_gap=front_gap))
+    rng = np.random.default_rng(5)
+    nearest, worst, ids = math.inf, 0.0, set()
+    for k in range(60):
+        t = k / RATE
+        tx, ty = 1.1 + 0.3 * t, 0.0
+        py = -0.6 + 1.0 * t  # the passer-by
+        px = tx - 0.32
+        obs = []
+        if abs(py) < 0.25:  # in view, hiding the target
+            obs.append(Observation.isotropic(px + rng.normal(0, 0.02), py, 0.03))
+        else:
+            obs.append(Observation.isotropic(tx + rng.normal(0, 0.02), ty, 0.03))
+        f = pt.update(t, obs)
+        if f.target.valid:
+            ids.add(f.target.track_id)
+            worst = max(worst, math.hypot(f.target.x - tx, f.target.y - ty))
+            if abs(py) < 0.25:
+                nearest = min(nearest, math.hypot(f.target.x - px, f.target.y - py))
+    return nearest, worst, ids
+
+
+def test_someone_stepping_in_front_of_the_target_does_not_take_its_track():
+    # nearer the camera than the target's prediction by 0.32 m, the passer-by is someone in
+    # front of the target (front_gap 0.15 m + 2 σ ≈ 0.29 m here), not the target: the
+    # target's track coasts behind them and takes the target back when it shows again.
+    # Without the rule (a front_gap no one exceeds) the track takes the passer-by, who is
+    # within body_gap of it, and is dragged off with them
+    nearest, worst, ids = _passer_in_front(front_gap=0.15)
+    assert ids == {0} and worst < 0.15 and nearest > 0.25
+    nearest, worst, _ = _passer_in_front(front_gap=10.0)
+    assert nearest < 0.1 and worst > 0.3
+
+
 def test_a_person_seen_twice_is_merged_and_stays_the_target():
     # without merging, the second track takes every detection, the target's track starves
     # and is lost, and the second cannot be it (seen at the same time): the person is lost
