@@ -121,7 +121,8 @@ class PeoplePipelineParams:
     coarse_check: StrictFloat = Field(
         3.0, ge=0,
         description="[px] a fine disparity farther than this (plus coarse_check_share of it) "
-        "from every full-range coarse one around its pixel is a band alias and dropped (0: off)",
+        "from the full-range coarse ones around its pixel, where those agree with each other "
+        "as closely, is a band alias and dropped (0: off)",
     )  # fmt: skip
     coarse_check_share: StrictFloat = Field(
         0.1, ge=0, description="[-] the part of the disparity added to coarse_check"
