@@ -7,9 +7,9 @@
    a candidate of its own (the person's box at the predicted range).
 2. Fine pass, per candidate: its box, widened by ``roi_margin``, matched at full resolution
    (coarser for a near person, see ``match_disparity``) in a band of disparities around the
-   candidate's own; a value that the full-range coarse map, smooth around its pixel, puts
-   elsewhere is a band alias of a repetitive texture and dropped (``coarse_check``); detection
-   again with the full gates.
+   candidate's own; a value that the full-range coarse values around its pixel refute (a
+   band alias of a repetitive texture or of an untextured near body) is dropped
+   (``coarse_check``); detection again with the full gates.
 3. Range: the torso's points (a band of the height above the floor, 45–75 % by default), the
    median of their horizontal distances — their disparities first corrected to sub-pixel on
    the images themselves (:func:`refine_disparity`) when the torso is nearly one disparity
@@ -121,11 +121,17 @@ class PeoplePipelineParams:
     coarse_check: StrictFloat = Field(
         3.0, ge=0,
         description="[px] a fine disparity farther than this (plus coarse_check_share of it) "
-        "from the full-range coarse ones around its pixel, where those agree with each other "
-        "as closely, is a band alias and dropped (0: off)",
+        "from all but one of the full-range coarse ones around its pixel is a band alias and "
+        "dropped (0: off; see coarse_check_valid, coarse_check_support)",
     )  # fmt: skip
     coarse_check_share: StrictFloat = Field(
         0.1, ge=0, description="[-] the part of the disparity added to coarse_check"
+    )
+    coarse_check_valid: StrictInt = Field(
+        5, ge=1, le=9, description="[-] coarse neighbours (of 9) with a value for the check"
+    )
+    coarse_check_support: StrictInt = Field(
+        2, ge=1, le=9, description="[-] agreeing coarse neighbours that keep a fine value"
     )
     match_disparity: StrictFloat = Field(
         16.0, gt=0, description="[px] fine scale: the coarsest keeping the disparity above this"
@@ -279,7 +285,7 @@ class PeoplePipeline:
         self.last_rois: list[tuple[int, int, int, int]] = []
         self.last_refused: list[tuple[PersonDetection, str]] = []  # and why (step 5)
         self.coarse_ran = False  # whether the last frame ran the coarse pass
-        self._support: tuple[np.ndarray, np.ndarray] | None = None
+        self._support: np.ndarray | None = None  # coarse_check's 3×3 neighbours
 
     # ------------------------------------------------------------------ public
     def process(
@@ -309,7 +315,7 @@ class PeoplePipeline:
         self.frame += 1
         self.coarse_ran = run_coarse
         rois: list[_Roi] = []
-        self._support = None  # the coarse pass's (lo, hi) for coarse_check, made when needed
+        self._support = None  # coarse_check's neighbours of this frame, made when needed
         if run_coarse:
             self.last_coarse = self._coarse(left, right)
             rois = [self._roi_of(det, shape) for det in self.last_coarse]
@@ -483,35 +489,36 @@ class PeoplePipeline:
         self, disp: np.ndarray, s: int, box: tuple[int, int, int, int]
     ) -> np.ndarray:
         """``disp`` (matched at scale ``s`` in a band, in ``box`` at that scale) without the
-        values that no full-range coarse disparity in the 3×3 coarse pixels around theirs
-        supports (see ``coarse_check``). A band holds only some disparities: where the true
-        one lies outside it, a repetitive texture (wood grain, brick, a bookshelf) finds its
-        best match at a wrong one inside, and those aliases group into a person-sized cloud
-        at the person's range. The coarse pass searched every disparity, so it knows better
-        where its own surface is smooth (its 3×3 values within the tolerance of each other: a
-        coarse alias is speckle); where it has no value nothing is dropped, and the 3×3 range
-        keeps silhouettes, where the coarse map blurs near and far."""
+        values that the full-range coarse map refutes (see ``coarse_check``): of the 3×3
+        coarse pixels around a value's pixel, at least ``coarse_check_valid`` have a value,
+        and fewer than ``coarse_check_support`` of those lie within the tolerance of it. A band
+        holds only some disparities: where the true one lies outside it, a repetitive texture
+        (wood grain, brick, a bookshelf) or an untextured near body finds its best match at a
+        wrong one inside, and those aliases group into a person-sized cloud at the person's
+        range. The coarse pass searched every disparity, so where it measured the
+        neighbourhood and nowhere agrees with the value, it knows better; where it has few
+        values nothing is dropped, and one or two agreeing neighbours keep a silhouette,
+        where the coarse map blurs near and far."""
         p, cs = self.params, self.params.coarse.scale
         if self._support is None:
             c = self.last_coarse_disparity * cs  # full-resolution pixels
-            valid = np.isfinite(c)
-            k = np.ones((3, 3), np.uint8)
-            edge = cv2.BORDER_REPLICATE  # the default border value is finite (FLT_MAX)
-            lo = cv2.erode(np.where(valid, c, np.inf).astype(np.float32), k, borderType=edge)
-            hi = cv2.dilate(np.where(valid, c, -np.inf).astype(np.float32), k, borderType=edge)
-            with np.errstate(invalid="ignore"):
-                smooth = np.isfinite(lo) & (hi - lo <= p.coarse_check + p.coarse_check_share * hi)
-            self._support = (np.where(smooth, lo, np.nan), np.where(smooth, hi, np.nan))
-        lo, hi = self._support
+            pad = np.pad(c, 1, constant_values=np.nan)
+            h, w = c.shape
+            self._support = np.stack(
+                [pad[dy : dy + h, dx : dx + w] for dy in range(3) for dx in range(3)]
+            )  # the 3×3 neighbours of each coarse pixel, (9, H, W)
+        nb = self._support
         x0, y0, x1, y1 = box
-        rows = np.minimum(np.arange(y0, y1 + 1) * s // cs, lo.shape[0] - 1)
-        cols = np.minimum(np.arange(x0, x1 + 1) * s // cs, lo.shape[1] - 1)
-        ix = np.ix_(rows, cols)
+        rows = np.minimum(np.arange(y0, y1 + 1) * s // cs, nb.shape[1] - 1)
+        cols = np.minimum(np.arange(x0, x1 + 1) * s // cs, nb.shape[2] - 1)
+        near = nb[:, rows[:, None], cols[None, :]]  # (9, h, w) of the box
         out = disp.copy()
         d = out[y0 : y1 + 1, x0 : x1 + 1] * s  # a copy
         tol = p.coarse_check + p.coarse_check_share * d
         with np.errstate(invalid="ignore"):
-            alias = (d < lo[ix] - tol) | (d > hi[ix] + tol)  # False where NaN
+            valid = np.count_nonzero(np.isfinite(near), axis=0)
+            agree = np.count_nonzero(np.abs(near - d) <= tol, axis=0)
+        alias = np.isfinite(d) & (valid >= p.coarse_check_valid) & (agree < p.coarse_check_support)
         out[y0 : y1 + 1, x0 : x1 + 1][alias] = np.nan
         return out
 

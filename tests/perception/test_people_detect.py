@@ -323,3 +323,37 @@ def test_a_limb_reaching_into_a_near_view_is_no_one():
     crate = [Box(0.9, 0.45, 0.1, 0.25, 0.0, 0.75)]
     _, det, _ = detect([*floor(), *arm, *crate], sigma_d=0.0)
     assert not [r for r in det.last_rejected if r.reason == "floating"]
+
+
+def test_the_coarse_check_by_hand():
+    """PeoplePipeline's coarse check on a hand-made coarse map (scale 2): a wall at 20 px
+    with a near body at 60 px on the left, a patch of speckle (an untextured near body the
+    coarse pass could not match either) and holes on the right. A fine value is
+    dropped only where at least 5 of the 3×3 coarse neighbours have a value and fewer than 2
+    agree with it (within 3 px + 10 %)."""
+    from stereotrack.perception.people.pipeline import PeoplePipeline
+
+    pipe = PeoplePipeline(RIG.K, RIG.baseline, RIG.mount_pose_robot(0.0))
+    coarse = np.full((20, 20), 10.0)  # coarse pixels: 10 = 20 full-resolution pixels
+    coarse[:, :6] = 30.0  # the near body, 60 px
+    coarse[:, 14:] = np.nan  # no coarse value
+    coarse[:, 12] = np.nan  # a column of holes: 6 of 9 neighbours still valid beside it
+    coarse[0:4, 6:10] = np.where(np.indices((4, 4)).sum(0) % 2, 25.0, 40.0)  # speckle
+    pipe.last_coarse_disparity, pipe._support = coarse, None
+    disp = np.full((40, 40), np.nan, np.float32)
+    disp[10, 4] = 35.0  # on the body, a band alias at 35 px: nobody agrees
+    disp[10, 5] = 59.0  # on the body, right: kept
+    disp[10, 11] = 60.0  # beside the body's edge (coarse column 5 is body): 3 agree, kept
+    disp[10, 20] = 21.0  # the wall: kept
+    disp[10, 21] = 45.0  # the wall, an alias: dropped
+    disp[10, 22] = 45.0  # beside the hole column: 6 valid, none agree: dropped
+    disp[10, 26] = 45.0  # between the holes and the empty part: 3 valid, kept
+    disp[10, 28] = 45.0  # coarse column 14 on is empty: 3 valid neighbours, kept
+    disp[10, 35] = 45.0  # no coarse value at all: kept
+    disp[2, 14] = 34.0  # in the speckle (50 and 80 px about): nothing agrees, dropped
+    disp[2, 15] = 52.0  # the speckle's 50s agree: kept
+    out = pipe._coarse_consistent(disp, 1, (0, 0, 39, 39))
+    kept = {c for c in (4, 5, 11, 20, 21, 22, 26, 28, 35) if np.isfinite(out[10, c])}
+    assert kept == {5, 11, 20, 26, 28, 35}
+    assert np.isnan(out[2, 14]) and out[2, 15] == 52.0
+    assert np.isnan(out).sum() == disp.size - 7  # nothing else touched
