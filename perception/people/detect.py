@@ -985,13 +985,14 @@ def walk_lean(params: PeopleDetectorParams, walking_cos: float, walking_sin: flo
     A walker leans into the walk and swings the arms ahead of the hips: the torso band's
     visible middle leads the floor centre, by ``offset_lean``·sin α across the ray seen from
     behind or the side (cos α ≥ 0; the part along the ray is in :func:`body_offset`).
-    Seen from the front the chest and the arms before it balance that out, and nothing is
-    added. The default is the simulated walking humanoid's, fitted to its detected centres
-    against its true one at 1–2.5 m with α from −1.35 to 1.35 rad; a real walker leans too
-    (a few degrees at walking pace): set it for the people a real camera sees."""
-    if walking_cos < 0.0:
-        return 0.0
-    return params.offset_lean * walking_sin
+    Seen from the front the chest and the arms before it balance that out (cos α ≤ −0.5:
+    nothing), and in between the lean fades linearly in cos α, so that a person turning
+    through side-on does not jump. The default is the simulated walking humanoid's, fitted to
+    its detected centres against its true one at 1–2.5 m with α from −1.35 to 1.35 rad; a
+    real walker leans too (a few degrees at walking pace): set it for the people a real
+    camera sees."""
+    fade = min(1.0, max(0.0, 1.0 + 2.0 * walking_cos))
+    return params.offset_lean * walking_sin * fade
 
 
 @dataclass(frozen=True)

@@ -735,6 +735,8 @@ class PeopleTracker:
                 s * s * xx + 2 * c * s * xy + c * c * yy + floor,
             )
             dets.append((z, R, ob.appearance))
+        # seen from the robot's position: the camera, a few centimetres ahead of it, sees
+        # everyone along nearly the same lines
         self.tracker.step(t, dets, (px, py))
         self._merged(self.tracker.merged)
         state = self._identify(t, (px, py, c, s))

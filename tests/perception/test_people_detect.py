@@ -357,3 +357,21 @@ def test_the_coarse_check_by_hand():
     assert kept == {5, 11, 20, 26, 28, 35}
     assert np.isnan(out[2, 14]) and out[2, 15] == 52.0
     assert np.isnan(out).sum() == disp.size - 7  # nothing else touched
+
+
+def test_walk_lean_by_hand():
+    """offset_lean·sin α from behind and side-on, nothing from 60° off the front on, and no
+    jump in between (a person turning through side-on)."""
+    from stereotrack.perception.people.detect import PeopleDetectorParams, walk_lean
+
+    p = PeopleDetectorParams(offset_lean=0.07)
+    lean = lambda a: walk_lean(p, math.cos(a), math.sin(a))  # noqa: E731
+    assert lean(0.0) == 0.0
+    assert lean(1.0) == pytest.approx(0.07 * math.sin(1.0))
+    assert lean(-1.0) == pytest.approx(-0.07 * math.sin(1.0))
+    assert lean(math.pi / 2) == pytest.approx(0.07)
+    assert lean(2.0 * math.pi / 3) == pytest.approx(0.0, abs=1e-12)  # cos α = −0.5
+    assert lean(2.5) == 0.0 and lean(math.pi) == 0.0
+    alphas = np.linspace(-math.pi, math.pi, 2001)
+    values = np.array([lean(a) for a in alphas])
+    assert np.max(np.abs(np.diff(values))) < 0.07 * 3 * (alphas[1] - alphas[0])  # continuous
