@@ -153,11 +153,10 @@ class PeoplePipelineParams:
     sigma_d: StrictFloat = Field(0.25, gt=0, description="[px] the error model's disparity noise")
     sigma_u: StrictFloat = Field(0.25, gt=0, description="[px] the error model's column noise")
     cut_sigma: StrictFloat = Field(
-        0.25,
-        ge=0,
+        0.25, ge=0,
         description="[m] added σ across the line of sight of a person cut by the image's side "
         "(half a body)",
-    )
+    )  # fmt: skip
     offset_sigma: StrictFloat = Field(
         0.04, ge=0, description="[m] spread of the body offset, in the covariance along the ray"
     )
@@ -619,11 +618,11 @@ class PeoplePipeline:
         d_med = quantiles(d, (0.5,))[0]
         z = g.fb / (d_med + g.doffs)
         bearing = self._bearing(det, phi, z)
-        sx, sy = o[0] + rng_s * math.cos(bearing), o[1] + rng_s * math.sin(bearing)
+        c, s_ = math.cos(bearing), math.sin(bearing)  # the line of sight
+        sx, sy = o[0] + rng_s * c, o[1] + rng_s * s_
         lean = 0.0
         if velocity is not None:  # the angle α between the walk and the line of sight
             speed = math.hypot(*velocity)
-            c, s_ = math.cos(bearing), math.sin(bearing)
             walking_cos = (velocity[0] * c + velocity[1] * s_) / speed
             walking_sin = (velocity[1] * c - velocity[0] * s_) / speed
             off = body_offset(p.detector, math.nan, walking_cos)
@@ -631,12 +630,10 @@ class PeoplePipeline:
         else:
             width = math.nan if det_cut(det.stats) else stats_width(pts, torso, o)
             off = body_offset(p.detector, width)
-        ex = sx + off * math.cos(bearing) + lean * math.sin(bearing)
-        ey = sy + off * math.sin(bearing) - lean * math.cos(bearing)
+        ex, ey = sx + off * c + lean * s_, sy + off * s_ - lean * c
         sig_r = float(self.error_model.depth_sigma(rng_s))
         sig_b = p.sigma_u / g.f
         rng = math.hypot(ex - o[0], ey - o[1])
-        c, s_ = math.cos(bearing), math.sin(bearing)
         var_along = sig_r**2 + p.offset_sigma**2
         var_across = (rng * sig_b) ** 2
         if det_cut(det.stats):  # what the border leaves pulls the centre into the image
