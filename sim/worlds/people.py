@@ -43,7 +43,7 @@ MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.2  # m/s: a robot slower than this has stopped, or is stopping, for them: they
 # walk on past it (waiting for a robot that brakes for them would hold both for PATIENCE)
 STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
-ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
+ROBOT_TURNING = 0.25  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
 # steering corrections swing them by less than STILL_MARGIN)
 STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
 DODGE_SPEED = 1.0  # m/s: and out of the way of one driving at them (a quick step back and aside)
@@ -206,7 +206,15 @@ class PersonMotion:
                 return
             if self._around is not None and self._around < len(others):
                 x, y, r, _ = others[self._around]
+                before = (self.x, self.y, self.yaw, self.walked, self.delay, self._rejoin)
                 self._detour(t, dt, (x, y), self.radius + r + STILL_MARGIN)
+                if self.yields and robot_pose is not None:  # not into the robot: wait
+                    gap = self._swept_gap  # (its corners' circle: it may be turning)
+                    now = gap(before[0], before[1], robot_pose)
+                    if gap(self.x, self.y, robot_pose) < min(self.radius + STILL_MARGIN, now):
+                        self.x, self.y, self.yaw, self.walked, _, self._rejoin = before
+                        self.delay = before[4] + dt
+                        self.waiting, self.moving = True, False
                 return
             self._rejoin = None  # what they went round is gone: on along the path
         if self.yields and robot_pose is not None:

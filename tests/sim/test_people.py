@@ -327,3 +327,37 @@ def test_a_person_who_stands_in_the_way_is_walked_round():
     assert gap.min() >= 0.44 + min(PERSON_GAP, STILL_MARGIN) - 0.01
     assert motions[2].delay >= PATIENCE
     assert xy[-1, 2, 0] == pytest.approx(3.0)  # got past and on to the end
+
+
+def test_a_person_beside_a_robot_searching_on_the_spot_is_not_touched():
+    """The follower searches by turning on the spot at its search rate (0.5 rad/s): a person
+    standing inside the circle its corners sweep steps out of it and is never touched (a
+    robot turning that slowly once counted as not turning, and its corner walked into them)."""
+    stand = PolylinePath(waypoints=[(0.45, 0.0), (0.45, 0.01)], speed=0.01, loop=False)
+    who = PersonMotion(stand, yields=True, radius=0.22, clearance=0.15, turn_rate=4.0)
+
+    def robot(t):
+        return (0.0, 0.0, 0.5 * t)
+
+    rows = run(who, 12.0, robot)
+    assert min(footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]) >= 0.22
+
+
+@pytest.mark.parametrize("robot_y", [0.6, 0.75, 0.9])
+def test_walking_round_a_person_never_walks_into_the_robot(robot_y):
+    # distractor 2 walks round distractor 1, who stands on its line, while the robot turns
+    # on the spot beside them, on the side the detour takes: 2 waits rather than touch it
+    far = PolylinePath(waypoints=[(-9.0, 9.0), (-9.0, 9.5)], speed=1.0, loop=False)
+    stand = PolylinePath(
+        waypoints=[(0.0, 0.0), (0.0, 1e-3)], speed=1.0, loop=False, pauses=[20.0, 0.0]
+    )
+    line = PolylinePath(waypoints=[(-3.0, 0.0), (3.0, 0.0)], speed=1.0, loop=False)
+    motions = person_motions([Person(far), Person(stand), Person(line)])
+
+    def robot(t):
+        return (0.0, robot_y, 0.5 * t)
+
+    xy = _walk_all(motions, 14.0, robot)
+    gaps = [footprint_distance(*xy[k, 2], robot((k + 1) * DT)) for k in range(len(xy))]
+    assert min(gaps) >= 0.22
+    assert motions[2].delay >= PATIENCE  # it did try to walk round
