@@ -40,20 +40,26 @@ Two layers:
   track too: a candidate is then taken only once, for each such look-alike person, it has
   been seen at the same time as them or was born where they could not have walked to since
   they were last seen, or if the target's own motion, carried on for a short while, explains
-  it (born within ``lookalike_window`` of the loss, inside the prediction's gate). Look-alike
-  tracks that can be one person coming back (one ended before the next began, within walking
-  reach) count as one person. Nobody is taken for being near.
+  it (born within ``lookalike_window`` of the loss, inside the prediction's gate). Two new
+  tracks seen at the same time, both looking like the target, are the target and a look-alike
+  (one each): where their motions tell which is which, they are told apart (the likelihood of
+  where each was first seen, under the target's and the look-alike's walks carried on from where
+  they were last seen with white acceleration ``motion_accel_sigma``, favours one pairing over
+  the other by ``motion_margin``). Look-alike tracks that can be one person coming back (one
+  ended before the next began, within walking reach) count as one person. Nobody is taken for
+  being near.
 
 Where this fails: a look-alike never seen next to the target who appears where the target
 could be while the target stays away is taken for it (nothing in the data tells them apart);
 with look-alikes about, a target away for longer than ``lookalike_window`` is found again only
-once it has been seen at the same time as every one of them or far from where they were last
-seen, which may never happen for one that left the view a while ago (it could be anywhere):
-the robot holds and searches. Two look-alikes who take turns in view, never seen together, are
-counted as one: a target seen beside one of them is taken though the other could be it. A
-person whose clothes change while out of view is not recognised. A detector that misses the
-target for longer than ``coast_valid`` while another person stands where it was hands the
-decision to appearance.
+once it has been seen at the same time as every one of them (or beside one whom their motions
+tell from it) or far from where they were last seen, which may never happen for one that left
+the view a while ago (it could be anywhere): the robot holds and searches. Two look-alikes who
+take turns in view, never seen together, are counted as one: a target seen beside one of them
+is taken though the other could be it. Two people who both turned while hidden, each onto the
+other's way, are told apart wrongly by their motions. A person whose clothes change while out
+of view is not recognised. A detector that misses the target for longer than ``coast_valid``
+while another person stands where it was hands the decision to appearance.
 """
 
 from __future__ import annotations
@@ -197,6 +203,16 @@ class IdentityParams:
     lookalike_window: StrictFloat = Field(
         1.0, ge=0, description="[s] a candidate born this soon may be the target moving on"
     )
+    motion_accel_sigma: StrictFloat = Field(
+        0.7, gt=0,
+        description="[m/s²] how far a person's walk strays from straight on, for telling "
+        "by motion which of two people seen together is the target",
+    )  # fmt: skip
+    motion_margin: StrictFloat = Field(
+        4.6, gt=0,
+        description="[-] log-likelihood by which the motions must favour one pairing of two "
+        "people seen together with the target and a look-alike (4.6: 100 to 1)",
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- input, output
@@ -644,6 +660,8 @@ class _Lost:
         self.lookalikes = lookalikes  # seen with the target lately, looking like it
         self.chains = _chains(lookalikes, identity)  # the fewest look-alike people they can be
         self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
+        self.together: dict[int, set[int]] = {}  # candidate → look-alike candidates beside it
+        self.seen = tr.seen_state
         t, x, P = tr.seen_state
         self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])
         self.t, self.x, self.P, self.q = t, x[:], [row[:] for row in P], q  # its motion, carried on
@@ -659,6 +677,8 @@ class _Lost:
         self.contested &= live
         for tid in [tid for tid in self.distinct if tid not in live]:
             del self.distinct[tid]
+        for tid in [tid for tid in self.together if tid not in live]:
+            del self.together[tid]
 
     def predict(self, t: float) -> None:
         """Carry the target's last motion on to time t [s]."""
@@ -831,6 +851,18 @@ class PeopleTracker:
         distinct = lost.distinct.setdefault(tr.id, set())
         if tr.last_seen == t:
             distinct.update(k.id for k in lost.lookalikes if k.last_seen == t)
+        beside = [k for k in map(self.tracker.get, lost.together.get(tr.id, ())) if k is not None]
+        for ids, last in lost.chains:  # two seen together are the target and a look-alike:
+            if ids & distinct or not _could_become(last, tr, ip):  # their motions may say
+                continue  # which is which
+            for k in beside:
+                if self._pairing(tr, k, last):  # tr the target, k the look-alike
+                    distinct.update(ids)
+                    lost.excluded.add(k.id)
+                    break
+                if self._pairing(k, tr, last):  # k the target, tr the look-alike
+                    lost.excluded.add(tr.id)
+                    return True
         if all(ids & distinct or not _could_become(last, tr, ip) for ids, last in lost.chains):
             return False
         (mx, my, *_), P = lost.x, lost.P
@@ -838,6 +870,29 @@ class PeopleTracker:
         ma, mb, mc = P[0][0], P[0][1], P[1][1]
         late = tr.born > lost.t0 + ip.lookalike_window
         return late or _maha(zx - mx, zy - my, ma + ta, mb + tb, mc + tc) > ip.reid_gate
+
+    def _pairing(self, cand: Track, other: Track, lookalike: Track) -> bool:
+        """Whether two people seen together, both looking like the target, are by their
+        motions the target (``cand``) and the look-alike last seen as ``lookalike``
+        (``other``), rather than the other way round: the likelihood of where each was
+        first seen, under the target's and the look-alike's walks carried on from where they
+        were last seen, favours this pairing by ``motion_margin``."""
+        lost, ip = self._lost, self.identity
+        assert lost is not None
+        if not _could_become(lookalike, other, ip) or other.id in lost.excluded:
+            return False
+        if other.appearance.samples < ip.reid_min_samples:
+            return False
+        a = distance(
+            lost.appearance.descriptor, other.appearance.descriptor, other.appearance.params
+        )
+        if not a <= ip.reid_appearance:  # someone else: the pair is not the two of them
+            return False
+        q = ip.motion_accel_sigma**2
+        mine, theirs = lost.seen, lookalike.seen_state
+        so = _walk_loglik(mine, cand, q) + _walk_loglik(theirs, other, q)
+        swapped = _walk_loglik(theirs, cand, q) + _walk_loglik(mine, other, q)
+        return so - swapped >= ip.motion_margin
 
     def _reidentify(self, t: float, camera: tuple[float, float]) -> bool:
         """Look for the lost target among the tracks born since it was last seen; ``camera``
@@ -847,6 +902,13 @@ class PeopleTracker:
         lost.forget({tr.id for tr in self.tracker.tracks})
         lost.predict(t)
         soon = t - lost.t0 <= ip.occlusion_window
+        now = [  # confirmed people seen now, born since the loss: each is not the other
+            tr
+            for tr in self.tracker.tracks
+            if tr is not old and tr.born > lost.t0 and tr.last_seen == t and tr.confirmed
+        ]
+        for tr in now:
+            lost.together.setdefault(tr.id, set()).update(k.id for k in now if k is not tr)
         plausible: list[tuple[float, int, Track]] = []
         pending = False
         for tr in self.tracker.tracks:
@@ -900,6 +962,20 @@ def _could_become(earlier: Track, later: Track, identity: IdentityParams) -> boo
         (x[0], x[1]), (P[0][0], P[0][1], P[1][1]), *later.first_seen,
         later.born - earlier.last_seen, identity,
     )  # fmt: skip
+
+
+def _walk_loglik(seen: tuple[float, list[float], list[list[float]]], tr: Track, q: float) -> float:
+    """The log-likelihood (up to a constant) that a person last seen in state ``seen`` (t, x,
+    P) walked on, with white acceleration of variance q [m²/s⁴], to where ``tr`` was born."""
+    t0, x, P = seen
+    x = x[:]
+    P = _cv_predict(x, [row[:] for row in P], max(tr.born - t0, 0.0), q)
+    (zx, zy), (a, b, c) = tr.first_seen
+    a, b, c = a + P[0][0], b + P[0][1], c + P[1][1]
+    det = a * c - b * b
+    if not det > 0:
+        return -math.inf
+    return -0.5 * (_maha(zx - x[0], zy - x[1], a, b, c) + math.log(det))
 
 
 def _within_reach(

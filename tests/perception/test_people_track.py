@@ -271,6 +271,43 @@ def test_a_target_back_where_the_look_alike_could_not_have_walked_is_taken():
     assert s.est[s.after(8), 2].all()
 
 
+def _hidden_pair(target: Walk, margin: float | None = None) -> Scene:
+    """The target (RED) and a look-alike standing at (2.2, 0.55) are both hidden for about a
+    second by someone (GREEN) who stops 0.8 m in front of the robot, then walks on; the
+    look-alike's track ends while hidden, so both come back as new tracks, seen together."""
+    walks = {
+        0: target,
+        1: still(2.2, 0.55),
+        2: Walk([(1.0, 0.8, -1.2), (2.0, 0.8, 0.15), (2.8, 0.8, 0.15), (3.8, 0.8, 1.8)]),
+    }
+    ident = IdentityParams() if margin is None else IdentityParams(motion_margin=margin)
+    return simulate(walks, 6.0, seed=3, clothes={0: RED, 1: RED, 2: GREEN}, identity=ident)
+
+
+def test_two_look_alikes_seen_again_together_are_told_apart_by_their_motions():
+    # the target walks away at 1 m/s and is seen again 1.1 s after it was lost (later than
+    # the look-alike window), 1.1 m on, while the look-alike reappears where it stood: the
+    # two pairings' motion likelihoods differ by far more than the margin, so the target is
+    # taken; without the pairing (margin ∞) it is held for good (either could be the target)
+    target = Walk([(0, 1.2, 0.0), (8, 9.2, 0.0)])
+    s = _hidden_pair(target)
+    assert (~s.visible & s.after(1.8) & ~s.after(2.8)).sum() >= 0.9 * RATE
+    m = assert_kept(s)
+    assert len(m["reacquire_times"]) == 1
+    assert s.est[s.after(3.6) & ~s.after(4.7), 2].all()  # until it walks out of range
+    held = _hidden_pair(target, margin=1e9).metrics()
+    assert held["not_reacquired"] == 1 and held["wrong_follow_time"] == 0.0, held
+
+
+def test_two_look_alikes_whose_motions_cannot_tell_them_apart_are_held():
+    # the same, but the target stands still 0.55 m from the look-alike: after a second
+    # unseen either could have walked to where the other is seen, so nobody is taken
+    s = _hidden_pair(still(2.2, 0.0))
+    m = s.metrics()
+    assert m["wrong_follow_time"] == 0.0 and m["identity_switches"] == 0, m
+    assert not s.est[s.after(3.2), 2].any()
+
+
 def test_who_hides_whom_by_hand():
     from stereotrack.perception.people.track import _hides
 
