@@ -43,9 +43,10 @@ MOVING_SPEED = 0.05  # m/s: slower than this is standing
 ROBOT_STILL = 0.2  # m/s: a robot slower than this has stopped, or is stopping, for them: they
 # walk on past it (waiting for a robot that brakes for them would hold both for PATIENCE)
 STILL_MARGIN = 0.1  # m: kept from a stopped robot's footprint
-ROBOT_TURNING = 0.25  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
+ROBOT_TURNING = 0.5  # rad/s: a robot turning faster than this sweeps its corners' circle (slower
 # steering corrections swing them by less than STILL_MARGIN)
 STEP_BACK_SPEED = 0.5  # m/s: how fast a person steps out of a turning robot's way
+CONTACT_MARGIN = 0.03  # m: a robot's corner coming this near steps them back (a slow turn)
 DODGE_SPEED = 1.0  # m/s: and out of the way of one driving at them (a quick step back and aside)
 RETURN_SPEED = 0.3  # m/s: and how fast they drift back onto their path afterwards
 PATIENCE = 2.0  # s: waiting this long for a robot that stands in the way, a person walks round it
@@ -224,11 +225,16 @@ class PersonMotion:
                 dx, dy = robot_pose[0] - last[0], robot_pose[1] - last[1]
                 moving = math.hypot(dx, dy) > ROBOT_STILL * dt
                 turning = abs(_wrap(robot_pose[2] - last[2])) > ROBOT_TURNING * dt
+            inside = 0.0
             if turning:  # out of the circle its corners sweep
                 inside = self.radius + STILL_MARGIN - self._swept_gap(self.x, self.y, robot_pose)
-                if inside > 0.0:
-                    self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
-                    return
+            elif not moving:  # a slower turn on the spot: back from a corner coming at them
+                inside = self.radius + CONTACT_MARGIN - self._footprint_gap(
+                    self.x, self.y, robot_pose
+                )  # (one driving at them is dodged below)
+            if inside > 0.0:
+                self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
+                return
             dodge = (0.0, 0.0)
             if moving and not turning and last is not None:  # a robot driving at them,
                 now = self._footprint_gap(self.x, self.y, robot_pose)  # which may not see them
