@@ -15,8 +15,9 @@ Two layers:
   not yet confirmed, so it wins only what it predicts clearly better).
   A detection that looks wrong for a track (appearance distance above ``appearance_gate``) is
   refused, unless motion alone is sure: the track was seen a moment ago, the detection is the
-  only one in its gate and no other track's gate holds it. So a person whose clothes look
-  different (turned around, other light, a jacket taken off) keeps their track, while a
+  only one in its gate and no other track seen lately holds it in its gate (one coasting
+  through an occlusion, its gate grown while unseen, does not count). So a person whose clothes
+  look different (turned around, other light, a jacket taken off) keeps their track, while a
   passer-by who steps into the gate of a track hidden behind them does not take it over.
   A detection nearer the camera than a track's prediction by more than ``front_gap`` plus
   2 σ along the line of sight is someone stepping in front of that person (who is hidden
@@ -469,7 +470,7 @@ class MultiTracker:
         cost = [[math.inf] * m for _ in range(n)]
         app = [[math.nan] * m for _ in range(n)]
         gated: list[list[int]] = [[] for _ in range(n)]
-        holders = [0] * m  # how many tracks gate each detection
+        holders = [0] * m  # how many tracks seen lately gate each detection
         for i, tr in enumerate(tracks):
             (mx, my), (a, b, c) = tr.pos, tr.pos_cov
             for j, ((zx, zy), (ra, rb, rc), desc) in enumerate(dets):
@@ -478,7 +479,7 @@ class MultiTracker:
                 g = _maha(zx - mx, zy - my, a + ra, b + rb, c + rc)
                 if g <= p.gate:
                     gated[i].append(j)
-                    holders[j] += 1
+                    holders[j] += t - tr.last_seen <= p.motion_trust_time
                     app[i][j] = d = tr.appearance.distance(desc)
                     unknown = d != d  # NaN
                     cost[i][j] = (
@@ -492,7 +493,7 @@ class MultiTracker:
             recent = t - tr.last_seen <= p.motion_trust_time
             for j in gated[i]:
                 if app[i][j] > p.appearance_gate:  # False for NaN: unknown never refuses
-                    sure = recent and len(gated[i]) == 1 and holders[j] == 1
+                    sure = recent and len(gated[i]) == 1 and holders[j] <= 1
                     if not sure:
                         cost[i][j] = math.inf
         matches: dict[int, int] = {}
