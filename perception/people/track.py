@@ -46,9 +46,11 @@ Two layers:
   (one each): where their motions tell which is which, they are told apart (the likelihood of
   where each was first seen, under the target's and the look-alike's walks carried on from where
   they were last seen with white acceleration ``motion_accel_sigma``, favours one pairing over
-  the other by ``motion_margin``). Look-alike tracks that can be one person coming back (one
-  ended before the next began, within walking reach) count as one person. Nobody is taken for
-  being near.
+  the other by ``motion_margin``); and one born where the target's walk carried on explains it
+  better by ``motion_margin`` than the look-alike's does, or their being anywhere within
+  walking reach of where they were last seen, is not them. Look-alike tracks that can be one
+  person coming back (one ended before the next began, within walking reach) count as one
+  person. Nobody is taken for being near.
 
 Where this fails: a look-alike never seen next to the target who appears where the target
 could be while the target stays away is taken for it (nothing in the data tells them apart);
@@ -843,10 +845,12 @@ class PeopleTracker:
 
     def _maybe_lookalike(self, t: float, tr: Track) -> bool:
         """Whether a candidate could be one of the look-alike people seen with the target: for
-        one of them it was never seen at the same time as any of their tracks, and it was born
-        after their last track was last seen, within walking reach of it; and it is not
-        explained by the target's own motion carried on for a short while (born within
-        ``lookalike_window`` of the loss, inside the gate of the target's prediction)."""
+        one of them it was never seen at the same time as any of their tracks (nor beside
+        someone whom their motions tell to be them, :meth:`_pairing`), it was born after their
+        last track was last seen, within walking reach of it, and the target's walk does not
+        explain it far better (:meth:`_walked_on`); and it is not explained by the target's
+        own motion carried on for a short while (born within ``lookalike_window`` of the loss,
+        inside the gate of the target's prediction)."""
         lost, ip = self._lost, self.identity
         assert lost is not None
         distinct = lost.distinct.setdefault(tr.id, set())
@@ -864,6 +868,8 @@ class PeopleTracker:
                 if self._pairing(k, tr, last):  # k the target, tr the look-alike
                     lost.excluded.add(tr.id)
                     return True
+            if not ids & distinct and self._walked_on(tr, last):
+                distinct.update(ids)  # where the target walked to, not where they could be
         if all(ids & distinct or not _could_become(last, tr, ip) for ids, last in lost.chains):
             return False
         (mx, my, *_), P = lost.x, lost.P
@@ -871,6 +877,23 @@ class PeopleTracker:
         ma, mb, mc = P[0][0], P[0][1], P[1][1]
         late = tr.born > lost.t0 + ip.lookalike_window
         return late or _maha(zx - mx, zy - my, ma + ta, mb + tb, mc + tc) > ip.reid_gate
+
+    def _walked_on(self, cand: Track, lookalike: Track) -> bool:
+        """Whether the target's walk, carried on from where it was last seen, explains where
+        ``cand`` was born far better than the look-alike last seen as ``lookalike`` does:
+        by ``motion_margin`` over the larger of two densities for the look-alike, its own
+        walk carried on and anywhere within walking reach (uniform over the disk of
+        :func:`_within_reach`: after a while unseen, they could be anywhere in it)."""
+        lost, ip = self._lost, self.identity
+        assert lost is not None
+        q = ip.motion_accel_sigma**2
+        P, (a, b, c) = lookalike.seen_state[2], cand.first_seen[1]
+        sigma2 = _max_eig(P[0][0] + a, P[0][1] + b, P[1][1] + c)
+        dt = cand.born - lookalike.last_seen
+        reach = ip.reid_speed * dt + math.sqrt(ip.reid_gate * sigma2)
+        anywhere = -math.log(math.pi * reach * reach)
+        theirs = max(_walk_loglik(lookalike.seen_state, cand, q), anywhere)
+        return _walk_loglik(lost.seen, cand, q) - theirs >= ip.motion_margin
 
     def _pairing(self, cand: Track, other: Track, lookalike: Track) -> bool:
         """Whether two people seen together, both looking like the target, are by their
@@ -966,8 +989,8 @@ def _could_become(earlier: Track, later: Track, identity: IdentityParams) -> boo
 
 
 def _walk_loglik(seen: tuple[float, list[float], list[list[float]]], tr: Track, q: float) -> float:
-    """The log-likelihood (up to a constant) that a person last seen in state ``seen`` (t, x,
-    P) walked on, with white acceleration of variance q [m²/s⁴], to where ``tr`` was born."""
+    """The log-density [1/m²] that a person last seen in state ``seen`` (t, x, P) walked on,
+    with white acceleration of variance q [m²/s⁴], to where ``tr`` was born."""
     t0, x, P = seen
     x = x[:]
     P = _cv_predict(x, [row[:] for row in P], max(tr.born - t0, 0.0), q)
@@ -976,7 +999,7 @@ def _walk_loglik(seen: tuple[float, list[float], list[list[float]]], tr: Track, 
     det = a * c - b * b
     if not det > 0:
         return -math.inf
-    return -0.5 * (_maha(zx - x[0], zy - x[1], a, b, c) + math.log(det))
+    return -0.5 * (_maha(zx - x[0], zy - x[1], a, b, c) + math.log(det)) - math.log(2 * math.pi)
 
 
 def _within_reach(

@@ -308,6 +308,43 @@ def test_two_look_alikes_whose_motions_cannot_tell_them_apart_are_held():
     assert not s.est[s.after(3.2), 2].any()
 
 
+def _lookalike_gone(hidden_at: float, margin: float | None = None) -> Scene:
+    """A look-alike (RED, like the target) stands beside the target, then walks out of view
+    on the left (last seen at t ≈ 2 s) and stays away; from ``hidden_at`` someone (GREEN)
+    stops 0.8 m in front of the robot and hides the target, who walks on away from the robot
+    at 0.3 m/s, for about 1.2 s."""
+    walks = {
+        0: Walk([(0, 1.2, 0.0), (14, 5.4, 0.0)]),
+        1: Walk([(0, 2.2, 0.55), (1.5, 2.2, 0.55), (3.0, 2.2, 3.0), (14, 2.2, 3.0)]),
+        2: Walk([(hidden_at - 0.8, 0.8, -1.2), (hidden_at + 0.2, 0.8, 0.05),
+                 (hidden_at + 1.1, 0.8, 0.05), (hidden_at + 1.9, 0.8, 1.6)]),
+    }  # fmt: skip
+    ident = IdentityParams() if margin is None else IdentityParams(motion_margin=margin)
+    return simulate(walks, 13.0, seed=8, clothes={0: RED, 1: RED, 2: GREEN}, identity=ident)
+
+
+def test_a_target_seen_where_it_walked_to_is_taken_when_the_look_alike_is_long_gone():
+    # hidden 1.2 s, seen again where its walk carried on (later than the look-alike window);
+    # the look-alike, unseen for 8 s, could be anywhere within 12 m: the target's walk
+    # explains the new track far better (more than 100 to 1), so it is taken; without that
+    # rule (margin ∞) it is held for good (the look-alike could have walked there)
+    s = _lookalike_gone(9.8)
+    assert (~s.visible & s.after(9.8) & ~s.after(10.9)).sum() >= RATE
+    m = assert_kept(s)
+    assert len(m["reacquire_times"]) == 1
+    held = _lookalike_gone(9.8, margin=1e9).metrics()
+    assert held["not_reacquired"] == 1 and held["wrong_follow_time"] == 0.0, held
+
+
+def test_a_target_seen_again_soon_after_the_look_alike_left_is_held():
+    # the same 1.2 s hiding 2 s after the look-alike left the view: it could be within 4 m,
+    # where the target reappears, and nothing tells them apart: held, nobody followed
+    s = _lookalike_gone(3.8)
+    m = s.metrics()
+    assert m["wrong_follow_time"] == 0.0 and m["identity_switches"] == 0, m
+    assert not s.est[s.after(5.5), 2].any()
+
+
 def test_who_hides_whom_by_hand():
     from stereotrack.perception.people.track import _hides
 
