@@ -60,9 +60,12 @@ tell from it) or far from where they were last seen, which may never happen for 
 the view a while ago (it could be anywhere): the robot holds and searches. Two look-alikes who
 take turns in view, never seen together, are counted as one: a target seen beside one of them
 is taken though the other could be it. Two people who both turned while hidden, each onto the
-other's way, are told apart wrongly by their motions. A person whose clothes change while out
-of view is not recognised. A detector that misses the target for longer than ``coast_valid``
-while another person stands where it was hands the decision to appearance.
+other's way, are told apart wrongly by their motions; and a look-alike long out of view is
+taken to be anywhere within walking reach, so one who stayed near (in a room smaller than that
+reach) and comes back where the target's walk leads is taken for it. A person whose clothes
+change while out of view is not recognised. A detector that misses the target for longer
+than ``coast_valid`` while another person stands where it was hands the decision to
+appearance.
 """
 
 from __future__ import annotations
