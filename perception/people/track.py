@@ -212,12 +212,13 @@ class IdentityParams:
     motion_accel_sigma: StrictFloat = Field(
         0.7, gt=0,
         description="[m/s²] how far a person's walk strays from straight on, for telling "
-        "by motion which of two people seen together is the target",
+        "the target from a look-alike by where each walked",
     )  # fmt: skip
     motion_margin: StrictFloat = Field(
         4.6, gt=0,
-        description="[-] log-likelihood by which the motions must favour one pairing of two "
-        "people seen together with the target and a look-alike (4.6: 100 to 1)",
+        description="[-] log-likelihood by which the motions must favour the target over a "
+        "look-alike (two seen together paired one way rather than the other, or one new track "
+        "against the look-alike anywhere within reach; 4.6: 100 to 1)",
     )  # fmt: skip
 
 
@@ -666,7 +667,7 @@ class _Lost:
         self.lookalikes = lookalikes  # seen with the target lately, looking like it
         self.chains = _chains(lookalikes, identity)  # the fewest look-alike people they can be
         self.distinct: dict[int, set[int]] = {}  # candidate → look-alikes seen at the same time
-        self.together: dict[int, set[int]] = {}  # candidate → look-alike candidates beside it
+        self.together: dict[int, set[int]] = {}  # candidate → new tracks seen beside it
         self.seen = tr.seen_state
         t, x, P = tr.seen_state
         self.p0, self.P0 = (x[0], x[1]), (P[0][0], P[0][1], P[1][1])

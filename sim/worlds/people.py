@@ -185,11 +185,14 @@ class PersonMotion:
         clear), so that the two never wait for each other. A robot
         turning on the spot is kept ``STILL_MARGIN`` from the circle its corners sweep, and
         someone caught inside that circle steps back out (then drifts back onto their
-        path). Someone a moving robot drives at (nearer than ``STILL_MARGIN``, and nearer than
-        a step ago: it may not see them) steps back and aside at ``DODGE_SPEED``, walking on.
+        path); from one turning on the spot more slowly than ``ROBOT_TURNING`` they step back
+        when a corner comes within ``CONTACT_MARGIN``. Someone a moving robot drives at
+        (nearer than ``STILL_MARGIN``, and nearer than a step ago: it may not see them) steps
+        back and aside at ``DODGE_SPEED``, walking on.
         Another person is waited for the same way, ``PERSON_GAP`` clear of their body, and
-        walked round (``STILL_MARGIN`` clear) after ``PATIENCE`` of waiting for one who
-        stands; someone who walks into them they step out of the way of."""
+        walked round (``STILL_MARGIN`` clear, waiting where that would take them into the
+        robot's swept circle) after ``PATIENCE`` of waiting for one who stands; someone who
+        walks into them they step out of the way of."""
         dt = t - self.time
         self.time = t
         ox, oy = self._off
@@ -229,8 +232,8 @@ class PersonMotion:
             if turning:  # out of the circle its corners sweep
                 inside = self.radius + STILL_MARGIN - self._swept_gap(self.x, self.y, robot_pose)
             elif not moving:  # a slower turn on the spot: back from a corner coming at them
-                inside = self.radius + CONTACT_MARGIN - self._footprint_gap(
-                    self.x, self.y, robot_pose
+                inside = (
+                    self.radius + CONTACT_MARGIN - self._footprint_gap(self.x, self.y, robot_pose)
                 )  # (one driving at them is dodged below)
             if inside > 0.0:
                 self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
