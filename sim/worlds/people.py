@@ -221,6 +221,7 @@ class PersonMotion:
                         self.waiting, self.moving = True, False
                 return
             self._rejoin = None  # what they went round is gone: on along the path
+        dodge = (0.0, 0.0)  # a step out of a moving robot's way, if it drives at them
         if self.yields and robot_pose is not None:
             last, self._last_pose = self._last_pose, robot_pose
             moving = turning = False
@@ -228,7 +229,7 @@ class PersonMotion:
                 dx, dy = robot_pose[0] - last[0], robot_pose[1] - last[1]
                 moving = math.hypot(dx, dy) > ROBOT_STILL * dt
                 turning = abs(_wrap(robot_pose[2] - last[2])) > ROBOT_TURNING * dt
-            inside = 0.0
+            inside, ring = 0.0, self._ring()
             if turning:  # out of the circle its corners sweep
                 inside = self.radius + STILL_MARGIN - self._swept_gap(self.x, self.y, robot_pose)
             elif not moving:  # a slower turn on the spot: back from a corner coming at them
@@ -236,6 +237,14 @@ class PersonMotion:
                     self.radius + CONTACT_MARGIN - self._footprint_gap(self.x, self.y, robot_pose)
                 )  # (one driving at them is dodged below)
             if inside > 0.0:
+                if not moving:  # a robot turning or edging at them: after PATIENCE, round it
+                    self._stuck += dt
+                    if self._stuck >= PATIENCE:
+                        self._rejoin, self._around = self._rejoin_time(robot_pose[:2], ring), None
+                        if self._rejoin is not None:
+                            self._off, self._side = (0.0, 0.0), 0.0
+                            self._detour(t, dt, robot_pose[:2], ring)
+                            return
                 self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
                 return
             dodge = (0.0, 0.0)
@@ -269,6 +278,9 @@ class PersonMotion:
                 return
             self._stuck = 0.0
         if self.yields and others and self._yield_to_people(t, dt, nx, ny, others, robot_pose):
+            if dodge != (0.0, 0.0) and self.waiting:  # waiting for someone, but out of the
+                self.x, self.y = self.x + dodge[0], self.y + dodge[1]  # way of the robot
+                self._off = (self._off[0] + dodge[0], self._off[1] + dodge[1])
             return
         self._off = (ox, oy)
         step = math.hypot(nx - self.x, ny - self.y)
@@ -344,14 +356,19 @@ class PersonMotion:
         self.waiting, self.moving = True, False
 
     def _rejoin_time(self, centre: tuple[float, float], ring: float) -> float | None:
-        """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path
-        is out of the detour circle of radius ``ring`` round ``centre`` (None if it never
-        is)."""
+        """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path,
+        having gone into the detour circle of radius ``ring`` round ``centre``, is out of it
+        again (None if it never is). Not merely the first time it is outside: a person
+        waiting at the circle's edge is outside it a step ahead too, and a robot that edges
+        forward then puts that point inside the circle, where the detour cannot reach it."""
         ring += 0.05
         clock = self.clock
+        entered = False
         for k in range(1, round(DETOUR_LOOKAHEAD / 0.1) + 1):
             x, y = self.path.position(clock + 0.1 * k)
-            if math.hypot(x - centre[0], y - centre[1]) >= ring:
+            if math.hypot(x - centre[0], y - centre[1]) < ring:
+                entered = True
+            elif entered:
                 return clock + 0.1 * k
         return None
 
@@ -378,7 +395,8 @@ class PersonMotion:
             x, y = tx, ty
             self.delay = t - self._rejoin
             self._rejoin, self._stuck = None, 0.0
-        elif r < ring - 1e-6:  # inside the circle: out first, radially
+        elif r < ring - 0.01:  # inside the circle: out first, radially (a robot edging on
+            # moves the circle by less than 1 cm a step: along it, not out again each step)
             r = min(ring, r + limit)
             x, y = cx + r * math.cos(a), cy + r * math.sin(a)
             self.delay += dt
@@ -389,7 +407,7 @@ class PersonMotion:
             turn = _wrap(math.atan2(ty - cy, tx - cx) - a)
             if self._side == 0.0:
                 self._side = math.copysign(1.0, turn)
-            r = max(r, ring)
+            r = max(r, min(ring, r + limit))  # onto the circle as it goes (no jump)
             a += self._side * min(limit / r, abs(turn) if turn * self._side > 0 else limit / r)
             x, y = cx + r * math.cos(a), cy + r * math.sin(a)
             self.delay += dt

@@ -361,3 +361,17 @@ def test_walking_round_a_person_never_walks_into_the_robot(robot_y):
     gaps = [footprint_distance(*xy[k, 2], robot((k + 1) * DT)) for k in range(len(xy))]
     assert min(gaps) >= 0.22
     assert motions[2].delay >= PATIENCE  # it did try to walk round
+
+
+def test_a_robot_edging_forward_into_someone_waiting_is_walked_round():
+    """A robot held back by the safety stop creeps at 5 cm/s towards someone who waits for it
+    on their path: they step back from it rather than be touched, and after PATIENCE walk round
+    it to the end of their path (they had backed away in front of it for good)."""
+    who = PersonMotion(LINE, yields=True, radius=0.22, clearance=0.15, turn_rate=4.0)
+
+    def robot(t):
+        return (max(-0.05 * t, -1.0), 0.0, math.pi)
+
+    rows = run(who, 12.0, robot)
+    assert min(footprint_distance(x, y, robot(t)) for t, x, y in rows[:, :3]) >= 0.22
+    assert rows[-1, 1] == pytest.approx(4.0)
