@@ -891,10 +891,9 @@ class PeopleTracker:
         lost, ip = self._lost, self.identity
         assert lost is not None
         q = ip.motion_accel_sigma**2
-        P, (a, b, c) = lookalike.seen_state[2], cand.first_seen[1]
-        sigma2 = _max_eig(P[0][0] + a, P[0][1] + b, P[1][1] + c)
+        P = lookalike.seen_state[2]
         dt = cand.born - lookalike.last_seen
-        reach = ip.reid_speed * dt + math.sqrt(ip.reid_gate * sigma2)
+        reach = _reach((P[0][0], P[0][1], P[1][1]), cand.first_seen[1], dt, ip)
         anywhere = -math.log(math.pi * reach * reach)
         theirs = max(_walk_loglik(lookalike.seen_state, cand, q), anywhere)
         return _walk_loglik(lost.seen, cand, q) - theirs >= ip.motion_margin
@@ -1017,8 +1016,15 @@ def _within_reach(
     """Whether someone seen at ``p0`` can be seen at ``p1`` ``dt`` seconds later [m, s],
     walking at ``reid_speed`` at most, with √``reid_gate`` standard deviations of the two
     positions' covariances (the larger eigenvalue of their sum) as slack."""
+    return math.dist(p0, p1) <= _reach(cov0, cov1, dt, identity)
+
+
+def _reach(cov0: Cov2, cov1: Cov2, dt: float, identity: IdentityParams) -> float:
+    """[m] how far someone walks in ``dt`` [s] at ``reid_speed``, with √``reid_gate``
+    standard deviations of two positions' covariances (the larger eigenvalue of their sum)
+    as slack."""
     sigma2 = _max_eig(cov0[0] + cov1[0], cov0[1] + cov1[1], cov0[2] + cov1[2])
-    return math.dist(p0, p1) <= identity.reid_speed * dt + math.sqrt(identity.reid_gate * sigma2)
+    return identity.reid_speed * dt + math.sqrt(identity.reid_gate * sigma2)
 
 
 def _chains(tracks: Sequence[Track], identity: IdentityParams) -> list[tuple[set[int], Track]]:

@@ -229,7 +229,7 @@ class PersonMotion:
                 dx, dy = robot_pose[0] - last[0], robot_pose[1] - last[1]
                 moving = math.hypot(dx, dy) > ROBOT_STILL * dt
                 turning = abs(_wrap(robot_pose[2] - last[2])) > ROBOT_TURNING * dt
-            inside, ring = 0.0, self._ring()
+            inside = 0.0
             if turning:  # out of the circle its corners sweep
                 inside = self.radius + STILL_MARGIN - self._swept_gap(self.x, self.y, robot_pose)
             elif not moving:  # a slower turn on the spot: back from a corner coming at them
@@ -239,15 +239,10 @@ class PersonMotion:
             if inside > 0.0:
                 if not moving:  # a robot turning or edging at them: after PATIENCE, round it
                     self._stuck += dt
-                    if self._stuck >= PATIENCE:
-                        self._rejoin, self._around = self._rejoin_time(robot_pose[:2], ring), None
-                        if self._rejoin is not None:
-                            self._off, self._side = (0.0, 0.0), 0.0
-                            self._detour(t, dt, robot_pose[:2], ring)
-                            return
+                    if self._round_robot(t, dt, robot_pose):
+                        return
                 self._step_back(min(inside, STEP_BACK_SPEED * dt), robot_pose, dt)
                 return
-            dodge = (0.0, 0.0)
             if moving and not turning and last is not None:  # a robot driving at them,
                 now = self._footprint_gap(self.x, self.y, robot_pose)  # which may not see them
                 inside = self.radius + STILL_MARGIN - now
@@ -263,24 +258,16 @@ class PersonMotion:
             near = self.keep if moving else self.radius + STILL_MARGIN
             if ahead < near and ahead < gap(self.x, self.y, robot_pose):
                 self._stuck = 0.0 if moving else self._stuck + dt
-                if self._stuck >= PATIENCE:  # walk round a robot that waits for them
-                    self._rejoin = self._rejoin_time(robot_pose[:2], self._ring())
-                    self._around = None
-                if self._rejoin is not None:
-                    self._off, self._side = (0.0, 0.0), 0.0
-                    self._detour(t, dt, robot_pose[:2], self._ring())
+                if self._round_robot(t, dt, robot_pose):  # a robot that waits for them
                     return
                 self.delay += dt
                 self.waiting, self.moving = True, False
-                if dodge != (0.0, 0.0):  # waiting, but out of its way
-                    self.x, self.y = self.x + dodge[0], self.y + dodge[1]
-                    self._off = (self._off[0] + dodge[0], self._off[1] + dodge[1])
+                self._step_aside(dodge)  # waiting, but out of its way
                 return
             self._stuck = 0.0
         if self.yields and others and self._yield_to_people(t, dt, nx, ny, others, robot_pose):
-            if dodge != (0.0, 0.0) and self.waiting:  # waiting for someone, but out of the
-                self.x, self.y = self.x + dodge[0], self.y + dodge[1]  # way of the robot
-                self._off = (self._off[0] + dodge[0], self._off[1] + dodge[1])
+            if self.waiting:  # waiting for someone, but out of the robot's way
+                self._step_aside(dodge)
             return
         self._off = (ox, oy)
         step = math.hypot(nx - self.x, ny - self.y)
@@ -354,6 +341,25 @@ class PersonMotion:
                 return
         self.delay += dt
         self.waiting, self.moving = True, False
+
+    def _round_robot(self, t: float, dt: float, robot_pose: tuple[float, float, float]) -> bool:
+        """After ``PATIENCE`` of waiting for a robot that does not move out of the way, start
+        walking round it (this step taken; True), unless the path never leaves its circle."""
+        if self._stuck < PATIENCE:
+            return False
+        ring = self._ring()
+        self._rejoin, self._around = self._rejoin_time(robot_pose[:2], ring), None
+        if self._rejoin is None:
+            return False
+        self._off, self._side = (0.0, 0.0), 0.0
+        self._detour(t, dt, robot_pose[:2], ring)
+        return True
+
+    def _step_aside(self, dodge: tuple[float, float]) -> None:
+        """Take a dodge step (x, y) [m] out of a robot's way while the path waits."""
+        if dodge != (0.0, 0.0):
+            self.x, self.y = self.x + dodge[0], self.y + dodge[1]
+            self._off = (self._off[0] + dodge[0], self._off[1] + dodge[1])
 
     def _rejoin_time(self, centre: tuple[float, float], ring: float) -> float | None:
         """The first path time within ``DETOUR_LOOKAHEAD`` ahead of the clock where the path,
