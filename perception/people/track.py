@@ -25,7 +25,12 @@ Two layers:
   Unmatched detections start tentative tracks, confirmed after ``min_hits`` hits; a track
   unseen for longer than its coast time is deleted. Two tracks that stay within
   ``merge_gap`` of each other, both seen lately, are one person seen twice (a body split into
-  two detections grows a second track) and are merged into the older.
+  two detections grows a second track) and are merged into the older. A track born beside a
+  confirmed one at its range (within ``split_reach``) may be a part of that person that the
+  detector split off (black trousers part a near body in two); with its wider gate it can
+  take the person's detections while the older track coasts and starves, so for that pair
+  the older may be unseen for up to ``split_coast``, and a detection the part takes where
+  the older predicts it (in its gate, within ``merge_gap``) counts as near.
 * **Identity** (:class:`PeopleTracker`): at start the target is the confirmed person most
   nearly on the optical axis within ``select_range``. It is followed through its track. Once
   the track has not been seen for ``coast_valid`` the target is lost and its track ended
@@ -155,6 +160,18 @@ class TrackerParams:
     merge_time: StrictFloat = Field(
         0.1, ge=0, description="[s] how long two tracks must stay that near to be merged"
     )
+    split_reach: StrictFloat = Field(
+        0.6, ge=0,
+        description="[m] a track born this near a confirmed track seen in the same frame, at "
+        "the same range (within front_gap), may be a part of that person split off (a "
+        "textureless stretch of clothing parts a near body in two)",
+    )  # fmt: skip
+    split_coast: StrictFloat = Field(
+        0.5, ge=0,
+        description="[s] such a part is merged into the track it split off from while that "
+        "one has gone unseen up to this long (the part takes the person's detections, and the "
+        "track it left starves); beyond max_coast there is no such track",
+    )  # fmt: skip
 
     @model_validator(mode="after")
     def _ages(self) -> TrackerParams:
@@ -378,6 +395,7 @@ class Track:
         self.appearance.update(t, descriptor)
         self.seen_state = (self.t, self._x[:], [row[:] for row in self._P])  # last corrected
         self.first_seen = (self.pos, self.pos_cov)  # where it was born
+        self.beside: int | None = None  # the track it was born beside, maybe split off from
 
     @property
     def x(self) -> np.ndarray:
@@ -542,7 +560,17 @@ class MultiTracker:
             if tr.hits >= p.min_hits:
                 tr.confirmed = True
         out = {tracks[i].id: j for i, j in matches.items()}
-        self.merged = self._merge(t, seen)
+        index = {tr.id: i for i, tr in enumerate(tracks)}
+        # (older, part born beside it): the part took a detection that the older one, left
+        # without, gates and predicts within merge_gap (where no one else can stand)
+        shared = set()
+        for i, j in matches.items():
+            k = index.get(tracks[i].beside, -1)  # type: ignore[arg-type]
+            if k < 0 or k in matches or not tracks[k].confirmed or j not in gated[k]:
+                continue
+            if math.dist(tracks[k].pos, dets[j][0]) < p.merge_gap:
+                shared.add((tracks[k].id, tracks[i].id))
+        self.merged = self._merge(t, seen, shared)
         for gone, kept in self.merged.items():
             j = out.pop(gone, None)
             if j is not None and kept not in out:
@@ -561,32 +589,49 @@ class MultiTracker:
                 for tr in confirmed
             ):
                 continue  # someone's second detection: no new person there (unless in front)
-            self.tracks.append(
-                Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
-            )
+            born = Track(self._next_id, t, z, R, desc, self.params, self.appearance_params)
+            born.beside = _beside(t, z, confirmed, viewpoint, p)
+            self.tracks.append(born)
             out[self._next_id] = j
             self._next_id += 1
         return out
 
-    def _merge(self, t: float, seen: dict[int, _Det]) -> dict[int, int]:
+    def _merge(
+        self, t: float, seen: dict[int, _Det], shared: set[tuple[int, int]]
+    ) -> dict[int, int]:
         """Merge each track that has stayed within ``merge_gap`` of an older confirmed one,
         both seen lately, for ``merge_time``: two people's centres are never that near, so it
         is one person seen twice (a body split into two detections grows a second track,
         which then takes the person's detections in turn with the first and starves it).
         The older track keeps its id, history and appearance and takes the younger one's
-        detection of this frame if it had none. Returns {merged id: kept id}."""
+        detection of this frame if it had none. A track born beside an older one at the same
+        range (:func:`_beside`) may be a part of that person split off, which then takes the
+        person's detections while the older coasts (its gate is the wider): for that pair the
+        older may have gone unseen up to ``split_coast``, and a detection that the part took
+        where the older one predicts it (``shared``: in its gate and within ``merge_gap``)
+        counts as near, unless their appearances tell them apart. Returns {merged id: kept
+        id}."""
         p = self.params
-        recent = sorted(
-            (tr for tr in self.tracks if t - tr.last_seen <= p.motion_trust_time),
-            key=lambda tr: (tr.born, tr.id),
-        )
+        recent = [tr for tr in self.tracks if t - tr.last_seen <= p.motion_trust_time]
+        parents = {tr.beside for tr in recent if tr.beside is not None}
+        recent += [
+            tr
+            for tr in self.tracks
+            if tr.id in parents and p.motion_trust_time < t - tr.last_seen <= p.split_coast
+        ]
+        recent.sort(key=lambda tr: (tr.born, tr.id))
         near: dict[tuple[int, int], float] = {}
         merged: dict[int, int] = {}
         for k, old in enumerate(recent):
             if not old.confirmed or old.id in merged:
                 continue
+            stale = t - old.last_seen > p.motion_trust_time  # coasting: its split-off parts only
             for young in recent[k + 1 :]:
-                if young.id in merged or math.dist(old.pos, young.pos) >= p.merge_gap:
+                if young.id in merged or (stale and young.beside != old.id):
+                    continue
+                if math.dist(old.pos, young.pos) >= p.merge_gap and not (
+                    (old.id, young.id) in shared and not _unlike(old, young, p)
+                ):
                     continue
                 key = (old.id, young.id)
                 near[key] = since = self._near.get(key, t)
@@ -601,6 +646,40 @@ class MultiTracker:
         if merged:
             self.tracks = [tr for tr in self.tracks if tr.id not in merged]
         return merged
+
+
+def _unlike(a: Track, b: Track, p: TrackerParams) -> bool:
+    """Whether two tracks' appearances, both known from enough views, tell them apart."""
+    if min(a.appearance.samples, b.appearance.samples) < p.appearance_min_samples:
+        return False
+    return bool(a.appearance.distance(b.appearance.descriptor) > p.appearance_gate)
+
+
+def _beside(
+    t: float,
+    z: tuple[float, float],
+    confirmed: Sequence[Track],
+    viewpoint: tuple[float, float] | None,
+    p: TrackerParams,
+) -> int | None:
+    """The id of the nearest confirmed track seen at time t [s] within ``split_reach`` of a
+    new track's first position ``z`` and at the same range from ``viewpoint`` (within
+    ``front_gap``; None: no range test), or None: the new track may be a part of that
+    person (a body the detector split in two side by side), or someone at their shoulder."""
+    best, best_d = None, p.split_reach
+    for tr in confirmed:
+        if tr.last_seen != t:
+            continue
+        d = math.hypot(z[0] - tr.pos[0], z[1] - tr.pos[1])
+        if d > best_d:
+            continue
+        if viewpoint is not None:
+            rz = math.hypot(z[0] - viewpoint[0], z[1] - viewpoint[1])
+            rt = math.hypot(tr.pos[0] - viewpoint[0], tr.pos[1] - viewpoint[1])
+            if abs(rz - rt) > p.front_gap:
+                continue
+        best, best_d = tr.id, d
+    return best
 
 
 def _in_front(tr: Track, det: _Det, o: tuple[float, float], front_gap: float) -> bool:

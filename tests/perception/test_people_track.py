@@ -519,6 +519,71 @@ def test_a_person_seen_twice_is_merged_and_stays_the_target():
     assert worst < 0.3  # the detections themselves lie 0.2 m aside
 
 
+def _parted_body(seed: int, **kw: float) -> tuple[list[str], set[int]]:
+    """Rendered follow_circle seed 4 at 29.1–29.7 s, as detections: a person followed 1 m
+    ahead by a robot at their speed; black trousers part the near body in two halves 0.5 m
+    apart for three frames (the target's track follows the left one), then the right half
+    alone, then the whole body 0.25 m right of where the track was (the person turning away).
+    The part's track, born beside the target's with the wider gate, takes those detections;
+    the target's track coasts and is lost. Returns the states and the target's ids."""
+    pt = PeopleTracker(TrackerParams(**kw))
+    rng = np.random.default_rng(seed)
+    states, ids = [], set()
+    for k in range(90):
+        t = k / RATE
+
+        def seen(y: float) -> Observation:
+            x = 1.0 + rng.normal(0, 0.02)
+            return Observation.along_ray(x, y + rng.normal(0, 0.005), 0.045, 0.01)
+
+        if k < 30:
+            obs = [seen(0.0)]
+        elif k < 33:
+            obs = [seen(0.06), seen(-0.44)]
+        elif k < 34:
+            obs = [seen(-0.45)]
+        else:
+            obs = [seen(-0.25)]
+        f = pt.update(t, obs, (1.0 * t, 0.0, 0.0))
+        states.append(f.state)
+        ids.add(f.target.track_id)
+    return states, ids
+
+
+def test_a_part_split_off_a_near_body_is_merged_back_into_the_target():
+    # the part was born beside the target at its range and takes the detections that the
+    # target's track, left without, gates and predicts within merge_gap: it is merged into
+    # the target, which goes on; without the rule (split_reach 0) the target is lost
+    for seed in range(10):
+        states, ids = _parted_body(seed)
+        assert "lost" not in states and ids - {-1} == {0}
+        states, _ = _parted_body(seed, split_reach=0.0)
+        assert states[-1] == "lost"
+
+
+def test_someone_at_the_targets_shoulder_is_not_merged_while_the_target_is_hidden():
+    # two people walk abreast 0.5 m apart at the same range (the second, seen from the
+    # tenth frame on, born beside the first); the target is hidden for 0.5 s while the other
+    # is seen: their track is never merged into the target's, and the target's estimate
+    # never goes over to them
+    for seed in range(10):
+        pt = PeopleTracker()
+        rng = np.random.default_rng(seed)
+        for k in range(120):
+            t = k / RATE
+            x = 1.5 + 0.8 * t
+            obs = [
+                Observation.along_ray(x + rng.normal(0, 0.02), y + rng.normal(0, 0.005), 0.045,
+                                      0.01)
+                for y in (0.0, -0.5)
+                if not (y == 0.0 and 45 <= k < 60) and not (y != 0.0 and k < 10)
+            ]  # fmt: skip
+            f = pt.update(t, obs)
+            assert not pt.tracker.merged
+            if f.target.valid:
+                assert f.target.track_id == 0 and abs(f.target.y) < 0.2
+
+
 def test_people_side_by_side_are_never_merged():
     # two people walking abreast, centres 0.45 m apart (shoulder to shoulder), with 3 cm of
     # detection noise: two tracks, the same two ids, all along
