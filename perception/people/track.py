@@ -29,8 +29,9 @@ Two layers:
   confirmed one at its range (within ``split_reach``) may be a part of that person that the
   detector split off (black trousers part a near body in two); with its wider gate it can
   take the person's detections while the older track coasts and starves, so for that pair
-  the older may be unseen for up to ``split_coast``, and a detection the part takes where
-  the older predicts it (in its gate, within ``merge_gap``) counts as near.
+  the older may be unseen for up to ``split_coast`` if the part was born shortly before the
+  older began to starve, and a detection the part takes where the older predicts it (in its
+  gate, within ``merge_gap``) counts as near, unless their appearances tell them apart.
 * **Identity** (:class:`PeopleTracker`): at start the target is the confirmed person most
   nearly on the optical axis within ``select_range``. It is followed through its track. Once
   the track has not been seen for ``coast_valid`` the target is lost and its track ended
@@ -164,7 +165,9 @@ class TrackerParams:
         0.6, ge=0,
         description="[m] a track born this near a confirmed track seen in the same frame, at "
         "the same range (within front_gap), may be a part of that person split off (a "
-        "textureless stretch of clothing parts a near body in two)",
+        "textureless stretch of clothing parts a near body in two); someone who steps in at "
+        "the person's shoulder just before the person is hidden is told from a part only by "
+        "their look",
     )  # fmt: skip
     split_coast: StrictFloat = Field(
         0.5, ge=0,
@@ -607,10 +610,12 @@ class MultiTracker:
         detection of this frame if it had none. A track born beside an older one at the same
         range (:func:`_beside`) may be a part of that person split off, which then takes the
         person's detections while the older coasts (its gate is the wider): for that pair the
-        older may have gone unseen up to ``split_coast``, and a detection that the part took
-        where the older one predicts it (``shared``: in its gate and within ``merge_gap``)
-        counts as near, unless their appearances tell them apart. Returns {merged id: kept
-        id}."""
+        older may have gone unseen up to ``split_coast`` if the part was born no earlier
+        than that before the older was last seen (it split off as the older began to starve:
+        someone who has walked at the person's shoulder for a while is not a part of them),
+        and a detection that the part took where the older one predicts it (``shared``: in
+        its gate and within ``merge_gap``) counts as near; neither holds when their
+        appearances tell them apart. Returns {merged id: kept id}."""
         p = self.params
         recent = [tr for tr in self.tracks if t - tr.last_seen <= p.motion_trust_time]
         parents = {tr.beside for tr in recent if tr.beside is not None}
@@ -627,7 +632,13 @@ class MultiTracker:
                 continue
             stale = t - old.last_seen > p.motion_trust_time  # coasting: its split-off parts only
             for young in recent[k + 1 :]:
-                if young.id in merged or (stale and young.beside != old.id):
+                if young.id in merged:
+                    continue
+                if stale and not (
+                    young.beside == old.id
+                    and young.born >= old.last_seen - p.split_coast  # split off as it starved
+                    and not _unlike(old, young, p)
+                ):
                     continue
                 if math.dist(old.pos, young.pos) >= p.merge_gap and not (
                     (old.id, young.id) in shared and not _unlike(old, young, p)

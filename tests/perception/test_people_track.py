@@ -561,27 +561,51 @@ def test_a_part_split_off_a_near_body_is_merged_back_into_the_target():
         assert states[-1] == "lost"
 
 
+def _shoulder(seed: int, arrives: int, dressed: bool) -> tuple[bool, bool]:
+    """Someone walks at the target's shoulder, 0.55 m aside at the same range, from frame
+    ``arrives`` on; from frame 35 the target drifts towards them at 0.5 m/s and at frame 45
+    is hidden for 0.5 s, the track's prediction drifting on to within 0.15 m of them.
+    ``dressed``: the two look different (else no appearance is known). Returns whether any
+    track was merged, and whether the target's estimate went over to them."""
+    ap = AppearanceParams()
+
+    def desc(i: int) -> Descriptor | None:
+        h = np.full(ap.size, 0.1 / (ap.size - 1))
+        h[i] = 0.9
+        return Descriptor(h, h) if dressed else None
+
+    pt = PeopleTracker()
+    rng = np.random.default_rng(seed)
+    merged = taken = False
+    for k in range(120):
+        t = k / RATE
+        x = 1.5 + 0.8 * t
+        ty = 0.0 if k < 35 else -0.5 * (min(k, 45) - 35) / RATE
+        obs = []
+        if not 45 <= k < 60:
+            y = ty + rng.normal(0, 0.005)
+            obs.append(Observation.along_ray(x + rng.normal(0, 0.02), y, 0.045, 0.01, desc(0)))
+        if k >= arrives:
+            y = -0.55 + rng.normal(0, 0.005)
+            obs.append(Observation.along_ray(x + rng.normal(0, 0.02), y, 0.045, 0.01, desc(5)))
+        f = pt.update(t, obs)
+        merged |= bool(pt.tracker.merged)
+        taken |= f.target.valid and abs(f.target.y + 0.55) < 0.15
+    return merged, taken
+
+
 def test_someone_at_the_targets_shoulder_is_not_merged_while_the_target_is_hidden():
-    # two people walk abreast 0.5 m apart at the same range (the second, seen from the
-    # tenth frame on, born beside the first); the target is hidden for 0.5 s while the other
-    # is seen: their track is never merged into the target's, and the target's estimate
-    # never goes over to them
-    for seed in range(10):
-        pt = PeopleTracker()
-        rng = np.random.default_rng(seed)
-        for k in range(120):
-            t = k / RATE
-            x = 1.5 + 0.8 * t
-            obs = [
-                Observation.along_ray(x + rng.normal(0, 0.02), y + rng.normal(0, 0.005), 0.045,
-                                      0.01)
-                for y in (0.0, -0.5)
-                if not (y == 0.0 and 45 <= k < 60) and not (y != 0.0 and k < 10)
-            ]  # fmt: skip
-            f = pt.update(t, obs)
-            assert not pt.tracker.merged
-            if f.target.valid:
-                assert f.target.track_id == 0 and abs(f.target.y) < 0.2
+    # born beside the target at its range, as a split-off part would be, but long before the
+    # target went unseen: not a part of them, however they look
+    for seed in range(6):
+        assert _shoulder(seed, arrives=10, dressed=True) == (False, False)
+        assert _shoulder(seed, arrives=10, dressed=False) == (False, False)
+    # stepping in at the shoulder just before the target is hidden, they could be a part:
+    # only their look tells them apart (with none known they are taken for the target, the
+    # rule's limit, said in the description of tracker.split_reach)
+    for seed in range(6):
+        assert _shoulder(seed, arrives=40, dressed=True) == (False, False)
+    assert _shoulder(0, arrives=40, dressed=False) == (True, True)
 
 
 def test_people_side_by_side_are_never_merged():
