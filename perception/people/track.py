@@ -568,7 +568,8 @@ class MultiTracker:
         # without, gates and predicts within merge_gap (where no one else can stand)
         shared = set()
         for i, j in matches.items():
-            k = index.get(tracks[i].beside, -1)  # type: ignore[arg-type]
+            parent = tracks[i].beside
+            k = -1 if parent is None else index.get(parent, -1)
             if k < 0 or k in matches or not tracks[k].confirmed or j not in gated[k]:
                 continue
             if math.dist(tracks[k].pos, dets[j][0]) < p.merge_gap:
@@ -637,12 +638,12 @@ class MultiTracker:
                 if stale and not (
                     young.beside == old.id
                     and young.born >= old.last_seen - p.split_coast  # split off as it starved
-                    and not _unlike(old, young, p)
                 ):
                     continue
-                if math.dist(old.pos, young.pos) >= p.merge_gap and not (
-                    (old.id, young.id) in shared and not _unlike(old, young, p)
-                ):
+                apart = math.dist(old.pos, young.pos) >= p.merge_gap
+                if apart and (old.id, young.id) not in shared:
+                    continue
+                if (stale or apart) and _unlike(old, young, p):  # the split-part rule's pairs
                     continue
                 key = (old.id, young.id)
                 near[key] = since = self._near.get(key, t)
